@@ -1,0 +1,445 @@
+"""The :class:`DriveCycle`: a prescribed speed trace with optional road data.
+
+Discretisation conventions (used by every consumer of a cycle, the simulator included):
+
+* samples ``k = 0 … N-1`` at times ``time_s[k]``;
+* interval ``k`` (``k ≥ 1``) is ``(time_s[k-1], time_s[k]]``, with duration
+  ``Δt_k = time_s[k] - time_s[k-1]``;
+* the **acceleration** of interval ``k`` is the *backward difference*
+  ``(v_k - v_{k-1}) / Δt_k`` (piecewise-constant acceleration, ``acceleration_mps2[0] = 0``);
+* the **distance** is the cumulative trapezoidal integral of speed, which is exact for
+  piecewise-constant acceleration;
+* the speed used for forces in interval ``k`` is the interval mean ``(v_{k-1} + v_k)/2``.
+
+With these conventions the kinetic-energy change over any run of intervals is exactly
+``½ m (v_end² - v_start²)``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from evplan.errors import InputError
+from evplan.units import kmh_to_mps
+
+#: Speeds above this are rejected as absurd [m/s] (250 km/h).
+MAX_SPEED_MPS = kmh_to_mps(250.0)
+#: Accelerations beyond ±this are rejected as absurd [m/s²] (about 1 g).
+MAX_ABS_ACCELERATION_MPS2 = 10.0
+#: Below this speed the vehicle counts as standing still [m/s].
+STOP_SPEED_MPS = 1e-3
+
+
+def _as_array(name: str, values, n: int | None = None) -> np.ndarray:
+    arr = np.array(values, dtype=float).reshape(-1)
+    if n is not None and arr.size != n:
+        raise InputError(f"{name} has {arr.size} values but time_s has {n}", source=name)
+    arr.setflags(write=False)
+    return arr
+
+
+@dataclass(frozen=True)
+class CycleStats:
+    """Summary statistics of a drive cycle (all SI, units in the names)."""
+
+    duration_s: float
+    distance_m: float
+    mean_speed_mps: float
+    mean_moving_speed_mps: float
+    max_speed_mps: float
+    idle_fraction: float
+    stops: int
+    microtrips: int
+    max_acceleration_mps2: float
+    max_deceleration_mps2: float
+    mean_positive_acceleration_mps2: float
+    positive_kinetic_energy_mps2: float
+
+    def to_dict(self) -> dict[str, float]:
+        """Return the statistics as a plain dict."""
+        return dataclasses.asdict(self)
+
+
+@dataclass(frozen=True, eq=False)
+class DriveCycle:
+    """A speed trace to be followed, with optional grade and wind.
+
+    Parameters
+    ----------
+    name : str
+        Short identifier, e.g. ``"udds"``.
+    time_s : array_like
+        Sample times, strictly increasing [s].
+    speed_mps : array_like
+        Vehicle speed at each sample, ≥ 0 [m/s].
+    grade : array_like, optional
+        Road grade (rise over run, ``0.05`` = 5 %) at each sample [-]; zeros if omitted.
+        Use :meth:`with_grade_profile` to give grade as a function of distance.
+    wind_speed_mps : array_like, optional
+        Head-wind speed at each sample, positive against the direction of travel [m/s];
+        zeros if omitted.
+    provenance : str
+        Where the trace comes from.
+    surrogate : bool
+        True when the trace is a synthetic stand-in for a published cycle.
+
+    Notes
+    -----
+    See the module docstring for the finite-difference and integration conventions.
+    """
+
+    name: str
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    grade: np.ndarray | None = None
+    wind_speed_mps: np.ndarray | None = None
+    provenance: str = ""
+    surrogate: bool = False
+
+    def __post_init__(self) -> None:
+        t = _as_array("time_s", self.time_s)
+        n = t.size
+        v = _as_array("speed_mps", self.speed_mps, n)
+        g = _as_array("grade", np.zeros(n) if self.grade is None else self.grade, n)
+        w = _as_array(
+            "wind_speed_mps",
+            np.zeros(n) if self.wind_speed_mps is None else self.wind_speed_mps,
+            n,
+        )
+        object.__setattr__(self, "time_s", t)
+        object.__setattr__(self, "speed_mps", v)
+        object.__setattr__(self, "grade", g)
+        object.__setattr__(self, "wind_speed_mps", w)
+        validate_trace(self.name, t, v, g, w)
+
+    # ----------------------------------------------------------------- derived
+    @property
+    def n_samples(self) -> int:
+        """Number of samples."""
+        return int(self.time_s.size)
+
+    @property
+    def dt_s(self) -> np.ndarray:
+        """Interval durations ``Δt_k``, length ``N-1`` [s]."""
+        return np.diff(self.time_s)
+
+    @property
+    def duration_s(self) -> float:
+        """Last minus first sample time [s]."""
+        return float(self.time_s[-1] - self.time_s[0])
+
+    @property
+    def interval_speed_mps(self) -> np.ndarray:
+        """Mean speed of each interval, ``(v_{k-1}+v_k)/2``, length ``N-1`` [m/s]."""
+        return 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])
+
+    @property
+    def acceleration_mps2(self) -> np.ndarray:
+        """Backward-difference acceleration ``(v_k - v_{k-1})/Δt_k``; 0 at ``k = 0`` [m/s²]."""
+        a = np.zeros(self.n_samples)
+        a[1:] = np.diff(self.speed_mps) / self.dt_s
+        return a
+
+    @property
+    def distance_m(self) -> np.ndarray:
+        """Cumulative distance by the trapezoidal rule, starting at 0 [m]."""
+        d = np.zeros(self.n_samples)
+        d[1:] = np.cumsum(self.interval_speed_mps * self.dt_s)
+        return d
+
+    @property
+    def total_distance_m(self) -> float:
+        """Total distance travelled [m]."""
+        return float(np.sum(self.interval_speed_mps * self.dt_s))
+
+    def stats(self) -> CycleStats:
+        """Compute :class:`CycleStats` for this cycle.
+
+        Idle fraction is the time spent in intervals that start and end at standstill,
+        divided by the duration. Mean positive acceleration averages the intervals
+        with ``a > 0.1 m/s²``. A *stop* is a transition from moving to standstill;
+        positive kinetic energy (PKE) is ``Σ max(v_k² - v_{k-1}², 0) / distance`` [m/s²].
+        """
+        v, dt = self.speed_mps, self.dt_s
+        stopped = v <= STOP_SPEED_MPS
+        idle = stopped[1:] & stopped[:-1]
+        idle_time = float(np.sum(dt[idle]))
+        dist = self.total_distance_m
+        duration = self.duration_s
+        moving_time = duration - idle_time
+        a = self.acceleration_mps2[1:]
+        pos = a > 0.1  # the usual threshold for 'accelerating' in cycle statistics
+        stops = int(np.sum(stopped[1:] & ~stopped[:-1]))
+        pke = float(np.sum(np.maximum(np.diff(v**2), 0.0)) / dist) if dist > 0 else 0.0
+        return CycleStats(
+            duration_s=duration,
+            distance_m=dist,
+            mean_speed_mps=dist / duration if duration > 0 else 0.0,
+            mean_moving_speed_mps=dist / moving_time if moving_time > 0 else 0.0,
+            max_speed_mps=float(v.max()),
+            idle_fraction=idle_time / duration if duration > 0 else 0.0,
+            stops=stops,
+            microtrips=len(self.microtrip_bounds()),
+            max_acceleration_mps2=float(a.max(initial=0.0)),
+            max_deceleration_mps2=float(-a.min(initial=0.0)),
+            mean_positive_acceleration_mps2=float(a[pos].mean()) if pos.any() else 0.0,
+            positive_kinetic_energy_mps2=pke,
+        )
+
+    # -------------------------------------------------------------- operations
+    def _replace(self, **changes) -> DriveCycle:
+        fields = {
+            "name": self.name,
+            "time_s": self.time_s,
+            "speed_mps": self.speed_mps,
+            "grade": self.grade,
+            "wind_speed_mps": self.wind_speed_mps,
+            "provenance": self.provenance,
+            "surrogate": self.surrogate,
+        }
+        fields.update(changes)
+        return DriveCycle(**fields)
+
+    def with_grade_profile(
+        self, distance_m, grade=None, *, function: Callable | None = None
+    ) -> DriveCycle:
+        """Return a copy whose grade is given as a function of distance.
+
+        Parameters
+        ----------
+        distance_m : array_like or None
+            Distances of the grade breakpoints [m] (with ``grade``), linearly interpolated
+            and held constant beyond the ends.
+        grade : array_like, optional
+            Grade at each breakpoint [-].
+        function : callable, optional
+            Alternatively ``function(distance_m) -> grade``, evaluated at every sample.
+        """
+        d = self.distance_m
+        if function is not None:
+            g = np.asarray(function(d), dtype=float) * np.ones_like(d)
+        else:
+            dd = np.asarray(distance_m, dtype=float)
+            if dd.size < 1 or np.any(np.diff(dd) <= 0):
+                raise InputError("grade breakpoints must be strictly increasing in distance")
+            g = np.interp(d, dd, np.asarray(grade, dtype=float))
+        return self._replace(grade=g)
+
+    def resample(self, dt_s: float) -> DriveCycle:
+        """Linearly interpolate all signals onto a uniform grid of step ``dt_s`` [s].
+
+        The last sample is kept at the original end time, so the duration is unchanged.
+        """
+        if not dt_s > 0:
+            raise InputError(f"dt_s must be positive, got {dt_s}", source="dt_s")
+        t0, t1 = self.time_s[0], self.time_s[-1]
+        t = np.arange(t0, t1, dt_s)
+        if t1 - t[-1] > 1e-9 * max(1.0, dt_s):
+            t = np.append(t, t1)
+        else:
+            t[-1] = t1
+
+        def interp(y):
+            return np.interp(t, self.time_s, y)
+
+        return self._replace(
+            time_s=t,
+            speed_mps=interp(self.speed_mps),
+            grade=interp(self.grade),
+            wind_speed_mps=interp(self.wind_speed_mps),
+        )
+
+    def repeat(self, n: int) -> DriveCycle:
+        """Return the cycle driven ``n`` times back to back (see :func:`concat`)."""
+        if n < 1:
+            raise InputError(f"repeat count must be ≥ 1, got {n}")
+        return concat([self] * n, name=f"{self.name}x{n}" if n > 1 else self.name)
+
+    def microtrip_bounds(self) -> list[tuple[int, int]]:
+        """Sample index ranges ``(start, end)`` (inclusive) of the micro-trips.
+
+        A micro-trip is one stop-to-stop drive: it starts at the last standstill sample
+        before the vehicle moves and ends at the first standstill sample after it, so
+        consecutive micro-trips are separated by the dwell between them. A cycle that
+        starts or ends in motion has a first/last micro-trip that starts/ends there.
+        """
+        stopped = self.speed_mps <= STOP_SPEED_MPS
+        bounds = []
+        k, n = 0, self.n_samples
+        while k < n - 1:
+            # find the next moving sample
+            while k < n and stopped[k]:
+                k += 1
+            if k >= n:
+                break
+            start = max(k - 1, 0)
+            while k < n and not stopped[k]:
+                k += 1
+            end = min(k, n - 1)
+            bounds.append((start, end))
+        return bounds
+
+    def microtrips(self) -> list[DriveCycle]:
+        """Split into stop-to-stop micro-trips (see :meth:`microtrip_bounds`).
+
+        Each returned cycle keeps the original time stamps (it does not restart at 0).
+        """
+        out = []
+        for i, (s, e) in enumerate(self.microtrip_bounds()):
+            out.append(
+                self._replace(
+                    name=f"{self.name}[{i}]",
+                    time_s=self.time_s[s : e + 1],
+                    speed_mps=self.speed_mps[s : e + 1],
+                    grade=self.grade[s : e + 1],
+                    wind_speed_mps=self.wind_speed_mps[s : e + 1],
+                )
+            )
+        return out
+
+    def to_frame(self):
+        """Return the trace as a DataFrame with unit-suffixed columns."""
+        import pandas as pd
+
+        return pd.DataFrame(
+            {
+                "time_s": self.time_s,
+                "speed_mps": self.speed_mps,
+                "distance_m": self.distance_m,
+                "acceleration_mps2": self.acceleration_mps2,
+                "grade": self.grade,
+                "wind_speed_mps": self.wind_speed_mps,
+            }
+        )
+
+    def __repr__(self) -> str:
+        s = self.stats()
+        tag = " (surrogate)" if self.surrogate else ""
+        return (
+            f"DriveCycle({self.name!r}{tag}: {self.n_samples} samples, {s.duration_s:.0f} s, "
+            f"{s.distance_m / 1000:.3f} km, max {s.max_speed_mps * 3.6:.1f} km/h)"
+        )
+
+
+def validate_trace(name: str, t, v, g, w, *, source: str | None = None, rows=None) -> None:
+    """Check a trace and raise :class:`InputError` at the first bad sample.
+
+    Parameters
+    ----------
+    name : str
+        Cycle name used in messages when ``source`` is not given.
+    t, v, g, w : numpy.ndarray
+        Time [s], speed [m/s], grade [-] and wind speed [m/s].
+    source : str, optional
+        File the data came from (used in messages).
+    rows : array_like of int, optional
+        File line number of each sample (used in messages).
+    """
+    src = source or f"cycle {name!r}"
+
+    def where(k):
+        return int(rows[k]) if rows is not None else None
+
+    def label(k):
+        return "" if rows is not None else f"sample {k} (t = {t[k]:g} s): "
+
+    if t.size < 2:
+        raise InputError(
+            f"a drive cycle needs at least 2 samples, got {t.size}", source=src, row=None
+        )
+    for arr, what in ((t, "time"), (v, "speed"), (g, "grade"), (w, "wind speed")):
+        bad = np.flatnonzero(~np.isfinite(arr))
+        if bad.size:
+            k = bad[0]
+            raise InputError(
+                f"{label(k)}{what} is not a finite number ({arr[k]})", source=src, row=where(k)
+            )
+    dt = np.diff(t)
+    bad = np.flatnonzero(dt <= 0)
+    if bad.size:
+        k = bad[0] + 1
+        kind = "duplicate time stamp" if dt[bad[0]] == 0 else "time goes backwards"
+        raise InputError(
+            f"{label(k)}{kind}: t = {t[k]:g} s after t = {t[k - 1]:g} s; "
+            "time must be strictly increasing",
+            source=src,
+            row=where(k),
+        )
+    bad = np.flatnonzero(v < 0)
+    if bad.size:
+        k = bad[0]
+        raise InputError(f"{label(k)}negative speed {v[k]:g} m/s", source=src, row=where(k))
+    bad = np.flatnonzero(v > MAX_SPEED_MPS)
+    if bad.size:
+        k = bad[0]
+        raise InputError(
+            f"{label(k)}speed {v[k] * 3.6:.1f} km/h exceeds 250 km/h; check the speed unit "
+            "of the column",
+            source=src,
+            row=where(k),
+        )
+    a = np.diff(v) / dt
+    bad = np.flatnonzero(np.abs(a) > MAX_ABS_ACCELERATION_MPS2)
+    if bad.size:
+        k = bad[0] + 1
+        raise InputError(
+            f"{label(k)}acceleration {a[bad[0]]:.2f} m/s² is beyond ±{MAX_ABS_ACCELERATION_MPS2:g}"
+            " m/s² (about 1 g); check the time and speed units",
+            source=src,
+            row=where(k),
+        )
+    bad = np.flatnonzero(np.abs(g) > 1.0)
+    if bad.size:
+        k = bad[0]
+        raise InputError(
+            f"{label(k)}grade {g[k]:g} is beyond ±1 (45°); grade is rise over run, "
+            "use a *_percent column for percent",
+            source=src,
+            row=where(k),
+        )
+
+
+def concat(cycles: list[DriveCycle], name: str | None = None) -> DriveCycle:
+    """Join cycles end to end.
+
+    Each following cycle is shifted in time so that its first sample coincides with the
+    last sample of the one before; the shared sample appears once, so durations add up.
+    The speeds at each joint must agree (e.g. both at rest).
+
+    Parameters
+    ----------
+    cycles : list of DriveCycle
+        At least one cycle.
+    name : str, optional
+        Name of the result (default: names joined with ``+``).
+    """
+    if not cycles:
+        raise InputError("concat needs at least one cycle")
+    t, v, g, w = [cycles[0].time_s], [cycles[0].speed_mps], [cycles[0].grade], [cycles[0].wind_speed_mps]
+    end = cycles[0].time_s[-1]
+    prev = cycles[0]
+    for c in cycles[1:]:
+        if abs(c.speed_mps[0] - prev.speed_mps[-1]) > 1e-9:
+            raise InputError(
+                f"cannot join {prev.name!r} (ends at {prev.speed_mps[-1]:.3f} m/s) to "
+                f"{c.name!r} (starts at {c.speed_mps[0]:.3f} m/s): speeds must agree at the joint"
+            )
+        t.append(c.time_s[1:] - c.time_s[0] + end)
+        v.append(c.speed_mps[1:])
+        g.append(c.grade[1:])
+        w.append(c.wind_speed_mps[1:])
+        end = t[-1][-1]
+        prev = c
+    return DriveCycle(
+        name=name or "+".join(c.name for c in cycles),
+        time_s=np.concatenate(t),
+        speed_mps=np.concatenate(v),
+        grade=np.concatenate(g),
+        wind_speed_mps=np.concatenate(w),
+        provenance="; ".join(dict.fromkeys(c.provenance for c in cycles if c.provenance)),
+        surrogate=any(c.surrogate for c in cycles),
+    )

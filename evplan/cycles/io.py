@@ -1,0 +1,234 @@
+"""Reading drive cycles: packaged ones by name, user files by path."""
+
+from __future__ import annotations
+
+import csv
+import hashlib
+import io
+import re
+import tomllib
+from functools import cache
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+from evplan.cycles.cycle import DriveCycle, validate_trace
+from evplan.errors import InputError
+from evplan.units import FT_TO_M, kmh_to_mps, mph_to_mps
+
+_DATA = resources.files("evplan.cycles") / "data"
+
+
+@cache
+def manifest() -> dict[str, dict]:
+    """The packaged-cycle manifest (``data/MANIFEST.toml``) as a dict keyed by cycle name."""
+    return tomllib.loads((_DATA / "MANIFEST.toml").read_text(encoding="utf-8"))
+
+
+def available() -> list[str]:
+    """Names of the packaged cycles."""
+    return list(manifest())
+
+
+def packaged_path(name: str) -> Path:
+    """Filesystem path of a packaged cycle's CSV file."""
+    entry = _entry(name)
+    return Path(str(_DATA / entry["file"]))
+
+
+def sha256(path: str | Path) -> str:
+    """SHA-256 hex digest of a file."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def _entry(name: str) -> dict:
+    m = manifest()
+    if name not in m:
+        import difflib
+
+        close = difflib.get_close_matches(name, list(m), n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise InputError(
+            f"unknown cycle {name!r}.{hint} Packaged cycles: {', '.join(m)}; "
+            "or give the path of a CSV file",
+            source="cycle",
+        )
+    return m[name]
+
+
+def load(name: str) -> DriveCycle:
+    """Load a packaged drive cycle by name (see :func:`available`).
+
+    Parameters
+    ----------
+    name : str
+        Packaged cycle name, e.g. ``"udds"``, ``"nedc"``, ``"nrel_class3_surrogate"``.
+    """
+    entry = _entry(name)
+    cycle = read_csv(packaged_path(name), name=name)
+    surrogate = bool(entry.get("surrogate", False))
+    prov = f"{entry['title']}. Source: {entry['source']}"
+    return cycle._replace(provenance=prov, surrogate=surrogate)
+
+
+def load_cycle(name_or_path: str | Path) -> DriveCycle:
+    """Load a packaged cycle by name, or a CSV file by path.
+
+    Anything containing a path separator or ending in ``.csv`` is read as a file; other
+    strings are packaged names. No current-directory lookup happens for names.
+    """
+    s = str(name_or_path)
+    if isinstance(name_or_path, Path) or "/" in s or "\\" in s or s.lower().endswith(".csv"):
+        return read_csv(s)
+    return load(s)
+
+
+# --------------------------------------------------------------------- reader
+def _norm(header: str) -> str:
+    """Normalise a header: lower case, units in brackets/parentheses kept as a suffix."""
+    h = header.strip().strip('"').lower()
+    h = re.sub(r"[\[\(]\s*([^\]\)]*)\s*[\]\)]", r"_\1", h)  # "speed (mph)" -> "speed _mph"
+    h = h.replace("/", "p").replace("%", "percent")
+    h = re.sub(r"[^a-z0-9]+", "_", h).strip("_")
+    return h
+
+
+# normalised header -> (role, factor to SI)
+_TIME = {"time_s": 1.0, "time": 1.0, "time_seconds": 1.0, "time_sec": 1.0, "seconds": 1.0,
+         "t_s": 1.0, "test_time_secs": 1.0, "time_secs": 1.0}
+_SPEED = {
+    "speed_mps": 1.0, "speed_m_s": 1.0,
+    "speed_kmh": kmh_to_mps(1.0), "speed_km_h": kmh_to_mps(1.0), "speed_kph": kmh_to_mps(1.0),
+    "speed_kmph": kmh_to_mps(1.0),
+    "speed_mph": mph_to_mps(1.0), "target_speed_mph": mph_to_mps(1.0),
+    "vehicle_speed_mph": mph_to_mps(1.0), "speed_miles_per_hour": mph_to_mps(1.0),
+}
+_GRADE = {"grade": 1.0, "road_grade": 1.0, "grade_percent": 0.01, "road_grade_percent": 0.01,
+          "grade_pct": 0.01}
+_ELEV = {"elevation_m": 1.0, "elevation_ft": FT_TO_M, "altitude_m": 1.0, "elevation_feet": FT_TO_M}
+_WIND = {"wind_speed_mps": 1.0, "wind_mps": 1.0, "wind_speed_kmh": kmh_to_mps(1.0)}
+
+_ACCEPTED = (
+    "time: time_s (or DriveCAT 'Time (s)'); speed: one of speed_mps, speed_kmh, speed_mph "
+    "(or DriveCAT 'Speed (mph)'); optional grade (rise/run), grade_percent, elevation_m, "
+    "elevation_ft, wind_speed_mps"
+)
+
+
+def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
+    """Read a drive cycle from a CSV file.
+
+    Accepted headers (case-insensitive; a UTF-8 byte-order mark is ignored):
+
+    * time: ``time_s``; DriveCAT-style ``Time (s)`` / ``Time (seconds)``;
+    * speed, exactly one of: ``speed_mps``, ``speed_kmh``, ``speed_mph``; DriveCAT-style
+      ``Speed (mph)``, ``Speed (km/h)``, ``Speed (m/s)``;
+    * optional road data: ``grade`` (rise/run), ``grade_percent`` / ``Grade (%)``,
+      ``elevation_m`` / ``elevation_ft`` (grade is then d(elevation)/d(distance)),
+      ``wind_speed_mps`` (head wind positive).
+
+    Parameters
+    ----------
+    path : str or Path
+        CSV file.
+    name : str, optional
+        Cycle name (default: the file stem).
+
+    Raises
+    ------
+    InputError
+        With file and line number for missing/unknown columns, non-numeric or missing
+        values, negative or absurd speeds (> 250 km/h), time not strictly increasing,
+        duplicate time stamps, absurd accelerations (> 10 m/s²) or an empty file.
+    """
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise InputError("no such file", source=src)
+    try:
+        text = path.read_bytes().decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=src) from None
+    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)]
+    if not rows:
+        raise InputError("empty file: expected a header line and data rows", source=src)
+    header_line, header = rows[0]
+    data = rows[1:]
+    if not data:
+        raise InputError("no data rows after the header", source=src, row=header_line)
+
+    roles: dict[str, tuple[int, float, str]] = {}
+    for col, raw in enumerate(header):
+        key = _norm(raw)
+        for role, table in (("time", _TIME), ("speed", _SPEED), ("grade", _GRADE),
+                            ("elevation", _ELEV), ("wind", _WIND)):
+            if key in table:
+                if role in roles:
+                    raise InputError(
+                        f"columns {header[roles[role][0]]!r} and {raw!r} both give {role}; "
+                        "keep one",
+                        source=src,
+                        row=header_line,
+                    )
+                roles[role] = (col, table[key], raw)
+                break
+        else:
+            raise InputError(f"unknown column {raw!r}. Accepted: {_ACCEPTED}", source=src,
+                             row=header_line)
+    for need in ("time", "speed"):
+        if need not in roles:
+            raise InputError(f"missing {need} column. Accepted: {_ACCEPTED}", source=src,
+                             row=header_line)
+    if "grade" in roles and "elevation" in roles:
+        raise InputError("give grade or elevation, not both", source=src, row=header_line)
+
+    n = len(data)
+    line_no = np.array([ln for ln, _ in data])
+    values = {}
+    for role, (col, factor, raw) in roles.items():
+        arr = np.empty(n)
+        for k, (ln, r) in enumerate(data):
+            if col >= len(r) or not r[col].strip():
+                raise InputError(f"missing value in column {raw!r}", source=src, row=ln)
+            try:
+                arr[k] = float(r[col])
+            except ValueError:
+                raise InputError(
+                    f"value {r[col].strip()!r} in column {raw!r} is not a number",
+                    source=src, row=ln,
+                ) from None
+            if not np.isfinite(arr[k]):
+                raise InputError(f"value {r[col].strip()!r} in column {raw!r} is not finite",
+                                 source=src, row=ln)
+        values[role] = arr * factor
+    for ln, r in data:
+        if len(r) > len(header):
+            raise InputError(f"{len(r)} fields but the header has {len(header)}", source=src,
+                             row=ln)
+
+    t, v = values["time"], values["speed"]
+    if "elevation" in values:
+        validate_trace(name or path.stem, t, v, np.zeros(n), np.zeros(n), source=src,
+                       rows=line_no)
+        d = np.zeros(n)
+        d[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
+        grade = np.zeros(n)
+        dd = np.diff(d)
+        moving = dd > 1e-6
+        seg = np.zeros(n - 1)
+        seg[moving] = np.diff(values["elevation"])[moving] / dd[moving]
+        grade[1:] = seg
+        grade[0] = seg[0] if n > 1 else 0.0
+    else:
+        grade = values.get("grade", np.zeros(n))
+    wind = values.get("wind", np.zeros(n))
+    validate_trace(name or path.stem, t, v, grade, wind, source=src, rows=line_no)
+    return DriveCycle(
+        name=name or path.stem,
+        time_s=t,
+        speed_mps=v,
+        grade=grade,
+        wind_speed_mps=wind,
+        provenance=f"read from {path}",
+    )

@@ -1,0 +1,90 @@
+"""Unit conversions, in one place.
+
+Everything inside the equations is SI (m, s, kg, N, W, rad/s, A, V). Values in
+other units are converted here, at the boundary (file readers, parameter packing,
+report labels).
+"""
+
+from __future__ import annotations
+
+KMH_PER_MPS = 3.6
+MPH_TO_MPS = 0.44704  # exact: 1609.344 m / 3600 s
+FT_TO_M = 0.3048
+RPM_TO_RADPS = 2.0 * 3.141592653589793 / 60.0
+J_PER_WH = 3600.0
+S_PER_H = 3600.0
+
+
+def kmh_to_mps(x):
+    """Convert km/h to m/s."""
+    return x / KMH_PER_MPS
+
+
+def mps_to_kmh(x):
+    """Convert m/s to km/h."""
+    return x * KMH_PER_MPS
+
+
+def mph_to_mps(x):
+    """Convert mph to m/s."""
+    return x * MPH_TO_MPS
+
+
+def rpm_to_radps(x):
+    """Convert rev/min to rad/s."""
+    return x * RPM_TO_RADPS
+
+
+def radps_to_rpm(x):
+    """Convert rad/s to rev/min."""
+    return x / RPM_TO_RADPS
+
+
+def j_to_wh(x):
+    """Convert J to Wh."""
+    return x / J_PER_WH
+
+
+#: Suffix of a column or field name -> (quantity, unit) used for axis labels.
+SUFFIX_UNITS: dict[str, str] = {
+    "_s": "s",
+    "_mps": "m/s",
+    "_kmh": "km/h",
+    "_mps2": "m/s²",
+    "_m": "m",
+    "_km": "km",
+    "_n": "N",
+    "_nm": "N·m",
+    "_radps": "rad/s",
+    "_rpm": "rpm",
+    "_w": "W",
+    "_kw": "kW",
+    "_wh": "Wh",
+    "_a": "A",
+    "_v": "V",
+    "_ah": "Ah",
+    "_kg": "kg",
+    "_percent": "%",
+}
+
+
+def label(name: str) -> str:
+    """Turn a unit-suffixed column name into an axis label, e.g. ``speed_mps`` -> ``Speed [m/s]``.
+
+    Parameters
+    ----------
+    name : str
+        Column name with a unit suffix (see :data:`SUFFIX_UNITS`).
+
+    Returns
+    -------
+    str
+        Human-readable label with the unit in brackets; names without a known suffix
+        are returned capitalised and marked ``[-]``.
+    """
+    for suffix in sorted(SUFFIX_UNITS, key=len, reverse=True):
+        if name.endswith(suffix):
+            quantity = name[: -len(suffix)].replace("_", " ")
+            return f"{quantity[:1].upper()}{quantity[1:]} [{SUFFIX_UNITS[suffix]}]"
+    quantity = name.replace("_", " ")
+    return f"{quantity[:1].upper()}{quantity[1:]} [-]"
