@@ -419,7 +419,12 @@ def concat(cycles: list[DriveCycle], name: str | None = None) -> DriveCycle:
     """
     if not cycles:
         raise InputError("concat needs at least one cycle")
-    t, v, g, w = [cycles[0].time_s], [cycles[0].speed_mps], [cycles[0].grade], [cycles[0].wind_speed_mps]
+    t, v, g, w = (
+        [cycles[0].time_s],
+        [cycles[0].speed_mps],
+        [cycles[0].grade],
+        [cycles[0].wind_speed_mps],
+    )
     end = cycles[0].time_s[-1]
     prev = cycles[0]
     for c in cycles[1:]:

@@ -95,17 +95,35 @@ def _norm(header: str) -> str:
 
 
 # normalised header -> (role, factor to SI)
-_TIME = {"time_s": 1.0, "time": 1.0, "time_seconds": 1.0, "time_sec": 1.0, "seconds": 1.0,
-         "t_s": 1.0, "test_time_secs": 1.0, "time_secs": 1.0}
-_SPEED = {
-    "speed_mps": 1.0, "speed_m_s": 1.0,
-    "speed_kmh": kmh_to_mps(1.0), "speed_km_h": kmh_to_mps(1.0), "speed_kph": kmh_to_mps(1.0),
-    "speed_kmph": kmh_to_mps(1.0),
-    "speed_mph": mph_to_mps(1.0), "target_speed_mph": mph_to_mps(1.0),
-    "vehicle_speed_mph": mph_to_mps(1.0), "speed_miles_per_hour": mph_to_mps(1.0),
+_TIME = {
+    "time_s": 1.0,
+    "time": 1.0,
+    "time_seconds": 1.0,
+    "time_sec": 1.0,
+    "seconds": 1.0,
+    "t_s": 1.0,
+    "test_time_secs": 1.0,
+    "time_secs": 1.0,
 }
-_GRADE = {"grade": 1.0, "road_grade": 1.0, "grade_percent": 0.01, "road_grade_percent": 0.01,
-          "grade_pct": 0.01}
+_SPEED = {
+    "speed_mps": 1.0,
+    "speed_m_s": 1.0,
+    "speed_kmh": kmh_to_mps(1.0),
+    "speed_km_h": kmh_to_mps(1.0),
+    "speed_kph": kmh_to_mps(1.0),
+    "speed_kmph": kmh_to_mps(1.0),
+    "speed_mph": mph_to_mps(1.0),
+    "target_speed_mph": mph_to_mps(1.0),
+    "vehicle_speed_mph": mph_to_mps(1.0),
+    "speed_miles_per_hour": mph_to_mps(1.0),
+}
+_GRADE = {
+    "grade": 1.0,
+    "road_grade": 1.0,
+    "grade_percent": 0.01,
+    "road_grade_percent": 0.01,
+    "grade_pct": 0.01,
+}
 _ELEV = {"elevation_m": 1.0, "elevation_ft": FT_TO_M, "altitude_m": 1.0, "elevation_feet": FT_TO_M}
 _WIND = {"wind_speed_mps": 1.0, "wind_mps": 1.0, "wind_speed_kmh": kmh_to_mps(1.0)}
 
@@ -150,7 +168,9 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
         text = path.read_bytes().decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         raise InputError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=src) from None
-    rows = [(i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)]
+    rows = [
+        (i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)
+    ]
     if not rows:
         raise InputError("empty file: expected a header line and data rows", source=src)
     header_line, header = rows[0]
@@ -161,8 +181,13 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
     roles: dict[str, tuple[int, float, str]] = {}
     for col, raw in enumerate(header):
         key = _norm(raw)
-        for role, table in (("time", _TIME), ("speed", _SPEED), ("grade", _GRADE),
-                            ("elevation", _ELEV), ("wind", _WIND)):
+        for role, table in (
+            ("time", _TIME),
+            ("speed", _SPEED),
+            ("grade", _GRADE),
+            ("elevation", _ELEV),
+            ("wind", _WIND),
+        ):
             if key in table:
                 if role in roles:
                     raise InputError(
@@ -174,12 +199,14 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
                 roles[role] = (col, table[key], raw)
                 break
         else:
-            raise InputError(f"unknown column {raw!r}. Accepted: {_ACCEPTED}", source=src,
-                             row=header_line)
+            raise InputError(
+                f"unknown column {raw!r}. Accepted: {_ACCEPTED}", source=src, row=header_line
+            )
     for need in ("time", "speed"):
         if need not in roles:
-            raise InputError(f"missing {need} column. Accepted: {_ACCEPTED}", source=src,
-                             row=header_line)
+            raise InputError(
+                f"missing {need} column. Accepted: {_ACCEPTED}", source=src, row=header_line
+            )
     if "grade" in roles and "elevation" in roles:
         raise InputError("give grade or elevation, not both", source=src, row=header_line)
 
@@ -196,21 +223,23 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
             except ValueError:
                 raise InputError(
                     f"value {r[col].strip()!r} in column {raw!r} is not a number",
-                    source=src, row=ln,
+                    source=src,
+                    row=ln,
                 ) from None
             if not np.isfinite(arr[k]):
-                raise InputError(f"value {r[col].strip()!r} in column {raw!r} is not finite",
-                                 source=src, row=ln)
+                raise InputError(
+                    f"value {r[col].strip()!r} in column {raw!r} is not finite", source=src, row=ln
+                )
         values[role] = arr * factor
     for ln, r in data:
         if len(r) > len(header):
-            raise InputError(f"{len(r)} fields but the header has {len(header)}", source=src,
-                             row=ln)
+            raise InputError(
+                f"{len(r)} fields but the header has {len(header)}", source=src, row=ln
+            )
 
     t, v = values["time"], values["speed"]
     if "elevation" in values:
-        validate_trace(name or path.stem, t, v, np.zeros(n), np.zeros(n), source=src,
-                       rows=line_no)
+        validate_trace(name or path.stem, t, v, np.zeros(n), np.zeros(n), source=src, rows=line_no)
         d = np.zeros(n)
         d[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
         grade = np.zeros(n)

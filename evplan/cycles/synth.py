@@ -54,10 +54,14 @@ class SynthesisTargets:
             (0 <= self.idle_fraction < 0.9, "idle_fraction must be in [0, 0.9)"),
             (self.stops >= 1, "stops must be ≥ 1"),
             (self.max_speed_mps > 0, "max_speed_mps must be positive"),
-            (0 < self.mean_acceleration_mps2 <= self.max_acceleration_mps2,
-             "need 0 < mean_acceleration_mps2 ≤ max_acceleration_mps2"),
-            (0 < self.mean_deceleration_mps2 <= self.max_deceleration_mps2,
-             "need 0 < mean_deceleration_mps2 ≤ max_deceleration_mps2"),
+            (
+                0 < self.mean_acceleration_mps2 <= self.max_acceleration_mps2,
+                "need 0 < mean_acceleration_mps2 ≤ max_acceleration_mps2",
+            ),
+            (
+                0 < self.mean_deceleration_mps2 <= self.max_deceleration_mps2,
+                "need 0 < mean_deceleration_mps2 ≤ max_deceleration_mps2",
+            ),
         ]
         for ok, msg in checks:
             if not ok:
@@ -99,7 +103,7 @@ def _trip_profile(d, tau, a, b, ripple_phase, rng_ripple):
     k = 1 / (2 * a) + 1 / (2 * b)
     disc = tau**2 - 4 * k * d
     vc = (tau - np.sqrt(max(disc, 0.0))) / (2 * k)
-    t = np.linspace(0.0, tau, int(round(tau * _FINE)) + 1)
+    t = np.linspace(0.0, tau, round(tau * _FINE) + 1)
     t_acc, t_dec = vc / a, vc / b
     v = np.minimum.reduce([a * t, np.full_like(t, vc), b * (tau - t)])
     cruise = (t > t_acc) & (t < tau - t_dec)
@@ -135,10 +139,16 @@ def synthesize(targets: SynthesisTargets = NREL_CLASS3_TARGETS) -> DriveCycle:
     n = targets.stops
     d = rng.lognormal(mean=0.0, sigma=0.9, size=n)
     d *= targets.distance_m / d.sum()
-    acc = np.clip(rng.normal(targets.mean_acceleration_mps2, 0.2, n), 0.5,
-                  targets.max_acceleration_mps2 * 0.97)
-    dec = np.clip(rng.normal(targets.mean_deceleration_mps2, 0.2, n), 0.5,
-                  targets.max_deceleration_mps2 * 0.97)
+    acc = np.clip(
+        rng.normal(targets.mean_acceleration_mps2, 0.2, n),
+        0.5,
+        targets.max_acceleration_mps2 * 0.97,
+    )
+    dec = np.clip(
+        rng.normal(targets.mean_deceleration_mps2, 0.2, n),
+        0.5,
+        targets.max_deceleration_mps2 * 0.97,
+    )
     ripple = rng.uniform(0.0, 0.05, n)
     phase = rng.uniform(0, 2 * np.pi, n)
     k = 1 / (2 * acc) + 1 / (2 * dec)
@@ -167,8 +177,9 @@ def synthesize(targets: SynthesisTargets = NREL_CLASS3_TARGETS) -> DriveCycle:
     idle_total = targets.duration_s - int(tau.sum()) - 1
     min_dwell = int(np.ceil(targets.smoothing_s)) + 2
     if idle_total < (n + 1) * min_dwell:
-        raise InputError("infeasible targets: not enough idle time for the stops",
-                         source="SynthesisTargets")
+        raise InputError(
+            "infeasible targets: not enough idle time for the stops", source="SynthesisTargets"
+        )
     w = rng.dirichlet(np.full(n + 1, 1.5))
     dwell = min_dwell + np.floor(w * (idle_total - (n + 1) * min_dwell)).astype(int)
     dwell[np.argmax(dwell)] += idle_total - dwell.sum()
@@ -177,8 +188,8 @@ def synthesize(targets: SynthesisTargets = NREL_CLASS3_TARGETS) -> DriveCycle:
     for i in range(n):
         pieces.append(_trip_profile(d[i], tau[i], acc[i], dec[i], phase[i], ripple[i])[:-1])
         pieces.append(np.zeros(dwell[i + 1] * _FINE))
-    fine = np.concatenate(pieces + [np.zeros(_FINE + 1)])
-    width = max(1, int(round(targets.smoothing_s * _FINE)))
+    fine = np.concatenate([*pieces, np.zeros(_FINE + 1)])
+    width = max(1, round(targets.smoothing_s * _FINE))
     kernel = np.ones(width) / width
     fine = np.convolve(fine, kernel, mode="same")
     v = fine[::_FINE][: targets.duration_s + 1]

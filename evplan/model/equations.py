@@ -1,0 +1,366 @@
+"""The vehicle, powertrain and battery equations, written once in CasADi.
+
+Everything here is symbolic. :class:`ModelFunctions` builds, for one vehicle
+*structure* (motor loss table, OCV table), a catalogue of named ``casadi.Function``
+objects that take the numeric parameters as an input vector ``p`` (ordered as
+:data:`evplan.model.params.SI_PARAMETER_NAMES`). The forward simulator maps them over a
+cycle; the optimiser calls them on its decision variables. Nothing else in evplan
+evaluates vehicle physics.
+
+Equations (after Urazel & Keskin, eqs. 1–13; SI units throughout):
+
+* effective mass ``m_eff = m + J_wheels/r² + J_motor·G²/r²`` with ``G = i_gear·i_final``;
+* aerodynamic drag ``F_aero = ½ ρ C_d A (v + v_w)|v + v_w|`` (head wind ``v_w > 0``);
+* rolling resistance ``F_roll = C_rr m g cos θ``, grade ``F_grade = m g sin θ``,
+  ``θ = atan(grade)``; inertia ``F_inertia = m_eff a``;
+* at standstill (``v = 0``) the brakes hold the vehicle: no force reaches the motor;
+* wheel torque ``T_w = F r``, motor speed ``ω_m = G v / r``;
+* traction (``T_w ≥ 0``): ``T_m = T_w / (G η_t)`` (driveline losses are supplied by the
+  motor); braking: the motor is asked for ``regen_gain·T_w·η_t/G``, limited by its torque
+  curve and by the battery charge-power limit at the shaft; friction brakes take the rest;
+* motor torque limit ``T_max(ω) = min(T_peak, P_peak/ω)``;
+* motor losses ``P_loss(|T_m|, ω_m)`` from a 2-D lookup table (CasADi interpolant, B-spline
+  by default, so it is twice differentiable for the optimiser), tabulated from the
+  physics-based loss model ``k_c T² + k_i ω + k_w ω³`` and scaled by ``loss_scale``;
+* motor electrical power ``P_e = T_m ω_m + P_loss``; battery terminal power
+  ``P_b = P_e + P_aux``;
+* battery: ``Voc(SOC) = n_s·ocv_cell(SOC)``, ``R = n_s R_cell / n_p``; the current solves
+  ``Voc·I = I² R + P_b`` (eq. 12), taken as the root ``I = 2 P_b / (Voc + √(Voc² − 4 R P_b))``
+  (no cancellation at small power); it exists only for ``P_b ≤ Voc²/(4R)``;
+* SOC by coulomb counting, ``dSOC/dt = −I / (3600 C η_d)`` when discharging and
+  ``−η_c I / (3600 C)`` when charging (``C`` pack capacity in Ah).
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from evplan.model.params import SI_PARAMETER_NAMES, Vehicle
+from evplan.units import rpm_to_radps
+
+#: Outputs of :attr:`ModelFunctions.power_flow`, in order.
+POWER_FLOW_OUTPUTS: tuple[str, ...] = (
+    "aero_force_n",
+    "rolling_force_n",
+    "grade_force_n",
+    "inertia_force_n",
+    "tractive_force_n",
+    "wheel_torque_nm",
+    "wheel_speed_radps",
+    "wheel_power_w",
+    "motor_speed_radps",
+    "motor_torque_nm",
+    "motor_torque_limit_nm",
+    "motor_mechanical_power_w",
+    "motor_loss_w",
+    "motor_electrical_power_w",
+    "motor_efficiency",
+    "driveline_loss_w",
+    "friction_brake_power_w",
+    "aux_power_w",
+    "battery_power_w",
+    "aero_power_w",
+    "rolling_power_w",
+    "grade_power_w",
+    "inertia_power_w",
+    "torque_shortfall_nm",
+    "speed_excess_radps",
+)
+
+#: Outputs of :attr:`ModelFunctions.battery`, in order.
+BATTERY_OUTPUTS: tuple[str, ...] = (
+    "battery_current_a",
+    "ocv_v",
+    "terminal_voltage_v",
+    "battery_loss_w",
+    "battery_max_power_w",
+    "soc_rate_per_s",
+)
+
+#: Width of the chunks the simulator evaluates at once (see :meth:`ModelFunctions.chunked`).
+CHUNK = 64
+
+
+class Params:
+    """Named access to the entries of the symbolic parameter vector ``p``."""
+
+    def __init__(self, p):
+        self.p = p
+        self._index = {n: i for i, n in enumerate(SI_PARAMETER_NAMES)}
+
+    def __getitem__(self, name: str):
+        return self.p[self._index[name]]
+
+
+def n_params() -> int:
+    """Length of the parameter vector ``p``."""
+    return len(SI_PARAMETER_NAMES)
+
+
+# ------------------------------------------------------------- building blocks
+def effective_mass(P: Params):
+    """Mass plus rotating-inertia equivalent at the wheel [kg]."""
+    r = P["body.wheel_radius_m"]
+    G = P["driveline.gear_ratio"] * P["driveline.final_drive_ratio"]
+    return (
+        P["body.mass_kg"]
+        + P["body.wheel_inertia_kgm2"] / r**2
+        + P["motor.rotor_inertia_kgm2"] * G**2 / r**2
+    )
+
+
+def road_forces(v, a, grade, wind, P: Params):
+    """Aero, rolling, grade and inertia forces [N] at speed ``v`` and acceleration ``a``."""
+    m, g = P["body.mass_kg"], P["environment.gravity_mps2"]
+    # cos θ and sin θ of θ = atan(grade), without trigonometric calls
+    inv_hyp = 1 / ca.sqrt(1 + grade**2)
+    v_air = v + wind
+    f_aero = (
+        0.5
+        * P["environment.air_density_kgpm3"]
+        * P["body.drag_coefficient"]
+        * P["body.frontal_area_m2"]
+        * v_air
+        * ca.fabs(v_air)
+    )
+    f_roll = P["body.rolling_resistance_coefficient"] * m * g * inv_hyp
+    f_grade = m * g * grade * inv_hyp
+    f_inertia = effective_mass(P) * a
+    moving = v > 0
+    return tuple(ca.if_else(moving, f, 0) for f in (f_aero, f_roll, f_grade, f_inertia))
+
+
+def motor_torque_limit(omega, P: Params):
+    """Motor torque available at speed ``omega`` [N·m]: ``min(T_peak, P_peak/ω)``."""
+    return ca.fmin(P["motor.peak_torque_nm"], P["motor.peak_power_w"] / ca.fmax(omega, 1e-3))
+
+
+def loss_table(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Torque grid [N·m], speed grid [rad/s] and loss table [W] of the motor map.
+
+    The grid spans 0–110 % of peak torque and maximum speed so that demands just past
+    the limits (which the simulator flags) are still interpolated, not extrapolated.
+    """
+    m = vehicle.motor
+    torque = np.linspace(0.0, 1.1 * m.peak_torque_nm, m.map_torque_points)
+    speed = np.linspace(0.0, 1.1 * rpm_to_radps(m.max_speed_rpm), m.map_speed_points)
+    T, W = np.meshgrid(torque, speed, indexing="ij")
+    loss = (
+        m.copper_loss_coefficient_w_per_nm2 * T**2
+        + m.iron_loss_coefficient_w_per_radps * W
+        + m.windage_loss_coefficient_w_per_radps3 * W**3
+    )
+    return torque, speed, loss
+
+
+def piecewise_linear(x, xs, ys):
+    """Linear interpolation through ``(xs, ys)`` as a sum of hinges, for symbolic ``x``.
+
+    ``y(x) = y_0 + s_0 (x - x_0) + Σ_i (s_i - s_{i-1}) max(x - x_i, 0)`` equals the linear
+    interpolant exactly on ``[x_0, x_n]`` (and extrapolates with the end slopes). It is
+    plain SX arithmetic, so it costs no Function call per evaluation.
+    """
+    xs, ys = np.asarray(xs, float), np.asarray(ys, float)
+    slopes = np.diff(ys) / np.diff(xs)
+    y = ys[0] + slopes[0] * (x - xs[0])
+    for i in range(1, slopes.size):
+        y += (slopes[i] - slopes[i - 1]) * ca.fmax(x - xs[i], 0)
+    return y
+
+
+def _ocv_lookup(vehicle: Vehicle):
+    b = vehicle.battery
+    return lambda soc: piecewise_linear(soc, b.cell_ocv_soc, b.cell_ocv_v)
+
+
+def _motor_loss_lookup(vehicle: Vehicle) -> ca.Function:
+    torque, speed, loss = loss_table(vehicle)
+    return ca.interpolant(
+        "motor_loss_map",
+        vehicle.motor.map_method,
+        [torque, speed],
+        loss.ravel(order="F"),
+    )
+
+
+# ----------------------------------------------------------------- catalogue
+class ModelFunctions:
+    """Named CasADi Functions of one vehicle structure (see module docstring).
+
+    Attributes
+    ----------
+    motor_loss : casadi.Function
+        ``(torque_nm, speed_radps, p) -> loss_w``: the 2-D lookup (on ``|torque|``).
+    power_flow : casadi.Function
+        ``(speed_mps, acceleration_mps2, grade, wind_speed_mps, p) -> POWER_FLOW_OUTPUTS``.
+    battery : casadi.Function
+        ``(soc, battery_power_w, p) -> BATTERY_OUTPUTS``.
+    battery_step : casadi.Function
+        ``(soc, battery_power_w, dt_s, p) -> (soc_next, *BATTERY_OUTPUTS)``: explicit
+        coulomb-counting step with the current evaluated at the start-of-step SOC.
+    """
+
+    def __init__(self, vehicle: Vehicle):
+        self.structure = vehicle.structure_key()
+        p = ca.SX.sym("p", n_params())
+        P = Params(p)
+        lut = _motor_loss_lookup(vehicle)
+        ocv = _ocv_lookup(vehicle)
+
+        tq, om = ca.SX.sym("torque_nm"), ca.SX.sym("speed_radps")
+        self.motor_loss = ca.Function(
+            "motor_loss",
+            [tq, om, p],
+            [P["motor.loss_scale"] * ca.fmax(lut(ca.vertcat(ca.fabs(tq), om)), 0)],
+            ["torque_nm", "speed_radps", "p"],
+            ["loss_w"],
+        )
+
+        v, a = ca.SX.sym("speed_mps"), ca.SX.sym("acceleration_mps2")
+        grade, wind = ca.SX.sym("grade"), ca.SX.sym("wind_speed_mps")
+        self.power_flow = ca.Function(
+            "power_flow",
+            [v, a, grade, wind, p],
+            list(self._power_flow(v, a, grade, wind, P, p)),
+            ["speed_mps", "acceleration_mps2", "grade", "wind_speed_mps", "p"],
+            list(POWER_FLOW_OUTPUTS),
+        )
+
+        soc, pb, dt = ca.SX.sym("soc"), ca.SX.sym("battery_power_w"), ca.SX.sym("dt_s")
+        outs = self._battery(soc, pb, P, ocv)
+        self.battery = ca.Function(
+            "battery",
+            [soc, pb, p],
+            list(outs),
+            ["soc", "battery_power_w", "p"],
+            list(BATTERY_OUTPUTS),
+        )
+        bo = self.battery(soc, pb, p)
+        self.battery_step = ca.Function(
+            "battery_step",
+            [soc, pb, dt, p],
+            [soc + bo[-1] * dt, *bo],
+            ["soc", "battery_power_w", "dt_s", "p"],
+            ["soc_next", *BATTERY_OUTPUTS],
+        )
+        self._chunked: dict = {}
+
+    # ---------------------------------------------------------------- physics
+    def _power_flow(self, v, a, grade, wind, P: Params, p):
+        f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P)
+        f_total = f_aero + f_roll + f_grade + f_inertia
+        r = P["body.wheel_radius_m"]
+        G = P["driveline.gear_ratio"] * P["driveline.final_drive_ratio"]
+        eta = P["driveline.transmission_efficiency"]
+        t_wheel = f_total * r
+        w_wheel = v / r
+        w_motor = w_wheel * G
+        p_wheel = f_total * v
+        t_lim = motor_torque_limit(w_motor, P)
+        traction = f_total >= 0
+        # braking: motor torque limited by its curve and by the charge limit at the shaft
+        t_regen = P["driveline.regen_gain"] * t_wheel * eta / G
+        t_regen = ca.fmax(t_regen, -t_lim)
+        t_regen = ca.fmax(t_regen, -P["battery.max_charge_power_w"] / ca.fmax(w_motor, 1e-3))
+        t_motor = ca.if_else(traction, t_wheel / (G * eta), t_regen)
+        p_mech = t_motor * w_motor
+        p_wheel_motor_side = ca.if_else(traction, p_wheel, t_regen * G / eta * w_wheel)
+        p_friction = p_wheel_motor_side - p_wheel  # >= 0: dissipated by friction brakes
+        p_driveline = p_mech - p_wheel_motor_side  # >= 0 in both directions
+        p_loss = self.motor_loss(t_motor, w_motor, p)
+        p_elec = p_mech + p_loss
+        p_aux = P["auxiliaries.power_w"]
+        p_batt = p_elec + p_aux
+        eff = ca.if_else(
+            p_mech > 0,
+            p_mech / ca.fmax(p_elec, 1e-9),
+            ca.if_else(p_mech < 0, ca.fmax(p_elec, 0) / ca.fmin(p_mech, -1e-9), 0),
+        )
+        shortfall = ca.if_else(traction, ca.fmax(t_motor - t_lim, 0), 0)
+        speed_excess = ca.fmax(w_motor - P["motor.max_speed_radps"], 0)
+        return (
+            f_aero, f_roll, f_grade, f_inertia, f_total,
+            t_wheel, w_wheel, p_wheel,
+            w_motor, t_motor, t_lim, p_mech, p_loss, p_elec, eff,
+            p_driveline, p_friction, p_aux + 0 * v, p_batt,
+            f_aero * v, f_roll * v, f_grade * v, f_inertia * v,
+            shortfall, speed_excess,
+        )  # fmt: skip
+
+    @staticmethod
+    def _battery(soc, pb, P: Params, ocv):
+        ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
+        voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
+        res = ns / npar * P["battery.cell_resistance_ohm"]
+        cap_ah = npar * P["battery.cell_capacity_ah"]
+        disc = voc**2 - 4 * res * pb
+        current = 2 * pb / (voc + ca.sqrt(ca.fmax(disc, 0)))
+        v_term = voc - current * res
+        loss = current**2 * res
+        p_max = voc**2 / (4 * res)
+        eff = ca.if_else(
+            current > 0,
+            1 / P["battery.discharge_efficiency"],
+            P["battery.charge_efficiency"],
+        )
+        soc_rate = -eff * current / (3600 * cap_ah)
+        return current, voc, v_term, loss, p_max, soc_rate
+
+    # ---------------------------------------------------------------- chunked
+    def chunked(self, outputs: tuple[str, ...] | None = None):
+        """Functions that evaluate :data:`CHUNK` samples per call.
+
+        ``map`` pays a per-call overhead of about a microsecond; evaluating ``CHUNK``
+        lanes per call (the scalar Functions inlined on ``1×CHUNK`` symbols) amortises it.
+        These are the same Functions, only batched.
+
+        Returns
+        -------
+        (power_flow_chunk, battery_chunk)
+            ``power_flow_chunk(V, A, GRADE, WIND, p)`` with ``1×CHUNK`` rows -> the selected
+            power-flow outputs (all by default); ``battery_chunk(soc0, PB, DT, p)`` ->
+            ``(soc_end, SOC, *BATTERY_OUTPUTS)`` running ``CHUNK`` steps in sequence.
+        """
+        key = outputs
+        if key in self._chunked:
+            return self._chunked[key]
+        K = CHUNK
+        V, A = ca.SX.sym("v", 1, K), ca.SX.sym("a", 1, K)
+        GR, W = ca.SX.sym("grade", 1, K), ca.SX.sym("wind", 1, K)
+        p = ca.SX.sym("p", n_params())
+        res = self.power_flow.map(K)(V, A, GR, W, p)
+        names = outputs or POWER_FLOW_OUTPUTS
+        sel = [res[POWER_FLOW_OUTPUTS.index(n)] for n in names]
+        pf_chunk = ca.Function("power_flow_chunk", [V, A, GR, W, p], sel)
+
+        soc0 = ca.SX.sym("soc0")
+        PB, DT = ca.SX.sym("pb", 1, K), ca.SX.sym("dt", 1, K)
+        soc = soc0
+        cols: list[list] = [[] for _ in range(1 + len(BATTERY_OUTPUTS))]
+        for k in range(K):  # unrolled once, at build time
+            out = self.battery_step(soc, PB[k], DT[k], p)
+            soc = out[0]
+            cols[0].append(soc)
+            for j, o in enumerate(out[1:]):
+                cols[j + 1].append(o)
+        bat_chunk = ca.Function(
+            "battery_chunk", [soc0, PB, DT, p], [soc, *[ca.horzcat(*c) for c in cols]]
+        )
+        self._chunked[key] = (pf_chunk, bat_chunk)
+        return pf_chunk, bat_chunk
+
+
+def model_functions(vehicle: Vehicle) -> ModelFunctions:
+    """The (cached) :class:`ModelFunctions` for a vehicle's structure.
+
+    Vehicles that differ only in scalar parameters share one set of Functions.
+    """
+    key = vehicle.structure_key()
+    cached = _CACHE.get(key)
+    if cached is None:
+        cached = _CACHE[key] = ModelFunctions(vehicle)
+    return cached
+
+
+_CACHE: dict[tuple, ModelFunctions] = {}

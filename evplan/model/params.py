@@ -1,0 +1,441 @@
+"""Vehicle parameters: frozen, keyword-only dataclasses loaded from TOML vehicle files.
+
+A vehicle file has one table per component (``[body]``, ``[environment]``,
+``[driveline]``, ``[motor]``, ``[battery]``, ``[auxiliaries]``) and a ``[meta]`` table
+with ``name``, ``description`` and ``[meta.sources]``, which maps every parameter key
+(``"body.mass_kg"``) to where its value came from. Keys carry their unit in the name.
+
+Unknown keys are errors that suggest the closest valid key; values outside their
+physical range are errors that state the range.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import tomllib
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from evplan.errors import InputError
+from evplan.units import rpm_to_radps
+
+_VEHICLES = resources.files("evplan.model") / "data" / "vehicles"
+
+
+def _p(lo=None, hi=None, *, lo_open=False, doc=""):
+    """Field metadata: physical range and a one-line description with unit."""
+    return {"range": (lo, hi, lo_open), "doc": doc}
+
+
+@dataclass(frozen=True, kw_only=True)
+class Body:
+    """Vehicle body and wheels."""
+
+    mass_kg: float = field(metadata=_p(0, 60000, lo_open=True, doc="test mass incl. driver [kg]"))
+    drag_coefficient: float = field(metadata=_p(0, 2, lo_open=True, doc="aerodynamic C_d [-]"))
+    frontal_area_m2: float = field(metadata=_p(0, 15, lo_open=True, doc="frontal area A [m²]"))
+    rolling_resistance_coefficient: float = field(
+        metadata=_p(0, 0.05, doc="rolling resistance coefficient C_rr [-]")
+    )
+    wheel_radius_m: float = field(metadata=_p(0.1, 1.0, doc="dynamic wheel radius r [m]"))
+    wheel_inertia_kgm2: float = field(
+        default=0.0, metadata=_p(0, 200, doc="rotational inertia of all wheels together [kg·m²]")
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Environment:
+    """Ambient conditions."""
+
+    air_density_kgpm3: float = field(
+        default=1.2, metadata=_p(0.5, 1.5, doc="air density ρ [kg/m³]")
+    )
+    gravity_mps2: float = field(default=9.81, metadata=_p(9.7, 9.9, doc="gravity g [m/s²]"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Driveline:
+    """Gearbox, final drive and brake blending."""
+
+    gear_ratio: float = field(metadata=_p(0, 30, lo_open=True, doc="gearbox ratio [-]"))
+    final_drive_ratio: float = field(
+        default=1.0, metadata=_p(0, 15, lo_open=True, doc="final drive ratio [-]")
+    )
+    transmission_efficiency: float = field(
+        metadata=_p(0.5, 1.0, doc="gearbox × final drive efficiency η_t [-]")
+    )
+    regen_gain: float = field(
+        default=1.0,
+        metadata=_p(0, 1, doc="share of braking torque asked of the motor (rest: friction) [-]"),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Motor:
+    """Traction motor and inverter.
+
+    Losses follow the physics-based model ``P_loss = k_c T² + k_i ω + k_w ω³`` (copper,
+    iron and windage losses), tabulated on a torque–speed grid and used as a 2-D lookup.
+    """
+
+    peak_torque_nm: float = field(metadata=_p(0, 5000, lo_open=True, doc="peak torque [N·m]"))
+    peak_power_w: float = field(metadata=_p(0, 1e6, lo_open=True, doc="peak power [W]"))
+    max_speed_rpm: float = field(metadata=_p(0, 30000, lo_open=True, doc="maximum speed [rpm]"))
+    rotor_inertia_kgm2: float = field(default=0.0, metadata=_p(0, 5, doc="rotor inertia [kg·m²]"))
+    copper_loss_coefficient_w_per_nm2: float = field(
+        metadata=_p(0, 10, doc="k_c: copper loss per torque squared [W/(N·m)²]")
+    )
+    iron_loss_coefficient_w_per_radps: float = field(
+        metadata=_p(0, 50, doc="k_i: iron loss per unit speed [W/(rad/s)]")
+    )
+    windage_loss_coefficient_w_per_radps3: float = field(
+        metadata=_p(0, 1e-4, doc="k_w: windage loss per speed cubed [W/(rad/s)³]")
+    )
+    loss_scale: float = field(
+        default=1.0, metadata=_p(0, 5, doc="multiplier on the tabulated losses [-]")
+    )
+    map_method: str = field(default="bspline", metadata={"choices": ("bspline", "linear")})
+    map_torque_points: int = field(default=26, metadata=_p(5, 200, doc="grid points in torque"))
+    map_speed_points: int = field(default=31, metadata=_p(5, 200, doc="grid points in speed"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Battery:
+    """Traction battery: open-circuit voltage plus internal resistance, by cells.
+
+    Pack OCV is ``cells_in_series × cell_ocv(SOC)``, pack resistance
+    ``cells_in_series / cells_in_parallel × cell_resistance_ohm`` and pack capacity
+    ``cells_in_parallel × cell_capacity_ah``.
+    """
+
+    cells_in_series: float = field(metadata=_p(1, 400, doc="cells in series [-]"))
+    cells_in_parallel: float = field(metadata=_p(1, 100, doc="cells in parallel [-]"))
+    cell_capacity_ah: float = field(metadata=_p(0, 500, lo_open=True, doc="cell capacity [Ah]"))
+    cell_resistance_ohm: float = field(
+        metadata=_p(0, 0.5, lo_open=True, doc="cell internal resistance [Ω]")
+    )
+    cell_ocv_soc: tuple[float, ...] = field(metadata={"table": True})
+    cell_ocv_v: tuple[float, ...] = field(metadata={"table": True})
+    charge_efficiency: float = field(
+        default=1.0, metadata=_p(0.5, 1.0, doc="coulombic efficiency when charging [-]")
+    )
+    discharge_efficiency: float = field(
+        default=1.0, metadata=_p(0.5, 1.0, doc="coulombic efficiency when discharging [-]")
+    )
+    max_discharge_power_w: float = field(
+        metadata=_p(0, 2e6, lo_open=True, doc="discharge power limit [W]")
+    )
+    max_charge_power_w: float = field(
+        metadata=_p(0, 2e6, lo_open=True, doc="charge (regen) power limit [W]")
+    )
+    initial_soc: float = field(default=1.0, metadata=_p(0, 1, doc="SOC at the start [-]"))
+
+    @property
+    def capacity_ah(self) -> float:
+        """Pack capacity [Ah]."""
+        return self.cells_in_parallel * self.cell_capacity_ah
+
+    @property
+    def resistance_ohm(self) -> float:
+        """Pack internal resistance [Ω]."""
+        return self.cells_in_series / self.cells_in_parallel * self.cell_resistance_ohm
+
+    @property
+    def nominal_energy_wh(self) -> float:
+        """Capacity times the mean OCV over SOC 0–1 [Wh]."""
+        soc, ocv = np.asarray(self.cell_ocv_soc), np.asarray(self.cell_ocv_v)
+        mean_ocv = np.sum(0.5 * (ocv[1:] + ocv[:-1]) * np.diff(soc)) / (soc[-1] - soc[0])
+        return float(self.capacity_ah * self.cells_in_series * mean_ocv)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Auxiliaries:
+    """Auxiliary loads drawn from the traction battery."""
+
+    power_w: float = field(default=0.0, metadata=_p(0, 20000, doc="constant auxiliary power [W]"))
+
+
+_SECTIONS: dict[str, type] = {
+    "body": Body,
+    "environment": Environment,
+    "driveline": Driveline,
+    "motor": Motor,
+    "battery": Battery,
+    "auxiliaries": Auxiliaries,
+}
+
+#: Ordered names of the scalar parameters that enter the CasADi Functions as the vector ``p``.
+PARAMETER_NAMES: tuple[str, ...] = tuple(
+    f"{sec}.{f.name}"
+    for sec, cls in _SECTIONS.items()
+    for f in dataclasses.fields(cls)
+    if "range" in f.metadata
+    and f.name not in ("map_torque_points", "map_speed_points", "initial_soc")
+)
+
+#: Parameters stored in non-SI units, converted when the vector ``p`` is packed:
+#: file/dataclass name -> (name inside the equations, conversion to SI).
+SI_CONVERSIONS = {"motor.max_speed_rpm": ("motor.max_speed_radps", rpm_to_radps)}
+
+#: Names of the entries of ``p`` as the equations see them (all SI).
+SI_PARAMETER_NAMES: tuple[str, ...] = tuple(
+    SI_CONVERSIONS[n][0] if n in SI_CONVERSIONS else n for n in PARAMETER_NAMES
+)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Vehicle:
+    """A complete vehicle: components plus provenance.
+
+    Use :func:`load_vehicle` to read one; :meth:`replace` for variants;
+    :meth:`parameter_vector` for the numeric vector the model Functions take.
+    """
+
+    name: str
+    body: Body
+    driveline: Driveline
+    motor: Motor
+    battery: Battery
+    environment: Environment = field(default_factory=Environment)
+    auxiliaries: Auxiliaries = field(default_factory=Auxiliaries)
+    meta: dict = field(default_factory=dict, compare=False)
+
+    def __post_init__(self) -> None:
+        for sec in _SECTIONS:
+            _validate_section(sec, getattr(self, sec), source=self.name)
+        _validate_tables(self.battery, source=self.name)
+
+    # ----------------------------------------------------------------- vector
+    def parameter_vector(self) -> np.ndarray:
+        """Values of :data:`PARAMETER_NAMES` in SI units (see :data:`SI_CONVERSIONS`)."""
+        return np.array(
+            [
+                SI_CONVERSIONS[n][1](self.get(n)) if n in SI_CONVERSIONS else self.get(n)
+                for n in PARAMETER_NAMES
+            ],
+            dtype=float,
+        )
+
+    def get(self, name: str) -> float:
+        """Value of a dotted parameter, e.g. ``vehicle.get("body.mass_kg")``."""
+        sec, key = _split(name)
+        return getattr(getattr(self, sec), key)
+
+    def replace(self, **changes: float) -> Vehicle:
+        """Copy with dotted parameters changed: ``v.replace(**{"body.mass_kg": 1500})``."""
+        per_sec: dict[str, dict] = {}
+        for name, value in changes.items():
+            sec, key = _split(name)
+            per_sec.setdefault(sec, {})[key] = value
+        kw = {sec: dataclasses.replace(getattr(self, sec), **d) for sec, d in per_sec.items()}
+        return dataclasses.replace(self, **kw)
+
+    def structure_key(self) -> tuple:
+        """What is baked into the model Functions (tables and grids), for caching."""
+        m, b = self.motor, self.battery
+        return (
+            m.map_method,
+            m.map_torque_points,
+            m.map_speed_points,
+            m.peak_torque_nm,
+            m.max_speed_rpm,
+            m.copper_loss_coefficient_w_per_nm2,
+            m.iron_loss_coefficient_w_per_radps,
+            m.windage_loss_coefficient_w_per_radps3,
+            tuple(b.cell_ocv_soc),
+            tuple(b.cell_ocv_v),
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """Nested plain dict of all parameters (and ``meta``), TOML-compatible."""
+        out: dict[str, Any] = {"meta": dict(self.meta)}
+        for sec in _SECTIONS:
+            d = dataclasses.asdict(getattr(self, sec))
+            out[sec] = {k: (list(v) if isinstance(v, tuple) else v) for k, v in d.items()}
+        return out
+
+    def describe(self) -> str:
+        """Multi-line human-readable summary."""
+        b, body, m = self.battery, self.body, self.motor
+        ratio = self.driveline.gear_ratio * self.driveline.final_drive_ratio
+        cda = body.drag_coefficient * body.frontal_area_m2
+        ocv_lo, ocv_hi = b.cells_in_series * b.cell_ocv_v[0], b.cells_in_series * b.cell_ocv_v[-1]
+        lines = [
+            f"{self.name}: {self.meta.get('description', '')}".rstrip(": "),
+            f"  mass {body.mass_kg:.0f} kg, CdA {cda:.3f} m², "
+            f"Crr {body.rolling_resistance_coefficient:.4f}",
+            f"  motor {m.peak_power_w / 1000:.0f} kW / {m.peak_torque_nm:.0f} N·m, "
+            f"ratio {ratio:.2f}",
+            f"  battery {b.capacity_ah:.1f} Ah, {b.resistance_ohm * 1000:.0f} mΩ, "
+            f"{b.nominal_energy_wh / 1000:.1f} kWh nominal, OCV {ocv_lo:.0f}–{ocv_hi:.0f} V",
+            f"  auxiliaries {self.auxiliaries.power_w:.0f} W",
+        ]
+        return "\n".join(lines)
+
+
+def _split(name: str) -> tuple[str, str]:
+    sec, _, key = name.partition(".")
+    if sec not in _SECTIONS:
+        raise InputError(_unknown(sec, list(_SECTIONS), "section"), source=name)
+    names = [f.name for f in dataclasses.fields(_SECTIONS[sec])]
+    if key not in names:
+        raise InputError(_unknown(key, names, f"key in [{sec}]"), source=name)
+    return sec, key
+
+
+def _unknown(key: str, valid: list[str], what: str) -> str:
+    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
+    hint = f" Did you mean {close[0]!r}?" if close else ""
+    return f"unknown {what} {key!r}.{hint} Valid: {', '.join(valid)}"
+
+
+def _validate_section(sec: str, obj, source: str) -> None:
+    for f in dataclasses.fields(obj):
+        value = getattr(obj, f.name)
+        where = f"{source}: [{sec}] {f.name}"
+        if "choices" in f.metadata:
+            if value not in f.metadata["choices"]:
+                raise InputError(
+                    f"must be one of {f.metadata['choices']}, got {value!r}", source=where
+                )
+            continue
+        if "range" not in f.metadata:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise InputError(f"must be a number, got {value!r}", source=where)
+        lo, hi, lo_open = f.metadata["range"]
+        bad = not math.isfinite(value)
+        bad |= lo is not None and (value <= lo if lo_open else value < lo)
+        bad |= hi is not None and value > hi
+        if bad:
+            lo_s = "-inf" if lo is None else f"{lo:g}"
+            hi_s = "inf" if hi is None else f"{hi:g}"
+            bracket = "(" if lo_open else "["
+            raise InputError(
+                f"value {value!r} is outside its physical range {bracket}{lo_s}, {hi_s}] "
+                f"({f.metadata['doc']})",
+                source=where,
+            )
+
+
+def _validate_tables(b: Battery, source: str) -> None:
+    soc, ocv = np.asarray(b.cell_ocv_soc, float), np.asarray(b.cell_ocv_v, float)
+    where = f"{source}: [battery] cell_ocv_soc/cell_ocv_v"
+    if soc.size < 2 or soc.size != ocv.size:
+        raise InputError("need two equally long lists with at least 2 points", source=where)
+    if np.any(np.diff(soc) <= 0) or soc[0] > 0 or soc[-1] < 1:
+        raise InputError("cell_ocv_soc must increase strictly and span 0 to 1", source=where)
+    if np.any(ocv <= 0) or np.any(ocv > 10) or np.any(np.diff(ocv) < 0):
+        raise InputError(
+            "cell_ocv_v must be in (0, 10] V and non-decreasing with SOC", source=where
+        )
+
+
+# --------------------------------------------------------------------- loading
+def available_vehicles() -> list[str]:
+    """Names of the packaged vehicles."""
+    return sorted(p.name[:-5] for p in _VEHICLES.iterdir() if p.name.endswith(".toml"))
+
+
+def load_vehicle(name_or_path: str | Path) -> Vehicle:
+    """Load a packaged vehicle by name, or a TOML vehicle file by path.
+
+    Parameters
+    ----------
+    name_or_path : str or Path
+        A packaged name (see :func:`available_vehicles`) or a path; anything containing a
+        path separator or ending in ``.toml`` is a path.
+    """
+    s = str(name_or_path)
+    if isinstance(name_or_path, Path) or "/" in s or "\\" in s or s.endswith(".toml"):
+        path = Path(s)
+        if not path.is_file():
+            raise InputError("no such file", source=s)
+        return vehicle_from_toml(path.read_text(encoding="utf-8-sig"), source=s)
+    names = available_vehicles()
+    if s not in names:
+        raise InputError(
+            _unknown(s, names, "vehicle") + "; or give the path of a .toml file", source="vehicle"
+        )
+    text = (_VEHICLES / f"{s}.toml").read_text(encoding="utf-8")
+    return vehicle_from_toml(text, source=f"{s}.toml")
+
+
+def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
+    """Build a :class:`Vehicle` from TOML text (see the module docstring for the format)."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", source=source) from None
+    return vehicle_from_dict(data, source=source)
+
+
+def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
+    """Build a :class:`Vehicle` from a nested dict as in a TOML vehicle file."""
+    data = dict(data)
+    meta = data.pop("meta", None)
+    if not isinstance(meta, dict) or "name" not in meta:
+        raise InputError('missing [meta] table with at least name = "..."', source=source)
+    kw: dict[str, Any] = {}
+    for sec, table in data.items():
+        if sec not in _SECTIONS:
+            raise InputError(_unknown(sec, ["meta", *_SECTIONS], "table"), source=source)
+        if not isinstance(table, dict):
+            raise InputError(f"[{sec}] must be a table", source=source)
+        cls = _SECTIONS[sec]
+        fields = {f.name: f for f in dataclasses.fields(cls)}
+        for key in table:
+            if key not in fields:
+                raise InputError(_unknown(key, list(fields), f"key in [{sec}]"), source=source)
+        missing = [
+            f.name
+            for f in fields.values()
+            if f.name not in table
+            and f.default is dataclasses.MISSING
+            and f.default_factory is dataclasses.MISSING
+        ]
+        if missing:
+            raise InputError(f"[{sec}] is missing {', '.join(missing)}", source=source)
+        values = {k: tuple(v) if isinstance(v, list) else v for k, v in table.items()}
+        kw[sec] = cls(**values)
+    for sec in ("body", "driveline", "motor", "battery"):
+        if sec not in kw:
+            raise InputError(f"missing [{sec}] table", source=source)
+    try:
+        return Vehicle(name=str(meta["name"]), meta=meta, **kw)
+    except InputError as exc:
+        raise InputError(str(exc).removeprefix(f"{meta['name']}: "), source=source) from None
+
+
+def vehicle_to_toml(vehicle: Vehicle) -> str:
+    """Serialise a vehicle to TOML text that :func:`vehicle_from_toml` reads back."""
+
+    def fmt(v):
+        if isinstance(v, bool):
+            return "true" if v else "false"
+        if isinstance(v, int | float):
+            return repr(float(v)) if isinstance(v, float) else str(v)
+        if isinstance(v, list | tuple):
+            return "[" + ", ".join(fmt(x) for x in v) + "]"
+        return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+
+    d = vehicle.to_dict()
+    lines = ["[meta]"]
+    meta = d.pop("meta")
+    subtables = {k: v for k, v in meta.items() if isinstance(v, dict)}
+    for k, v in meta.items():
+        if not isinstance(v, dict):
+            lines.append(f"{k} = {fmt(v)}")
+    for name, table in subtables.items():
+        lines.append(f"\n[meta.{name}]")
+        lines += [f'"{k}" = {fmt(v)}' for k, v in table.items()]
+    for sec, table in d.items():
+        lines.append(f"\n[{sec}]")
+        lines += [f"{k} = {fmt(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"

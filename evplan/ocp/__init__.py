@@ -1,0 +1,1 @@
+"""Eco-driving optimal control (to come: see the eco-driving issue)."""

@@ -1,0 +1,1 @@
+"""Reports: figures and PDF pages made from result DataFrames (matplotlib lives only here)."""
