@@ -1,0 +1,73 @@
+"""Forward-simulation speed (issue: foundation). Run: ``python benchmarks/bench_simulate.py``.
+
+Prints medians over repeated runs:
+* ``simulate()`` wall time per cycle (UDDS, WLTC class 3b), including the DataFrame;
+* the model evaluation alone (the mapped power-flow and SOC-recurrence Functions);
+* simulated seconds per wall second;
+* a batch of 1000 UDDS simulations with masses 1000-2500 kg (``simulate_batch``), and its
+  ratio to 1000 sequential ``simulate()`` calls estimated from the single-run median.
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+
+import numpy as np
+
+import evplan
+from evplan.model.equations import POWER_FLOW_OUTPUTS
+from evplan.model.simulate import _evaluator, _interval_inputs, evaluate
+
+
+def median_time(fn, repeats: int) -> float:
+    fn()  # warm-up (builds and caches the Functions)
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return statistics.median(times)
+
+
+def main() -> None:
+    vehicle = evplan.load_vehicle("nissan_leaf_30kwh")
+    print(f"vehicle: {vehicle.name}; CHUNK-mapped CasADi Functions, interpreted (no JIT)")
+    print(f"{'cycle':<14}{'simulate() ms':>15}{'model only ms':>15}{'sim s / wall s':>16}")
+    single = {}
+    for name in ("udds", "wltc_class3b"):
+        cycle = evplan.load_cycle(name)
+        t_sim = median_time(lambda c=cycle: evplan.simulate(vehicle, c), 30)
+        ev = _evaluator(vehicle)
+        p = vehicle.parameter_vector()
+        _, nc, v, a, g, w, dt = _interval_inputs(cycle)
+
+        def model_only(ev=ev, nc=nc, v=v, a=a, g=g, w=w, dt=dt, p=p):
+            pf = evaluate(ev.power_flow(nc), v, a, g, w, p)
+            evaluate(ev.battery(nc), 1.0, pf[POWER_FLOW_OUTPUTS.index("battery_power_w")], dt, p)
+
+        t_model = median_time(model_only, 30)
+        single[name] = t_sim
+        print(
+            f"{name:<14}{t_sim * 1e3:>15.2f}{t_model * 1e3:>15.2f}{cycle.duration_s / t_sim:>16.0f}"
+        )
+
+    cycle = evplan.load_cycle("udds")
+    masses = np.linspace(1000.0, 2500.0, 1000)
+    t_batch = median_time(
+        lambda: evplan.simulate_batch(vehicle, cycle, {"body.mass_kg": masses}), 5
+    )
+    seq = 1000 * single["udds"]
+    print(
+        f"batch of 1000 UDDS variants (mass 1000-2500 kg): {t_batch:.3f} s "
+        f"(1000 x simulate() would take {seq:.2f} s; speed-up {seq / t_batch:.1f}x)"
+    )
+    out = evplan.simulate_batch(vehicle, cycle, {"body.mass_kg": masses[[0, -1]]})
+    print(
+        f"  energy at 1000 kg: {out['energy_wh_per_km'].iloc[0]:.1f} Wh/km, "
+        f"at 2500 kg: {out['energy_wh_per_km'].iloc[1]:.1f} Wh/km"
+    )
+
+
+if __name__ == "__main__":
+    main()
