@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import shlex
 import sys
 from collections.abc import Sequence
 
@@ -106,6 +107,79 @@ def _cmd_vehicles(args) -> int:
     return 0
 
 
+def _progress(msg: str) -> None:
+    print(f"  {msg}", file=sys.stderr, flush=True)
+
+
+def _cmd_calibrate(args) -> int:
+    from pathlib import Path
+
+    from evplan.cycles import load_cycle
+    from evplan.model import calibrate as cal
+    from evplan.model import load_vehicle
+    from evplan.model.simulate import atomic_write
+
+    reference = load_vehicle(args.reference)
+    targets, _ = cal.load_targets(args.targets)
+    if args.dt_s is None:
+        args.dt_s = cal.PAPER_TIME_STEP_S
+    keys = args.cycles.split(",") if args.cycles else sorted({t.cycle for t in targets})
+    sources = dict(cal.CYCLE_ALIASES)
+    for item in args.cycle or []:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise EvplanError(f"--cycle takes KEY=NAME_OR_PATH, got {item!r}")
+        sources[key] = value
+    cycles = {k: load_cycle(sources.get(k, k)).resample(args.dt_s) for k in keys}
+    targets = [t for t in targets if t.cycle in cycles]
+    params = tuple(args.parameters.split(",")) if args.parameters else cal.DEFAULT_PARAMETERS
+    _progress(
+        f"calibrating {len(params)} parameters of {reference.name} to {len(targets)} "
+        f"figures on {', '.join(keys)} (time step {args.dt_s:g} s)"
+    )
+    result = cal.calibrate(reference, targets, cycles, parameters=params, progress=_progress)
+    print(result.report())
+    if args.out:
+        out = Path(args.out)
+        command = "evplan " + shlex.join(args.argv)
+        text = cal.calibrated_vehicle_toml(
+            result,
+            reference,
+            name=args.name or out.stem,
+            description=args.description,
+            command=command,
+            targets_source=args.targets,
+            time_step_s=args.dt_s,
+        )
+        out.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(out, text)
+        print(f"wrote {out}")
+    return 0 if result.success else 1
+
+
+def _cmd_reproduce(args) -> int:
+    from evplan.reports.paper import PAPER_VEHICLE, PDF_NAME, reproduce
+
+    rep = reproduce(
+        args.out,
+        vehicle=args.vehicle or PAPER_VEHICLE,
+        nrel_class3=args.nrel_class3,
+        progress=_progress,
+    )
+    print(f"paper vs evplan ({rep.vehicle.name}):")
+    for r in rep.comparison.itertuples():
+        note = "  (surrogate trace)" if r.cycle.endswith("surrogate") else ""
+        print(
+            f"  {r.cycle:<22} {r.figure:<24} paper {r.paper:>10.4g}  evplan {r.evplan:>10.4g}"
+            f"  {r.deviation_percent:+6.1f} %{note}"
+        )
+    print(
+        f"wrote {args.out}/{PDF_NAME}, comparison.csv and "
+        + ", ".join(f"{k}/" for k in rep.results)
+    )
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command."""
     parser = argparse.ArgumentParser(
@@ -131,6 +205,59 @@ def build_parser() -> argparse.ArgumentParser:
     )
     sim.set_defaults(func=_cmd_simulate)
 
+    rep = sub.add_parser(
+        "reproduce",
+        help="reproduce Urazel & Keskin: three cycles, CSV/JSON and a PDF report",
+        description="Simulate the paper vehicle on NEDC, UDDS and the NREL Class 3 cycle "
+        "(the packaged surrogate unless --nrel-class3 gives the real DriveCAT CSV) and write "
+        "paper_reproduction.pdf, comparison.csv and <cycle>/timeseries.csv + summary.json.",
+    )
+    rep.add_argument("--out", required=True, help="output folder")
+    rep.add_argument(
+        "--nrel-class3", metavar="PATH", help="the real NREL DriveCAT 'Class 3' cycle as CSV"
+    )
+    rep.add_argument(
+        "--vehicle", help="paper vehicle, name or TOML path (default: urazel_keskin_calibrated)"
+    )
+    rep.set_defaults(func=_cmd_reproduce)
+
+    cal = sub.add_parser(
+        "calibrate",
+        help="estimate vehicle parameters from reported figures",
+        description="Estimate vehicle parameters from target figures (peak powers, currents, "
+        "SOC drop per cycle) by a CasADi/IPOPT fit over the simulation model, with a "
+        "reference vehicle as prior and plausible bounds. Prints the fit per target and the "
+        "identifiability of each parameter.",
+    )
+    cal.add_argument(
+        "--reference",
+        default="nissan_leaf_30kwh",
+        help="prior vehicle, name or TOML path (default: nissan_leaf_30kwh)",
+    )
+    cal.add_argument(
+        "--targets",
+        default="urazel_keskin",
+        help="target figures: packaged name or TOML path (default: urazel_keskin)",
+    )
+    cal.add_argument("--cycles", help="comma-separated target cycles to use (default: all)")
+    cal.add_argument(
+        "--cycle",
+        action="append",
+        metavar="KEY=NAME_OR_PATH",
+        help="trace to use for a target cycle key (repeatable)",
+    )
+    cal.add_argument("--parameters", help="comma-separated dotted parameter names to estimate")
+    cal.add_argument(
+        "--dt-s",
+        type=float,
+        default=0.2,
+        help="time step the cycles are resampled to [s] (default 0.2)",
+    )
+    cal.add_argument("--name", help="name of the calibrated vehicle (default: file stem)")
+    cal.add_argument("--description", default="calibrated vehicle")
+    cal.add_argument("--out", help="write the calibrated vehicle TOML here")
+    cal.set_defaults(func=_cmd_calibrate)
+
     cyc = sub.add_parser("cycles", help="list or inspect drive cycles")
     cyc.add_argument("action", choices=["list", "show"])
     cyc.add_argument("name", nargs="?", help="cycle name or CSV path (for show)")
@@ -146,7 +273,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the command line; returns the exit code (0 ok, 2 bad input)."""
     parser = build_parser()
+    argv = list(sys.argv[1:] if argv is None else argv)
     args = parser.parse_args(argv)
+    args.argv = argv
     try:
         return int(args.func(args) or 0)
     except EvplanError as exc:

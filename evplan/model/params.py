@@ -413,29 +413,43 @@ def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
         raise InputError(str(exc).removeprefix(f"{meta['name']}: "), source=source) from None
 
 
-def vehicle_to_toml(vehicle: Vehicle) -> str:
-    """Serialise a vehicle to TOML text that :func:`vehicle_from_toml` reads back."""
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int):
+        return str(v)
+    if isinstance(v, float):
+        return (
+            repr(v)
+            if math.isfinite(v)
+            else ("nan" if math.isnan(v) else ("inf" if v > 0 else "-inf"))
+        )
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
-    def fmt(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int | float):
-            return repr(float(v)) if isinstance(v, float) else str(v)
-        if isinstance(v, list | tuple):
-            return "[" + ", ".join(fmt(x) for x in v) + "]"
-        return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
 
+def _toml_key(k: str) -> str:
+    return k if k.replace("_", "").isalnum() else f'"{k}"'
+
+
+def vehicle_to_toml(vehicle: Vehicle, header: str = "") -> str:
+    """Serialise a vehicle to TOML text that :func:`vehicle_from_toml` reads back.
+
+    ``header`` is prepended as ``#`` comment lines.
+    """
     d = vehicle.to_dict()
-    lines = ["[meta]"]
+    lines = [f"# {h}".rstrip() for h in header.splitlines()] if header else []
+    lines.append("[meta]")
     meta = d.pop("meta")
     subtables = {k: v for k, v in meta.items() if isinstance(v, dict)}
-    for k, v in meta.items():
-        if not isinstance(v, dict):
-            lines.append(f"{k} = {fmt(v)}")
+    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in meta.items() if k not in subtables]
     for name, table in subtables.items():
-        lines.append(f"\n[meta.{name}]")
-        lines += [f'"{k}" = {fmt(v)}' for k, v in table.items()]
+        lines.append(f"\n[meta.{_toml_key(name)}]")
+        lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()]
     for sec, table in d.items():
         lines.append(f"\n[{sec}]")
-        lines += [f"{k} = {fmt(v)}" for k, v in table.items()]
+        lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
     return "\n".join(lines) + "\n"
