@@ -82,6 +82,53 @@ BATTERY_OUTPUTS: tuple[str, ...] = (
 CHUNK = 64
 
 
+class Switches:
+    """The model's non-smooth operations, exact or smoothed.
+
+    The simulator uses the exact model (``smooth=False``: ``if_else``, ``fmax``, ``fabs``).
+    The optimiser needs derivatives that do not jump, so with ``smooth=True`` the same
+    equations use ``select(c, a, b) = b + (a - b)·(1 + tanh(c/w))/2``,
+    ``max(x, y) = (x + y + √((x - y)² + w²))/2`` (error ≤ w/2) and ``abs(x) = √(x² + w²)``.
+    Each call states its width ``w`` in the unit of its argument (300 N on the
+    traction/regeneration switch, 10 N·m on torque limits, 5 A on the coulombic-efficiency
+    switch, 0.02 on OCV breakpoints): wide enough for Newton steps to cross the switches,
+    while the smoothed and exact models differ only where the switched quantities are
+    small, so re-simulating an optimum with the exact model changes its SOC drop by less
+    than 0.1 % (checked on every packaged cycle by the tests).
+    """
+
+    def __init__(self, smooth: bool, scale: float = 1.0):
+        self.smooth = smooth
+        self.scale = scale  # multiplies every width (tests check that results converge)
+
+    def select(self, c, a, b, w):
+        """``a`` where ``c > 0``, else ``b``."""
+        if not self.smooth:
+            return ca.if_else(c > 0, a, b)
+        return b + (a - b) * 0.5 * (1 + ca.tanh(c / (w * self.scale)))
+
+    def max(self, x, y, w):
+        """Maximum of ``x`` and ``y``."""
+        if not self.smooth:
+            return ca.fmax(x, y)
+        return 0.5 * (x + y + ca.sqrt((x - y) ** 2 + (w * self.scale) ** 2))
+
+    def min(self, x, y, w):
+        """Minimum of ``x`` and ``y``."""
+        if not self.smooth:
+            return ca.fmin(x, y)
+        return 0.5 * (x + y - ca.sqrt((x - y) ** 2 + (w * self.scale) ** 2))
+
+    def abs(self, x, w):
+        """Absolute value."""
+        if not self.smooth:
+            return ca.fabs(x)
+        return ca.sqrt(x**2 + (w * self.scale) ** 2)
+
+
+EXACT = Switches(False)
+
+
 class Params:
     """Named access to the entries of the symbolic parameter vector ``p``."""
 
@@ -110,7 +157,7 @@ def effective_mass(P: Params):
     )
 
 
-def road_forces(v, a, grade, wind, P: Params):
+def road_forces(v, a, grade, wind, P: Params, sw: Switches = EXACT):
     """Aero, rolling, grade and inertia forces [N] at speed ``v`` and acceleration ``a``."""
     m, g = P["body.mass_kg"], P["environment.gravity_mps2"]
     # cos θ and sin θ of θ = atan(grade), without trigonometric calls
@@ -122,7 +169,7 @@ def road_forces(v, a, grade, wind, P: Params):
         * P["body.drag_coefficient"]
         * P["body.frontal_area_m2"]
         * v_air
-        * ca.fabs(v_air)
+        * sw.abs(v_air, 0.1)
     )
     f_roll = P["body.rolling_resistance_coefficient"] * m * g * inv_hyp
     f_grade = m * g * grade * inv_hyp
@@ -131,9 +178,9 @@ def road_forces(v, a, grade, wind, P: Params):
     return tuple(ca.if_else(moving, f, 0) for f in (f_aero, f_roll, f_grade, f_inertia))
 
 
-def motor_torque_limit(omega, P: Params):
+def motor_torque_limit(omega, P: Params, sw: Switches = EXACT):
     """Motor torque available at speed ``omega`` [N·m]: ``min(T_peak, P_peak/ω)``."""
-    return ca.fmin(P["motor.peak_torque_nm"], P["motor.peak_power_w"] / ca.fmax(omega, 1e-3))
+    return sw.min(P["motor.peak_torque_nm"], P["motor.peak_power_w"] / ca.fmax(omega, 1e-3), 10.0)
 
 
 def loss_table(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -154,7 +201,7 @@ def loss_table(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return torque, speed, loss
 
 
-def piecewise_linear(x, xs, ys):
+def piecewise_linear(x, xs, ys, sw: Switches = EXACT, width: float = 0.0):
     """Linear interpolation through ``(xs, ys)`` as a sum of hinges, for symbolic ``x``.
 
     ``y(x) = y_0 + s_0 (x - x_0) + Σ_i (s_i - s_{i-1}) max(x - x_i, 0)`` equals the linear
@@ -165,13 +212,13 @@ def piecewise_linear(x, xs, ys):
     slopes = np.diff(ys) / np.diff(xs)
     y = ys[0] + slopes[0] * (x - xs[0])
     for i in range(1, slopes.size):
-        y += (slopes[i] - slopes[i - 1]) * ca.fmax(x - xs[i], 0)
+        y += (slopes[i] - slopes[i - 1]) * sw.max(x - xs[i], 0, width)
     return y
 
 
-def _ocv_lookup(vehicle: Vehicle):
+def _ocv_lookup(vehicle: Vehicle, sw: Switches):
     b = vehicle.battery
-    return lambda soc: piecewise_linear(soc, b.cell_ocv_soc, b.cell_ocv_v)
+    return lambda soc: piecewise_linear(soc, b.cell_ocv_soc, b.cell_ocv_v, sw, 0.02)
 
 
 def _motor_loss_lookup(vehicle: Vehicle) -> ca.Function:
@@ -201,18 +248,20 @@ class ModelFunctions:
         coulomb-counting step with the current evaluated at the start-of-step SOC.
     """
 
-    def __init__(self, vehicle: Vehicle):
+    def __init__(self, vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0):
         self.structure = vehicle.structure_key()
+        self.smooth = smooth
+        sw = self.sw = Switches(smooth, smoothing_scale)
         p = ca.SX.sym("p", n_params())
         P = Params(p)
         lut = _motor_loss_lookup(vehicle)
-        ocv = _ocv_lookup(vehicle)
+        ocv = _ocv_lookup(vehicle, sw)
 
         tq, om = ca.SX.sym("torque_nm"), ca.SX.sym("speed_radps")
         self.motor_loss = ca.Function(
             "motor_loss",
             [tq, om, p],
-            [P["motor.loss_scale"] * ca.fmax(lut(ca.vertcat(ca.fabs(tq), om)), 0)],
+            [P["motor.loss_scale"] * sw.max(lut(ca.vertcat(sw.abs(tq, 1.0), om)), 0, 1.0)],
             ["torque_nm", "speed_radps", "p"],
             ["loss_w"],
         )
@@ -228,7 +277,7 @@ class ModelFunctions:
         )
 
         soc, pb, dt = ca.SX.sym("soc"), ca.SX.sym("battery_power_w"), ca.SX.sym("dt_s")
-        outs = self._battery(soc, pb, P, ocv)
+        outs = self._battery(soc, pb, P, ocv, sw)
         self.battery = ca.Function(
             "battery",
             [soc, pb, p],
@@ -248,7 +297,8 @@ class ModelFunctions:
 
     # ---------------------------------------------------------------- physics
     def _power_flow(self, v, a, grade, wind, P: Params, p):
-        f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P)
+        sw = self.sw
+        f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P, sw)
         f_total = f_aero + f_roll + f_grade + f_inertia
         r = P["body.wheel_radius_m"]
         G = P["driveline.gear_ratio"] * P["driveline.final_drive_ratio"]
@@ -257,15 +307,16 @@ class ModelFunctions:
         w_wheel = v / r
         w_motor = w_wheel * G
         p_wheel = f_total * v
-        t_lim = motor_torque_limit(w_motor, P)
-        traction = f_total >= 0
+        t_lim = motor_torque_limit(w_motor, P, sw)
         # braking: motor torque limited by its curve and by the charge limit at the shaft
         t_regen = P["driveline.regen_gain"] * t_wheel * eta / G
-        t_regen = ca.fmax(t_regen, -t_lim)
-        t_regen = ca.fmax(t_regen, -P["battery.max_charge_power_w"] / ca.fmax(w_motor, 1e-3))
-        t_motor = ca.if_else(traction, t_wheel / (G * eta), t_regen)
+        t_regen = sw.max(t_regen, -t_lim, 10.0)
+        t_regen = sw.max(t_regen, -P["battery.max_charge_power_w"] / ca.fmax(w_motor, 1e-3), 10.0)
+        # traction where the tractive force is positive (smoothed over about ±300 N)
+        t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
         p_mech = t_motor * w_motor
-        p_wheel_motor_side = ca.if_else(traction, p_wheel, t_regen * G / eta * w_wheel)
+        p_wheel_motor_side = sw.select(f_total, p_wheel, t_regen * G / eta * w_wheel, 300.0)
+        traction = f_total >= 0
         p_friction = p_wheel_motor_side - p_wheel  # >= 0: dissipated by friction brakes
         p_driveline = p_mech - p_wheel_motor_side  # >= 0 in both directions
         p_loss = self.motor_loss(t_motor, w_motor, p)
@@ -289,7 +340,7 @@ class ModelFunctions:
         )  # fmt: skip
 
     @staticmethod
-    def _battery(soc, pb, P: Params, ocv):
+    def _battery(soc, pb, P: Params, ocv, sw: Switches):
         ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
         voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
         res = ns / npar * P["battery.cell_resistance_ohm"]
@@ -299,10 +350,8 @@ class ModelFunctions:
         v_term = voc - current * res
         loss = current**2 * res
         p_max = voc**2 / (4 * res)
-        eff = ca.if_else(
-            current > 0,
-            1 / P["battery.discharge_efficiency"],
-            P["battery.charge_efficiency"],
+        eff = sw.select(
+            current, 1 / P["battery.discharge_efficiency"], P["battery.charge_efficiency"], 5.0
         )
         soc_rate = -eff * current / (3600 * cap_ah)
         return current, voc, v_term, loss, p_max, soc_rate
@@ -351,15 +400,18 @@ class ModelFunctions:
         return pf_chunk, bat_chunk
 
 
-def model_functions(vehicle: Vehicle) -> ModelFunctions:
+def model_functions(
+    vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0
+) -> ModelFunctions:
     """The (cached) :class:`ModelFunctions` for a vehicle's structure.
 
     Vehicles that differ only in scalar parameters share one set of Functions.
+    ``smooth=True`` gives the smoothed variant for optimisers (see :class:`Switches`).
     """
-    key = vehicle.structure_key()
+    key = (vehicle.structure_key(), smooth, smoothing_scale)
     cached = _CACHE.get(key)
     if cached is None:
-        cached = _CACHE[key] = ModelFunctions(vehicle)
+        cached = _CACHE[key] = ModelFunctions(vehicle, smooth, smoothing_scale)
     return cached
 
 

@@ -1,1 +1,21 @@
-"""Eco-driving optimal control (to come: see the eco-driving issue)."""
+"""Eco-driving optimal control: speed profiles with the smallest SOC drop.
+
+The NLPs call the same CasADi model Functions as :func:`evplan.simulate`, on the same
+discretisation; see ``docs/ocp_formulation.md``.
+"""
+
+from evplan.ocp.eco import MODES, OcpResult, minimum_time, optimize, pareto, trip_from_cycle
+from evplan.ocp.problem import Comfort, Phase, Trip, TripNLP
+
+__all__ = [
+    "MODES",
+    "Comfort",
+    "OcpResult",
+    "Phase",
+    "Trip",
+    "TripNLP",
+    "minimum_time",
+    "optimize",
+    "pareto",
+    "trip_from_cycle",
+]

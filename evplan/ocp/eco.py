@@ -1,0 +1,435 @@
+"""Eco-driving problems on cycles and routes: build, solve, check, compare."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.errors import InputError
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, atomic_write, simulate
+from evplan.ocp.bounds import lower_bounds
+from evplan.ocp.problem import Comfort, Phase, Solution, Trip, TripNLP
+
+MODES = ("same-schedule", "same-stops", "route")
+
+
+@dataclass(eq=False)
+class OcpResult:
+    """An eco-driving solution, checked by re-simulation.
+
+    Attributes
+    ----------
+    success : bool
+        True when the solver converged and the profile is usable.
+    status : str
+        Solver return status.
+    message : str
+        Why it failed (empty on success), e.g. the fastest feasible trip time.
+    mode : str
+        ``same-schedule``, ``same-stops`` or ``route``.
+    trip_time_s, distance_m : float
+        Of the optimal profile.
+    predicted_soc_drop : float
+        SOC drop the optimiser predicts [-].
+    simulation : SimulationResult or None
+        :func:`evplan.simulate` of the optimal profile (the check).
+    baseline : SimulationResult or None
+        The reference cycle, for cycle-based modes.
+    bounds : dict
+        Lower bounds on the SOC drop (see :mod:`evplan.ocp.bounds`).
+    iterations, solve_time_s, build_time_s, solver
+        Solver statistics.
+    comfort_weight, comfort_term : float
+        The comfort weight and its value in the objective (0 when off).
+    """
+
+    success: bool
+    status: str
+    message: str
+    mode: str
+    vehicle: Vehicle
+    profile: DriveCycle | None
+    trip_time_s: float
+    distance_m: float
+    predicted_soc_drop: float
+    simulation: SimulationResult | None
+    baseline: SimulationResult | None
+    bounds: dict
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    solver: str
+    comfort_weight: float = 0.0
+    comfort_term: float = 0.0
+    name: str = ""
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def resimulated_soc_drop(self) -> float:
+        """SOC drop of the optimal profile under :func:`evplan.simulate` [-]."""
+        return self.simulation.summary["soc_drop"] if self.simulation else math.nan
+
+    @property
+    def mismatch_percent(self) -> float:
+        """(re-simulated − predicted)/predicted SOC drop [%]."""
+        if not self.simulation:
+            return math.nan
+        return 100 * (self.resimulated_soc_drop - self.predicted_soc_drop) / self.predicted_soc_drop
+
+    @property
+    def saving_percent(self) -> float:
+        """Saving in SOC drop against the baseline cycle [%] (NaN without a baseline)."""
+        if not (self.baseline and self.simulation):
+            return math.nan
+        b = self.baseline.summary["soc_drop"]
+        return 100 * (b - self.resimulated_soc_drop) / b
+
+    def as_cycle(self) -> DriveCycle:
+        """The optimal speed profile as a :class:`DriveCycle`."""
+        if self.profile is None:
+            raise InputError(f"no profile: the solve failed ({self.message or self.status})")
+        return self.profile
+
+    def summary(self) -> dict:
+        """The JSON summary (see the CLI contract)."""
+        s = {
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "mode": self.mode,
+            "name": self.name,
+            "vehicle": self.vehicle.name,
+            "trip_time_s": self.trip_time_s,
+            "distance_m": self.distance_m,
+            "soc_drop": self.predicted_soc_drop,
+            "resimulated_soc_drop": self.resimulated_soc_drop,
+            "mismatch_percent": self.mismatch_percent,
+            "baseline_soc_drop": self.baseline.summary["soc_drop"] if self.baseline else None,
+            "saving_percent": self.saving_percent,
+            "solve_time_s": self.solve_time_s,
+            "build_time_s": self.build_time_s,
+            "iterations": self.iterations,
+            "solver": self.solver,
+            "comfort_weight": self.comfort_weight,
+            "comfort_term": self.comfort_term,
+            "bounds": self.bounds,
+            **self.extra,
+        }
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+
+    def comparison(self) -> pd.DataFrame:
+        """Baseline vs optimal: trip time, distance, SOC drop, Wh/km, peak/min current, saving."""
+        rows = {}
+        for label, res in (("baseline", self.baseline), ("optimal", self.simulation)):
+            if res is None:
+                continue
+            s = res.summary
+            rows[label] = {
+                "trip_time_s": s["duration_s"],
+                "distance_m": s["distance_m"],
+                "soc_drop": s["soc_drop"],
+                "energy_wh_per_km": s["energy_wh_per_km"],
+                "max_battery_current_a": s["max_battery_current_a"],
+                "min_battery_current_a": s["min_battery_current_a"],
+                "max_battery_power_w": s["max_battery_power_w"],
+            }
+        df = pd.DataFrame(rows).T
+        if "baseline" in rows and "optimal" in rows:
+            df.loc["saving_percent"] = (
+                100 * (df.loc["baseline"] - df.loc["optimal"]) / df.loc["baseline"]
+            )
+        return df
+
+    def write(self, out_dir: str | Path) -> Path:
+        """Write ``profile.csv`` (``time_s, speed_mps, …``) and ``summary.json``."""
+        out = Path(out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        if self.simulation is not None:
+            ts = self.simulation.timeseries
+            atomic_write(out / "profile.csv", ts.to_csv(index=False))
+            atomic_write(out / "comparison.csv", self.comparison().to_csv())
+        atomic_write(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")
+        return out
+
+
+# ------------------------------------------------------------------- building
+def _check_cycle(cycle: DriveCycle) -> None:
+    if cycle.speed_mps[0] > 1e-9 or cycle.speed_mps[-1] > 1e-9:
+        raise InputError(f"cycle {cycle.name!r} must start and end at rest for eco-driving")
+    if np.any(cycle.wind_speed_mps != 0):
+        raise InputError("eco-driving with wind is not supported yet; use a cycle without wind")
+
+
+def trip_from_cycle(
+    cycle: DriveCycle,
+    mode: str,
+    *,
+    trip_time_s: float | None = None,
+    speed_limit_mps: float | None = None,
+) -> tuple[Trip, list[np.ndarray]]:
+    """Phases of a cycle (one per micro-trip) and the cycle's speeds as initial guess.
+
+    ``same-schedule`` fixes each micro-trip's duration; ``same-stops`` frees them, with the
+    total (dwell included) at most ``trip_time_s`` (default: the cycle's duration).
+    """
+    _check_cycle(cycle)
+    if mode not in ("same-schedule", "same-stops"):
+        raise InputError(f"mode must be 'same-schedule' or 'same-stops', got {mode!r}")
+    bounds = cycle.microtrip_bounds()
+    t, v = cycle.time_s, cycle.speed_mps
+    cap = speed_limit_mps or float(v.max())
+    grade_fn = None
+    if np.any(cycle.grade != 0):
+        d, g = cycle.distance_m, cycle.grade
+        lut = ca.interpolant("cycle_grade", "linear", [d], g)
+        grade_fn = lut
+    phases, guesses = [], []
+    for i, (s, e) in enumerate(bounds):
+        nxt = bounds[i + 1][0] if i + 1 < len(bounds) else cycle.n_samples - 1
+        seg = v[s : e + 1]
+        dist = float(np.sum(0.5 * (seg[1:] + seg[:-1]) * np.diff(t[s : e + 1])))
+        phases.append(Phase(
+            distance_m=dist,
+            n_intervals=e - s,
+            duration_s=float(t[e] - t[s]) if mode == "same-schedule" else None,
+            dwell_s=float(t[nxt] - t[e]),
+            dwell_intervals=max(nxt - e, 1) if t[nxt] > t[e] else 0,
+            start_m=float(cycle.distance_m[s]),
+            speed_limit_mps=cap,
+            grade=grade_fn if grade_fn is not None else 0.0,
+        ))  # fmt: skip
+        guesses.append(seg.copy())
+    limit = None
+    if mode == "same-stops":
+        limit = float(trip_time_s if trip_time_s is not None else cycle.duration_s)
+    trip = Trip(
+        phases=phases,
+        name=cycle.name,
+        trip_time_limit_s=limit,
+        initial_dwell_s=float(t[bounds[0][0]] - t[0]) if bounds else 0.0,
+        initial_dwell_intervals=max(bounds[0][0], 1) if bounds else 1,
+        position_dependent=grade_fn is not None,
+    )
+    return trip, guesses
+
+
+def _profile_cycle(sol: Solution, trip: Trip, vehicle_name: str, grade_fn=None) -> DriveCycle:
+    grade = None
+    if grade_fn is not None:
+        d = np.concatenate(
+            [[0.0], np.cumsum(0.5 * (sol.speed_mps[1:] + sol.speed_mps[:-1]) * np.diff(sol.time_s))]
+        )
+        grade = np.asarray(grade_fn(d), dtype=float).ravel()
+    return DriveCycle(
+        name=f"{trip.name}_eco",
+        time_s=sol.time_s,
+        speed_mps=np.where(sol.speed_mps < 1e-7, 0.0, sol.speed_mps),
+        grade=grade,
+        provenance=f"evplan eco-driving optimum for {vehicle_name} on {trip.name}",
+    )
+
+
+def solve_trip(
+    vehicle: Vehicle,
+    trip: Trip,
+    *,
+    mode: str,
+    comfort: Comfort = Comfort(),
+    solver: str = "ipopt",
+    guesses: list[np.ndarray] | None = None,
+    baseline: SimulationResult | None = None,
+    grade_fn=None,
+    nlp: TripNLP | None = None,
+    warm: Solution | None = None,
+    trip_time_s: float | None = None,
+) -> tuple[OcpResult, TripNLP, Solution]:
+    """Solve a built trip; re-simulate the optimum; explain a failure."""
+    nlp = nlp or TripNLP(vehicle, trip, comfort, solver=solver)
+    if guesses is not None and warm is None:
+        nlp.set_initial_speeds(
+            guesses,
+            [
+                ph.duration_s or _guess_duration(g)
+                for ph, g in zip(trip.phases, guesses, strict=True)
+            ],
+            soc=None,
+        )
+    sol = nlp.solve(trip_time_s, warm=warm)
+    limit = trip_time_s if trip_time_s is not None else trip.trip_time_limit_s
+    message = ""
+    profile = sim = None
+    if sol.success:
+        profile = _profile_cycle(sol, trip, vehicle.name, grade_fn)
+        sim = simulate(vehicle, profile)
+    else:
+        message = f"solver did not converge: {sol.status}"
+        if nlp.free_timing:
+            t_min = minimum_time(vehicle, trip, comfort)
+            if limit is not None and t_min > limit:
+                message = (
+                    f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
+                    f"(asked for at most {limit:.0f} s)"
+                )
+    total = float(sol.time_s[-1])
+    bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
+    res = OcpResult(
+        success=sol.success, status=sol.status, message=message, mode=mode, vehicle=vehicle,
+        profile=profile, trip_time_s=total, distance_m=trip.distance_m,
+        predicted_soc_drop=sol.predicted_soc_drop, simulation=sim, baseline=baseline,
+        bounds=bounds, iterations=sol.iterations, solve_time_s=sol.solve_time_s,
+        build_time_s=nlp.build_time_s, solver=solver, comfort_weight=comfort.weight,
+        comfort_term=sol.comfort_term, name=trip.name,
+    )  # fmt: skip
+    return res, nlp, sol
+
+
+def _guess_duration(speeds: np.ndarray) -> float:
+    return float(len(speeds) - 1)
+
+
+def minimum_time(vehicle: Vehicle, trip: Trip, comfort: Comfort = Comfort()) -> float:
+    """The shortest trip time (dwell included) the vehicle can achieve [s]."""
+    free = Trip(
+        phases=[Phase(**{**ph.__dict__, "duration_s": None}) for ph in trip.phases],
+        name=trip.name, trip_time_limit_s=None, initial_dwell_s=trip.initial_dwell_s,
+        initial_dwell_intervals=trip.initial_dwell_intervals,
+        position_dependent=trip.position_dependent, meta=dict(trip.meta),
+    )  # fmt: skip
+    nlp = TripNLP(vehicle, free, comfort, objective="time")
+    sol = nlp.solve()
+    if not sol.success:
+        raise InputError(f"cannot find the minimum trip time ({sol.status})")
+    return float(sol.time_s[-1])
+
+
+def optimize(
+    vehicle: Vehicle,
+    *,
+    cycle: DriveCycle | None = None,
+    route=None,
+    mode: str | None = None,
+    trip_time_s: float | None = None,
+    comfort: Comfort = Comfort(),
+    solver: str = "ipopt",
+    speed_limit_mps: float | None = None,
+) -> OcpResult:
+    """Find the speed profile with the smallest SOC drop.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : DriveCycle, optional
+        Reference cycle (modes ``same-schedule`` and ``same-stops``).
+    route : Route, optional
+        A route (see :func:`evplan.ocp.read_route`); needs ``trip_time_s``.
+    mode : str, optional
+        ``same-schedule`` (default for cycles): every micro-trip keeps its distance and
+        duration; ``same-stops``: the stops and dwell times stay, the total time is at most
+        ``trip_time_s`` (default: the cycle's duration).
+    trip_time_s : float, optional
+        Trip-time limit [s].
+    comfort : Comfort
+        Acceleration and jerk bounds, comfort weight.
+    solver : {"ipopt", "fatrop"}
+    speed_limit_mps : float, optional
+        Speed cap for cycle modes (default: the cycle's maximum speed) [m/s].
+
+    Returns
+    -------
+    OcpResult
+        ``success = False`` with a reason when the problem is infeasible or the solver
+        fails; never a silent profile.
+    """
+    if (cycle is None) == (route is None):
+        raise InputError("give exactly one of cycle= or route=")
+    if route is not None:
+        from evplan.ocp.route import trip_from_route
+
+        if trip_time_s is None:
+            raise InputError(
+                "a route needs trip_time_s (the trip-time limit)", source="trip_time_s"
+            )
+        trip, grade_fn = trip_from_route(route, trip_time_s)
+        res, _, _ = solve_trip(
+            vehicle, trip, mode="route", comfort=comfort, solver=solver, grade_fn=grade_fn
+        )
+        return res
+    mode = mode or "same-schedule"
+    if (
+        mode == "same-schedule"
+        and trip_time_s is not None
+        and abs(trip_time_s - cycle.duration_s) > 1e-6
+    ):
+        raise InputError(
+            "same-schedule keeps the cycle's timing; use --mode same-stops to change the trip time",
+            source="trip_time_s",
+        )
+    trip, guesses = trip_from_cycle(
+        cycle, mode, trip_time_s=trip_time_s, speed_limit_mps=speed_limit_mps
+    )
+    baseline = simulate(vehicle, cycle)
+    grade_fn = trip.phases[0].grade if trip.position_dependent else None
+    res, _, _ = solve_trip(
+        vehicle,
+        trip,
+        mode=mode,
+        comfort=comfort,
+        solver=solver,
+        guesses=guesses,
+        baseline=baseline,
+        grade_fn=grade_fn,
+        trip_time_s=None,
+    )
+    return res
+
+
+def pareto(
+    vehicle: Vehicle,
+    cycle: DriveCycle,
+    trip_times_s,
+    *,
+    comfort: Comfort = Comfort(),
+    solver: str = "ipopt",
+    progress: Callable[[str], None] | None = None,
+) -> list[OcpResult]:
+    """SOC drop versus trip-time limit (same stops), each solve warm-started from its neighbour.
+
+    The NLP is built once; limits are solved from the tightest to the loosest.
+    """
+    times = sorted(float(t) for t in trip_times_s)
+    trip, guesses = trip_from_cycle(cycle, "same-stops", trip_time_s=times[0])
+    baseline = simulate(vehicle, cycle)
+    nlp = TripNLP(vehicle, trip, comfort, solver=solver)
+    nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
+    out, warm = [], None
+    for i, t in enumerate(times):
+        res, nlp, sol = solve_trip(
+            vehicle,
+            trip,
+            mode="same-stops",
+            comfort=comfort,
+            solver=solver,
+            baseline=baseline,
+            nlp=nlp,
+            warm=warm,
+            trip_time_s=t,
+        )
+        res.extra["trip_time_limit_s"] = t
+        out.append(res)
+        if sol.success:
+            warm = sol
+        if progress:
+            progress(
+                f"pareto point {i + 1}/{len(times)}: limit {t:.0f} s, SOC drop "
+                f"{res.predicted_soc_drop * 100:.3f} %-pt, {res.status}, {res.solve_time_s:.2f} s"
+            )
+    return out
