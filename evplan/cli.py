@@ -180,6 +180,167 @@ def _cmd_reproduce(args) -> int:
     return 0
 
 
+def _comfort(args):
+    from evplan.ocp import Comfort
+
+    return Comfort(
+        max_acceleration_mps2=args.max_acceleration_mps2,
+        max_deceleration_mps2=args.max_deceleration_mps2,
+        max_jerk_mps3=None if args.max_jerk_mps3 <= 0 else args.max_jerk_mps3,
+        weight=args.comfort_weight,
+    )
+
+
+def _print_ocp(res) -> None:
+    s = res.summary()
+    if not res.success:
+        return
+    print(
+        f"  {res.name} ({res.mode}): trip {s['trip_time_s']:.0f} s, {s['distance_m'] / 1000:.3f} km"
+    )
+    print(
+        f"  SOC drop: optimal {s['soc_drop'] * 100:.4f} %-pt (re-simulated "
+        f"{s['resimulated_soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)"
+    )
+    if s["baseline_soc_drop"] is not None:
+        print(
+            f"  baseline {s['baseline_soc_drop'] * 100:.4f} %-pt, saving "
+            f"{s['saving_percent']:.2f} %"
+        )
+    b = s["bounds"]
+    print(
+        f"  lower bounds: same-stops {b['same_stops_soc_drop'] * 100:.4f}, no-stop "
+        f"{b['no_stop_soc_drop'] * 100:.4f} %-pt"
+    )
+    print(
+        f"  solver {s['solver']}: {s['status']}, {s['iterations']} iterations, "
+        f"{s['solve_time_s']:.2f} s (+ {s['build_time_s']:.2f} s to build the NLP)"
+    )
+
+
+def _cmd_optimize(args) -> int:
+    from pathlib import Path
+
+    from evplan.cycles import load_cycle
+    from evplan.model import load_vehicle
+    from evplan.ocp import optimize
+    from evplan.ocp.route import load_route
+    from evplan.reports.eco import write_eco_report
+
+    if (args.cycle is None) == (args.route is None):
+        raise EvplanError("give exactly one of --cycle or --route")
+    vehicle = load_vehicle(args.vehicle)
+    comfort = _comfort(args)
+    route = None
+    if args.route:
+        route = load_route(args.route)
+        if args.trip_time_s is None:
+            raise EvplanError("--route needs --trip-time-s (the trip-time limit)")
+        if args.mode:
+            raise EvplanError("--mode applies to --cycle; a route always has free timing")
+        _progress(f"optimising {route.name} for {vehicle.name} within {args.trip_time_s:g} s")
+        res = optimize(
+            vehicle, route=route, trip_time_s=args.trip_time_s, comfort=comfort, solver=args.solver
+        )
+    else:
+        cycle = load_cycle(args.cycle)
+        mode = args.mode or "same-schedule"
+        _progress(f"optimising {cycle.name} ({mode}) for {vehicle.name}")
+        res = optimize(
+            vehicle,
+            cycle=cycle,
+            mode=mode,
+            trip_time_s=args.trip_time_s,
+            comfort=comfort,
+            solver=args.solver,
+        )
+    _print_ocp(res)
+    if args.out:
+        out = Path(args.out)
+        res.write(out)
+        write_eco_report(res, out / "eco_driving.pdf", route=route)
+        print(f"  wrote {out}/profile.csv, summary.json, comparison.csv, eco_driving.pdf")
+    if not res.success:
+        print(f"evplan: error: {res.message or res.status}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_pareto(args) -> int:
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from evplan.cycles import load_cycle
+    from evplan.model import load_vehicle
+    from evplan.model.simulate import atomic_write
+    from evplan.ocp import minimum_time, pareto, trip_from_cycle
+    from evplan.reports.eco import write_pareto_report
+
+    vehicle = load_vehicle(args.vehicle)
+    cycle = load_cycle(args.cycle)
+    comfort = _comfort(args)
+    if args.trip_times_s:
+        times = [float(x) for x in args.trip_times_s.split(",")]
+    else:
+        trip, _ = trip_from_cycle(cycle, "same-stops")
+        t_min = minimum_time(vehicle, trip, comfort)
+        _progress(f"fastest feasible trip: {t_min:.0f} s (cycle: {cycle.duration_s:.0f} s)")
+        lo = max(1.03 * t_min, 0.8 * cycle.duration_s)
+        times = list(np.linspace(lo, 1.3 * cycle.duration_s, args.points))
+    results = pareto(vehicle, cycle, times, comfort=comfort, solver=args.solver, progress=_progress)
+    rows = [
+        "trip_time_limit_s,trip_time_s,success,status,soc_drop,resimulated_soc_drop,"
+        "mismatch_percent,same_stops_bound,no_stop_bound,iterations,solve_time_s"
+    ]
+    for r in results:
+        b = r.bounds or {}
+        rows.append(
+            ",".join(
+                str(x)
+                for x in (
+                    r.extra["trip_time_limit_s"],
+                    r.trip_time_s,
+                    r.success,
+                    r.status,
+                    r.predicted_soc_drop,
+                    r.resimulated_soc_drop,
+                    r.mismatch_percent,
+                    b.get("same_stops_soc_drop", ""),
+                    b.get("no_stop_soc_drop", ""),
+                    r.iterations,
+                    r.solve_time_s,
+                )
+            )
+        )
+    print("\n".join(rows))
+    if args.out:
+        out = Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        atomic_write(out / "pareto.csv", "\n".join(rows) + "\n")
+        atomic_write(
+            out / "summary.json", json.dumps([r.summary() for r in results], indent=2) + "\n"
+        )
+        write_pareto_report(results, out / "pareto.pdf")
+        print(f"  wrote {out}/pareto.csv, summary.json, pareto.pdf")
+    return 0 if all(r.success for r in results) else 1
+
+
+def _add_ocp_options(p) -> None:
+    p.add_argument("--solver", choices=["ipopt", "fatrop"], default="ipopt")
+    p.add_argument("--max-acceleration-mps2", type=float, default=2.0)
+    p.add_argument("--max-deceleration-mps2", type=float, default=2.5)
+    p.add_argument("--max-jerk-mps3", type=float, default=2.5, help="0 for no jerk bound")
+    p.add_argument(
+        "--comfort-weight",
+        type=float,
+        default=0.0,
+        help="weight on the integral of acceleration squared (default 0: off)",
+    )
+    p.add_argument("--out", help="output folder")
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command."""
     parser = argparse.ArgumentParser(
@@ -204,6 +365,37 @@ def build_parser() -> argparse.ArgumentParser:
         help="SOC at the start, 0-1 (default: from the vehicle file)",
     )
     sim.set_defaults(func=_cmd_simulate)
+
+    opt = sub.add_parser(
+        "optimize",
+        help="eco-driving: the speed profile with the smallest SOC drop",
+        description="Find the speed profile with the smallest SOC drop for a cycle "
+        "(same-schedule: every micro-trip keeps distance and duration; same-stops: stops and "
+        "dwell times stay, total time at most --trip-time-s) or a route file.",
+    )
+    opt.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
+    opt.add_argument("--cycle", help="packaged cycle name or CSV path")
+    opt.add_argument("--route", help="packaged route name or route TOML path")
+    opt.add_argument("--mode", choices=["same-schedule", "same-stops"])
+    opt.add_argument("--trip-time-s", type=float, help="trip-time limit [s]")
+    _add_ocp_options(opt)
+    opt.set_defaults(func=_cmd_optimize)
+
+    par = sub.add_parser(
+        "pareto",
+        help="SOC drop vs trip time (same stops), warm-started sweep",
+        description="Solve the same-stops problem for a range of trip-time limits.",
+    )
+    par.add_argument("--vehicle", required=True)
+    par.add_argument("--cycle", required=True)
+    par.add_argument("--points", type=int, default=10)
+    par.add_argument(
+        "--trip-times-s",
+        help="comma-separated limits [s] (default: a range "
+        "from just above the fastest feasible time to 1.3 x the cycle)",
+    )
+    _add_ocp_options(par)
+    par.set_defaults(func=_cmd_pareto)
 
     rep = sub.add_parser(
         "reproduce",

@@ -20,6 +20,7 @@ from evplan.ocp.bounds import lower_bounds
 from evplan.ocp.problem import Comfort, Phase, Solution, Trip, TripNLP
 
 MODES = ("same-schedule", "same-stops", "route")
+DEFAULT_COMFORT = Comfort()
 
 
 @dataclass(eq=False)
@@ -228,7 +229,7 @@ def _profile_cycle(sol: Solution, trip: Trip, vehicle_name: str, grade_fn=None) 
         d = np.concatenate(
             [[0.0], np.cumsum(0.5 * (sol.speed_mps[1:] + sol.speed_mps[:-1]) * np.diff(sol.time_s))]
         )
-        grade = np.asarray(grade_fn(d), dtype=float).ravel()
+        grade = np.asarray(grade_fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
     return DriveCycle(
         name=f"{trip.name}_eco",
         time_s=sol.time_s,
@@ -243,7 +244,7 @@ def solve_trip(
     trip: Trip,
     *,
     mode: str,
-    comfort: Comfort = Comfort(),
+    comfort: Comfort = DEFAULT_COMFORT,
     solver: str = "ipopt",
     guesses: list[np.ndarray] | None = None,
     baseline: SimulationResult | None = None,
@@ -296,7 +297,7 @@ def _guess_duration(speeds: np.ndarray) -> float:
     return float(len(speeds) - 1)
 
 
-def minimum_time(vehicle: Vehicle, trip: Trip, comfort: Comfort = Comfort()) -> float:
+def minimum_time(vehicle: Vehicle, trip: Trip, comfort: Comfort = DEFAULT_COMFORT) -> float:
     """The shortest trip time (dwell included) the vehicle can achieve [s]."""
     free = Trip(
         phases=[Phase(**{**ph.__dict__, "duration_s": None}) for ph in trip.phases],
@@ -318,7 +319,7 @@ def optimize(
     route=None,
     mode: str | None = None,
     trip_time_s: float | None = None,
-    comfort: Comfort = Comfort(),
+    comfort: Comfort = DEFAULT_COMFORT,
     solver: str = "ipopt",
     speed_limit_mps: float | None = None,
 ) -> OcpResult:
@@ -397,7 +398,7 @@ def pareto(
     cycle: DriveCycle,
     trip_times_s,
     *,
-    comfort: Comfort = Comfort(),
+    comfort: Comfort = DEFAULT_COMFORT,
     solver: str = "ipopt",
     progress: Callable[[str], None] | None = None,
 ) -> list[OcpResult]:

@@ -141,6 +141,7 @@ class TripNLP:
         solver: str = "ipopt",
     ):
         t0 = time.perf_counter()
+        comfort = comfort or Comfort()
         if objective not in ("soc", "time"):
             raise InputError(f"objective must be 'soc' or 'time', got {objective!r}")
         self.vehicle, self.trip, self.comfort, self.kind = vehicle, trip, comfort, objective
@@ -316,7 +317,7 @@ class TripNLP:
         dt = time.perf_counter() - t0
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        v, hh, soc, drop, comfort_term, ttime, _ = (np.asarray(o).ravel() for o in self._outputs(x))
+        v, hh, soc, drop, comfort_term, _, _ = (np.asarray(o).ravel() for o in self._outputs(x))
         times = np.concatenate([[0.0], np.cumsum(hh)])
         speeds = v
         success = bool(st.get("success", False))

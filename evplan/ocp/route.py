@@ -1,0 +1,295 @@
+"""Routes: speed limits, elevation and stop signs along a distance, read from TOML.
+
+Format (all keys optional except ``[route] length_m``)::
+
+    [route]
+    name = "hilly_commute"
+    length_m = 6500.0
+    default_speed_limit_kmh = 50.0   # where no [[speed_limit]] segment applies
+    smoothing_m = 15.0               # width of the smooth transitions in the NLP
+
+    [[speed_limit]]                  # sorted, non-overlapping segments
+    start_m = 0.0
+    end_m = 2200.0
+    limit_kmh = 50.0
+
+    [[stop]]                         # stop sign: come to rest, stand at least dwell_s
+    position_m = 2200.0
+    dwell_s = 10.0
+
+    [elevation]                      # piecewise-linear profile
+    distance_m = [0.0, 1500.0, 3000.0]
+    elevation_m = [120.0, 160.0, 135.0]
+
+In the NLP, limits and grade become smooth functions of position (tanh steps of width
+``smoothing_m``); a speed-limit *drop* is shifted ahead by four widths so the smooth
+limit never exceeds the posted one.
+"""
+
+from __future__ import annotations
+
+import difflib
+import tomllib
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from evplan.errors import InputError
+from evplan.ocp.problem import Phase, Trip
+from evplan.units import kmh_to_mps
+
+_ROUTES = resources.files("evplan.ocp") / "data" / "routes"
+
+_KEYS = {
+    "route": {"name", "length_m", "default_speed_limit_kmh", "smoothing_m", "description"},
+    "speed_limit": {"start_m", "end_m", "limit_kmh"},
+    "stop": {"position_m", "dwell_s"},
+    "elevation": {"distance_m", "elevation_m"},
+}
+
+
+@dataclass(frozen=True)
+class Route:
+    """A route: length, speed-limit segments, stops, elevation profile (SI units)."""
+
+    name: str
+    length_m: float
+    limits: tuple[tuple[float, float, float], ...]  # (start_m, end_m, limit_mps)
+    default_limit_mps: float
+    stops: tuple[tuple[float, float], ...]  # (position_m, dwell_s)
+    elevation_distance_m: tuple[float, ...]
+    elevation_m: tuple[float, ...]
+    smoothing_m: float = 15.0
+    source: str = ""
+
+    def limit_at(self, s):
+        """Posted speed limit at positions ``s`` [m/s] (piecewise constant, numpy)."""
+        s = np.asarray(s, dtype=float)
+        out = np.full(s.shape, self.default_limit_mps)
+        for a, b, v in self.limits:
+            out = np.where((s >= a) & (s <= b), v, out)
+        return out
+
+    def grade_at(self, s):
+        """Grade of the piecewise-linear elevation profile at positions ``s`` [-] (numpy)."""
+        d, e = np.asarray(self.elevation_distance_m), np.asarray(self.elevation_m)
+        if d.size < 2:
+            return np.zeros_like(np.asarray(s, dtype=float))
+        g = np.diff(e) / np.diff(d)
+        idx = np.clip(np.searchsorted(d, s, side="right") - 1, 0, g.size - 1)
+        return g[idx]
+
+    @property
+    def elevation_gain_m(self) -> float:
+        """Net elevation change end minus start [m]."""
+        return float(self.elevation_m[-1] - self.elevation_m[0]) if self.elevation_m else 0.0
+
+    # smooth symbolic versions for the NLP ------------------------------------
+    def _breaks(self):
+        """Positions where the posted limit changes, with the values before/after."""
+        pts = np.unique(np.r_[[a for a, _, _ in self.limits], [b for _, b, _ in self.limits]])
+        pts = pts[(pts > 0) & (pts < self.length_m)]
+        eps = 1e-6
+        return [(x, float(self.limit_at(x - eps)), float(self.limit_at(x + eps))) for x in pts]
+
+    def smooth_limit(self, s):
+        """Smooth speed limit never above the posted one (for symbolic ``s``)."""
+        w = self.smoothing_m
+        v = float(self.limit_at(0.0)) + 0 * s
+        for x, before, after in self._breaks():
+            shift = -4 * w if after < before else 4 * w
+            v = v + (after - before) * 0.5 * (1 + ca.tanh((s - x - shift) / w))
+        return v
+
+    def smooth_grade(self, s):
+        """Smooth grade profile (for symbolic ``s``)."""
+        d = np.asarray(self.elevation_distance_m)
+        if d.size < 2:
+            return 0 * s
+        g = np.diff(np.asarray(self.elevation_m)) / np.diff(d)
+        w = self.smoothing_m
+        out = g[0] + 0 * s
+        for j in range(1, g.size):
+            out = out + (g[j] - g[j - 1]) * 0.5 * (1 + ca.tanh((s - d[j]) / w))
+        return out
+
+
+def available_routes() -> list[str]:
+    """Names of the packaged example routes."""
+    return sorted(p.name[:-5] for p in _ROUTES.iterdir() if p.name.endswith(".toml"))
+
+
+def load_route(name_or_path: str | Path) -> Route:
+    """Load a packaged route by name or a route TOML file by path."""
+    s = str(name_or_path)
+    if "/" in s or "\\" in s or s.endswith(".toml"):
+        p = Path(s)
+        if not p.is_file():
+            raise InputError("no such file", source=s)
+        return read_route_text(p.read_text(encoding="utf-8-sig"), source=s)
+    names = available_routes()
+    if s not in names:
+        close = difflib.get_close_matches(s, names, n=1)
+        hint = f" Did you mean {close[0]!r}?" if close else ""
+        raise InputError(
+            f"unknown route {s!r}.{hint} Packaged: {', '.join(names)}; or a .toml path",
+            source="route",
+        )
+    return read_route_text((_ROUTES / f"{s}.toml").read_text(encoding="utf-8"), source=f"{s}.toml")
+
+
+def read_route_text(text: str, source: str = "<route>") -> Route:
+    """Parse and validate route TOML text; errors name the table, entry and key."""
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"not valid TOML: {exc}", source=source) from None
+    for table in data:
+        if table not in _KEYS:
+            close = difflib.get_close_matches(table, list(_KEYS), n=1)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            raise InputError(
+                f"unknown table [{table}].{hint} Valid: {', '.join(_KEYS)}", source=source
+            )
+
+    def check_keys(table, entry, where):
+        for k in entry:
+            if k not in _KEYS[table]:
+                close = difflib.get_close_matches(k, sorted(_KEYS[table]), n=1)
+                hint = f" Did you mean {close[0]!r}?" if close else ""
+                raise InputError(f"{where}: unknown key {k!r}.{hint}", source=source)
+
+    def num(entry, key, where, *, positive=False, nonneg=False):
+        if key not in entry:
+            raise InputError(f"{where}: missing {key}", source=source)
+        v = entry[key]
+        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+            raise InputError(f"{where}: {key} must be a number, got {v!r}", source=source)
+        if positive and v <= 0:
+            raise InputError(f"{where}: {key} must be positive, got {v}", source=source)
+        if nonneg and v < 0:
+            raise InputError(f"{where}: {key} must not be negative, got {v}", source=source)
+        return float(v)
+
+    head = data.get("route", {})
+    check_keys("route", head, "[route]")
+    length = num(head, "length_m", "[route]", positive=True)
+    default = (
+        kmh_to_mps(num(head, "default_speed_limit_kmh", "[route]", positive=True))
+        if "default_speed_limit_kmh" in head
+        else kmh_to_mps(50.0)
+    )
+    smoothing = (
+        num(head, "smoothing_m", "[route]", positive=True) if "smoothing_m" in head else 15.0
+    )
+
+    limits = []
+    prev_end = None
+    for i, seg in enumerate(data.get("speed_limit", [])):
+        where = f"[[speed_limit]] #{i + 1}"
+        check_keys("speed_limit", seg, where)
+        a = num(seg, "start_m", where, nonneg=True)
+        b = num(seg, "end_m", where, positive=True)
+        v = num(seg, "limit_kmh", where)
+        if v <= 0:
+            raise InputError(f"{where}: limit_kmh must be positive, got {v}", source=source)
+        if b <= a:
+            raise InputError(
+                f"{where}: end_m ({b:g}) must be greater than start_m ({a:g})", source=source
+            )
+        if b > length + 1e-9:
+            raise InputError(
+                f"{where}: end_m ({b:g}) is beyond the route end ({length:g} m)", source=source
+            )
+        if prev_end is not None and a < prev_end - 1e-9:
+            raise InputError(
+                f"{where}: starts at {a:g} m, before the previous segment ends ({prev_end:g} m); "
+                "segments must be sorted and must not overlap",
+                source=source,
+            )
+        prev_end = b
+        limits.append((a, b, kmh_to_mps(v)))
+
+    stops = []
+    prev = 0.0
+    for i, st in enumerate(data.get("stop", [])):
+        where = f"[[stop]] #{i + 1}"
+        check_keys("stop", st, where)
+        x = num(st, "position_m", where, positive=True)
+        dwell = num(st, "dwell_s", where, nonneg=True) if "dwell_s" in st else 0.0
+        if x >= length - 1e-9:
+            raise InputError(
+                f"{where}: position_m ({x:g}) is at or beyond the route end "
+                f"({length:g} m); the trip ends at rest anyway",
+                source=source,
+            )
+        if x <= prev + 1.0:
+            raise InputError(
+                f"{where}: position_m ({x:g}) must be more than 1 m after the "
+                f"previous stop ({prev:g} m); stops must be sorted",
+                source=source,
+            )
+        prev = x
+        stops.append((x, dwell))
+
+    elev = data.get("elevation", {})
+    check_keys("elevation", elev, "[elevation]")
+    d = tuple(float(x) for x in elev.get("distance_m", []))
+    e = tuple(float(x) for x in elev.get("elevation_m", []))
+    if len(d) != len(e):
+        raise InputError(
+            f"[elevation]: distance_m has {len(d)} values, elevation_m {len(e)}", source=source
+        )
+    if d:
+        if len(d) < 2 or np.any(np.diff(d) <= 0):
+            raise InputError(
+                "[elevation]: distance_m must have ≥ 2 strictly increasing values", source=source
+            )
+        if d[0] > 0 or d[-1] < length:
+            raise InputError(
+                f"[elevation]: distance_m must cover 0 to {length:g} m (got {d[0]:g} to {d[-1]:g})",
+                source=source,
+            )
+        g = np.abs(np.diff(e) / np.diff(d))
+        if g.max() > 0.3:
+            k = int(g.argmax())
+            raise InputError(
+                f"[elevation]: grade {g[k] * 100:.0f} % between {d[k]:g} and "
+                f"{d[k + 1]:g} m is beyond 30 %; check the units",
+                source=source,
+            )
+    return Route(
+        name=str(head.get("name", Path(source).stem)), length_m=length, limits=tuple(limits),
+        default_limit_mps=default, stops=tuple(stops), elevation_distance_m=d, elevation_m=e,
+        smoothing_m=smoothing, source=source,
+    )  # fmt: skip
+
+
+def trip_from_route(route: Route, trip_time_s: float, *, spacing_m: float = 15.0):
+    """Phases of a route (one per stop-to-stop leg) and the numeric grade function."""
+    if not trip_time_s > 0:
+        raise InputError(f"trip_time_s must be positive, got {trip_time_s}", source="trip_time_s")
+    marks = [0.0, *[x for x, _ in route.stops], route.length_m]
+    dwells = [dw for _, dw in route.stops] + [0.0]
+    phases = []
+    for i in range(len(marks) - 1):
+        dist = marks[i + 1] - marks[i]
+        n = int(np.clip(round(dist / spacing_m), 20, 400))
+        phases.append(Phase(
+            distance_m=dist, n_intervals=n, duration_s=None, dwell_s=dwells[i],
+            dwell_intervals=1 if dwells[i] > 0 else 0, start_m=marks[i],
+            speed_limit_mps=route.smooth_limit, grade=route.smooth_grade,
+        ))  # fmt: skip
+    trip = Trip(
+        phases=phases,
+        name=route.name,
+        trip_time_limit_s=float(trip_time_s),
+        position_dependent=True,
+        meta={"elevation_gain_m": route.elevation_gain_m},
+    )
+    s = ca.SX.sym("s")
+    grade_fn = ca.Function("route_grade", [s], [route.smooth_grade(s)])
+    return trip, grade_fn
