@@ -151,12 +151,16 @@ class OcpResult:
         return df
 
     def write(self, out_dir: str | Path) -> Path:
-        """Write ``profile.csv`` (``time_s, speed_mps, …``) and ``summary.json``."""
+        """Write ``profile.csv`` (``time_s, speed_mps, grade``: readable by ``load_cycle``),
+        ``timeseries.csv`` (the re-simulation), ``comparison.csv`` and ``summary.json``."""
         out = Path(out_dir)
         out.mkdir(parents=True, exist_ok=True)
         if self.simulation is not None:
             ts = self.simulation.timeseries
-            atomic_write(out / "profile.csv", ts.to_csv(index=False))
+            atomic_write(
+                out / "profile.csv", ts[["time_s", "speed_mps", "grade"]].to_csv(index=False)
+            )
+            atomic_write(out / "timeseries.csv", ts.to_csv(index=False))
             atomic_write(out / "comparison.csv", self.comparison().to_csv())
         atomic_write(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")
         return out

@@ -243,7 +243,7 @@ class TripNLP:
         self.free_timing = any(ph.duration_s is None for ph in trip.phases)
         if self.free_timing:
             limit = trip.trip_time_limit_s if trip.trip_time_limit_s is not None else np.inf
-            con(total_time, -np.inf, limit)
+            con(total_time, -np.inf, limit * (1 - 1e-7))  # IPOPT relaxes bounds by ~1e-8
 
         soc_drop_pct = 100 * (soc0 - soc[-1])
         comfort_term = comfort.weight * ca.sum1(AC**2 * HH)
@@ -308,7 +308,7 @@ class TripNLP:
         if trip_time_limit_s is not None:
             if not self.free_timing:
                 raise InputError("this problem has a fixed schedule; the trip time cannot change")
-            ubg[-1] = trip_time_limit_s
+            ubg[-1] = trip_time_limit_s * (1 - 1e-7)  # IPOPT relaxes bounds by ~1e-8
         args = {"x0": self.x0, "lbx": self.lbx, "ubx": self.ubx, "lbg": lbg, "ubg": ubg}
         if warm is not None:
             args.update(x0=warm.x, lam_g0=warm.lam_g, lam_x0=warm.lam_x)
