@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 import subprocess
 import sys
@@ -17,7 +18,7 @@ from evplan.errors import InputError
 from evplan.model import model_functions
 from evplan.ocp import Comfort, optimize, pareto
 from evplan.ocp.dp import dp_microtrip
-from evplan.ocp.route import available_routes, load_route, read_route_text
+from evplan.ocp.route import available_routes, load_route
 
 ROOT = Path(__file__).resolve().parents[1]
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
@@ -61,7 +62,7 @@ def test_same_stops_uses_the_freedom_and_respects_the_time_limit():
 
 
 @pytest.mark.parametrize(
-    ("cycle", "index"), [("udds", 1), ("udds", 3), ("udds", 6), ("nedc", 2), ("nedc", 13)]
+    ("cycle", "index"), [("udds", 1), ("udds", 3), ("udds", 6), ("nedc", 2), ("nedc", 12)]
 )
 def test_nlp_is_no_worse_than_dynamic_programming(cycle, index):
     trip = _rezero(evplan.load_cycle(cycle).microtrips()[index])
@@ -93,7 +94,7 @@ def test_pareto_front_is_monotone_and_above_bounds():
     front = pareto(LEAF, ece, [55, 60, 70, 85, 100])
     drops = [r.predicted_soc_drop for r in front]
     assert all(r.success for r in front)
-    assert all(b <= a + 1e-9 for a, b in zip(drops, drops[1:], strict=False))
+    assert all(b <= a + 1e-9 for a, b in itertools.pairwise(drops))
     for r in front:
         assert r.predicted_soc_drop > r.bounds["same_stops_soc_drop"]
         assert r.trip_time_s <= r.extra["trip_time_limit_s"] + 1e-6

@@ -121,132 +121,175 @@ def _const_or_call(f, s):
 class TripNLP:
     """The NLP of a trip, built once; solve it for several time limits (warm-started).
 
+    The per-interval physics is one small SX Function (``stage``: the model's
+    ``power_flow`` and ``battery_step`` on one interval) mapped over all intervals in an
+    MX graph, so building the NLP costs the same for 100 or 10 000 intervals and its
+    derivatives are the mapped derivatives of the stage.
+
     Parameters
     ----------
     vehicle : Vehicle
     trip : Trip
-    comfort : Comfort
+    comfort : Comfort, optional
     objective : {"soc", "time"}
         Minimise the SOC drop (default) or the trip time (minimum-time problem).
     solver : {"ipopt", "fatrop"}
+    expand : bool
+        Expand the MX graph to SX before solving (default): the build takes a few seconds
+        longer, each iteration 2-5 times less.
     """
 
     def __init__(
         self,
         vehicle: Vehicle,
         trip: Trip,
-        comfort: Comfort = Comfort(),
+        comfort: Comfort | None = None,
         *,
         objective: str = "soc",
         solver: str = "ipopt",
+        expand: bool = True,
     ):
         t0 = time.perf_counter()
         comfort = comfort or Comfort()
         if objective not in ("soc", "time"):
             raise InputError(f"objective must be 'soc' or 'time', got {objective!r}")
+        if solver not in ("ipopt", "fatrop"):
+            raise InputError(f"solver must be 'ipopt' or 'fatrop', got {solver!r}")
         self.vehicle, self.trip, self.comfort, self.kind = vehicle, trip, comfort, objective
         fns = model_functions(vehicle, smooth=True)
         p = vehicle.parameter_vector()
-        b = vehicle.battery
+        b, m = vehicle.battery, vehicle.motor
         soc0 = b.initial_soc
 
-        xs, lbx, ubx, x0 = [], [], [], []  # decision variables (blocks)
+        # ---- the stage: one interval of the simulator's discretisation
+        vp, vn, h, sp, sn, gp, gn = (
+            ca.SX.sym(n) for n in ("vp", "vn", "h", "sp", "sn", "gp", "gn")
+        )
+        psx = ca.SX.sym("p", p.size)
+        vbar, acc = 0.5 * (vp + vn), (vn - vp) / h
+        pf = fns.power_flow(vbar, acc, 0.5 * (gp + gn), 0, psx)
+        pb = pf[_OUT["battery_power_w"]]
+        t_m, w_m = pf[_OUT["motor_torque_nm"]], pf[_OUT["motor_speed_radps"]]
+        nxt = fns.battery_step(sp, pb, h, psx)[0]
+        stage = ca.Function("stage", [vp, vn, h, sp, sn, gp, gn, psx], [ca.vertcat(
+            100 * (sn - nxt),                      # 0: SOC recurrence residual [%-pt]
+            acc,                                   # 1: acceleration
+            t_m / m.peak_torque_nm,                # 2: torque limit (traction)
+            t_m * w_m / m.peak_power_w,            # 3: power limit (traction)
+            pb / b.max_discharge_power_w,          # 4: battery power limit
+            vbar * h,                              # 5: distance of the interval
+            acc**2 * h,                            # 6: comfort integrand
+        )])  # fmt: skip
+
+        xs, lbx, ubx, x0 = [], [], [], []
         gs, lbg, ubg = [], [], []
 
         def var(name, n, lo, hi, guess):
-            v = ca.SX.sym(name, n)
+            v = ca.MX.sym(name, n)
             xs.append(v)
-            lbx.append(np.broadcast_to(lo, (n,)).astype(float))
-            ubx.append(np.broadcast_to(hi, (n,)).astype(float))
-            x0.append(np.broadcast_to(guess, (n,)).astype(float))
+            lbx.append(np.broadcast_to(np.asarray(lo, float), (n,)).copy())
+            ubx.append(np.broadcast_to(np.asarray(hi, float), (n,)).copy())
+            x0.append(np.broadcast_to(np.asarray(guess, float), (n,)).copy())
             return v
 
         def con(expr, lo, hi):
             n = expr.numel()
             gs.append(ca.vec(expr))
-            lbg.append(np.broadcast_to(lo, (n,)).astype(float))
-            ubg.append(np.broadcast_to(hi, (n,)).astype(float))
+            lbg.append(np.broadcast_to(np.asarray(lo, float), (n,)).copy())
+            ubg.append(np.broadcast_to(np.asarray(hi, float), (n,)).copy())
 
-        # sample speeds, sample grades and interval lengths of the whole trip, in order
-        samples, grades, steps = [ca.SX(0.0)], [ca.SX(0.0)], []
+        zero = ca.MX(0.0)
+        V, H = [zero], []  # sample speeds, interval lengths
+        S_samples = []  # (first interval, sample positions, phase) for grade and limits
+        total_time = ca.MX(trip.dwell_total_s)
+        phase_ranges = []  # (first interval index, n, h) per phase
+        self._layout = []
         if trip.initial_dwell_s > 0:
             m0 = trip.initial_dwell_intervals
-            samples += [ca.SX(0.0)] * m0
-            grades += [ca.SX(0.0)] * m0
-            steps += [ca.SX(trip.initial_dwell_s / m0)] * m0
-        total_time = ca.SX(trip.dwell_total_s)
-        a_max, d_max = comfort.max_acceleration_mps2, comfort.max_deceleration_mps2
-        self._speed_vars = []
+            V += [zero] * m0
+            H += [ca.MX(trip.initial_dwell_s / m0)] * m0
         for i, ph in enumerate(trip.phases):
             n = ph.n_intervals
             t_guess = ph.duration_s or ph.distance_m / max(4.0, 0.5 * _mean_limit(ph))
-            cap = _max_limit(ph)
-            v = var(
-                f"v{i}",
-                n + 1,
-                0.0,
-                np.r_[0.0, np.full(n - 1, cap), 0.0],
-                _trapezoid_guess(n, ph.distance_m, t_guess),
-            )
-            self._speed_vars.append(v)
+            guess = _trapezoid_guess(n, ph.distance_m, t_guess)
+            v = var(f"v{i}", n - 1, 0.0, _max_limit(ph), guess[1:-1])
+            entry = {"v": (sum(x.numel() for x in xs) - (n - 1), n - 1)}
             if ph.duration_s is not None:
-                h = ca.SX(ph.duration_s / n)
+                hh = ca.MX.zeros(n) + ph.duration_s / n
             else:
-                h = var(f"h{i}", 1, 0.05, 30.0, t_guess / n)
-            total_time = total_time + h * n
-            vbar = 0.5 * (v[1:] + v[:-1])
-            acc = (v[1:] - v[:-1]) / h
-            con(acc, -d_max, a_max)
-            if comfort.max_jerk_mps3 is not None and n > 1:
-                con((acc[1:] - acc[:-1]) / h, -comfort.max_jerk_mps3, comfort.max_jerk_mps3)
+                # one step length per interval, chained equal: keeps every constraint local
+                # to its interval (banded KKT system) instead of one variable in all of them
+                hh = var(f"h{i}", n, 0.05, 30.0, t_guess / n)
+                entry["h"] = (sum(x.numel() for x in xs) - n, n)
+                con(hh[1:] - hh[:-1], 0.0, 0.0)
+            total_time = total_time + ca.sum1(hh)
+            first = len(H)
+            V += [*ca.vertsplit(v), zero]
+            H += ca.vertsplit(hh)
             if trip.position_dependent:
                 lo_s, hi_s = ph.start_m, ph.start_m + ph.distance_m
-                s = var(
-                    f"s{i}",
-                    n + 1,
-                    np.r_[lo_s, np.full(n - 1, lo_s), hi_s],
-                    np.r_[lo_s, np.full(n - 1, hi_s), hi_s],
-                    np.linspace(lo_s, hi_s, n + 1),
-                )
-                con(s[1:] - s[:-1] - vbar * h, 0.0, 0.0)
-                con(v[1:-1] - _const_or_call(ph.speed_limit_mps, s[1:-1]), -np.inf, 0.0)
-                g = _const_or_call(ph.grade, s)
-            else:
-                con(ca.sum1(vbar) * h - ph.distance_m, 0.0, 0.0)
-                g = ca.SX.zeros(n + 1) + (
-                    ph.grade if not callable(ph.grade) else ph.grade(ph.start_m)
-                )
-            grades[-1] = g[0]
-            samples += ca.vertsplit(v[1:])
-            grades += ca.vertsplit(g[1:])
-            steps += [h] * n
+                s = var(f"s{i}", n - 1, lo_s, hi_s, np.linspace(lo_s, hi_s, n + 1)[1:-1])
+                entry["s"] = (sum(x.numel() for x in xs) - (n - 1), n - 1)
+                svec = ca.vertcat(ca.MX(lo_s), s, ca.MX(hi_s))
+                S_samples.append((first, svec, ph))
+            phase_ranges.append((first, n, hh, ph))
+            self._layout.append(entry)
             if ph.dwell_s > 0:
-                m = ph.dwell_intervals
-                samples += [ca.SX(0.0)] * m
-                grades += [g[-1]] * m
-                steps += [ca.SX(ph.dwell_s / m)] * m
-        V, G, HH = ca.vertcat(*samples), ca.vertcat(*grades), ca.vertcat(*steps)
-        VB, AC, GR = 0.5 * (V[1:] + V[:-1]), (V[1:] - V[:-1]) / HH, 0.5 * (G[1:] + G[:-1])
-        N = VB.numel()
-        pf = fns.power_flow.map(N)(VB.T, AC.T, GR.T, ca.SX.zeros(1, N), p)
-        pb = pf[_OUT["battery_power_w"]].T
+                md = ph.dwell_intervals
+                V += [zero] * md
+                H += [ca.MX(ph.dwell_s / md)] * md
+        Vv, Hv = ca.vertcat(*V), ca.vertcat(*H)
+        N = Hv.numel()
+        # sample grades
+        if trip.position_dependent:
+            gsym = ca.SX.sym("s")
+            grade_f = ca.Function("grade", [gsym], [_const_or_call(trip.phases[0].grade, gsym)])
+            Gs = [None] * (N + 1)
+            for first, svec, _ in S_samples:
+                gvals = grade_f.map(svec.numel())(svec.T).T
+                for j in range(svec.numel()):
+                    Gs[first + j] = gvals[j]
+            last = ca.MX(0.0)
+            for k in range(N + 1):
+                if Gs[k] is None:
+                    Gs[k] = last
+                last = Gs[k]
+            Gv = ca.vertcat(*Gs)
+        else:
+            Gv = ca.MX.zeros(N + 1)
+            for first, n, _, ph in phase_ranges:
+                g0 = float(ph.grade if not callable(ph.grade) else ph.grade(ph.start_m))
+                if g0:
+                    Gv[first : first + n + 1] = g0
         soc = var("soc", N, 0.0, 1.0, np.linspace(soc0, soc0 - 0.05, N))
-        soc_prev = ca.vertcat(soc0, soc[:-1])
-        step = fns.battery_step.map(N)(soc_prev.T, pb.T, HH.T, p)
-        con(100 * (soc - step[0].T), 0.0, 0.0)
-        # limits: motor torque and power (traction), battery power
-        t_m = pf[_OUT["motor_torque_nm"]]
-        w_m = pf[_OUT["motor_speed_radps"]]
-        con(t_m / vehicle.motor.peak_torque_nm, -np.inf, 1.0)
-        con(t_m * w_m / vehicle.motor.peak_power_w, -np.inf, 1.0)
-        con(pb / b.max_discharge_power_w, -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
+        self._soc_offset = sum(x.numel() for x in xs) - N
+        socp = ca.vertcat(ca.MX(soc0), soc[:-1])
+        out = stage.map(N)(Vv[:-1].T, Vv[1:].T, Hv.T, socp.T, soc.T, Gv[:-1].T, Gv[1:].T, p)
+        con(out[0, :], 0.0, 0.0)
+        con(out[2, :], -np.inf, 1.0)
+        con(out[3, :], -np.inf, 1.0)
+        con(out[4, :], -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
+        for first, n, hh, ph in phase_ranges:
+            acc = out[1, first : first + n]
+            con(acc, -comfort.max_deceleration_mps2, comfort.max_acceleration_mps2)
+            if comfort.max_jerk_mps3 is not None and n > 1:
+                con((acc[1:] - acc[:-1]) / hh[1:].T, -comfort.max_jerk_mps3, comfort.max_jerk_mps3)
+            if not trip.position_dependent:
+                con(ca.sum2(out[5, first : first + n]) - ph.distance_m, 0.0, 0.0)
+        for first, svec, ph in S_samples:
+            n = svec.numel() - 1
+            con(svec[1:] - svec[:-1] - out[5, first : first + n].T, 0.0, 0.0)
+            xsym = ca.SX.sym("x")
+            lim_f = ca.Function("limit", [xsym], [_const_or_call(ph.speed_limit_mps, xsym)])
+            inner = svec[1:-1]
+            con(Vv[first + 1 : first + n] - lim_f.map(n - 1)(inner.T).T, -np.inf, 0.0)
         self.free_timing = any(ph.duration_s is None for ph in trip.phases)
         if self.free_timing:
             limit = trip.trip_time_limit_s if trip.trip_time_limit_s is not None else np.inf
             con(total_time, -np.inf, limit * (1 - 1e-7))  # IPOPT relaxes bounds by ~1e-8
 
         soc_drop_pct = 100 * (soc0 - soc[-1])
-        comfort_term = comfort.weight * ca.sum1(AC**2 * HH)
+        comfort_term = comfort.weight * ca.sum2(out[6, :])
         f = soc_drop_pct + comfort_term if objective == "soc" else total_time / 100
         self.x = ca.vertcat(*xs)
         self.g = ca.vertcat(*gs)
@@ -254,7 +297,7 @@ class TripNLP:
         self.x0 = np.concatenate(x0)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self._outputs = ca.Function(
-            "outputs", [self.x], [V, HH, soc, soc_drop_pct, comfort_term, total_time, pb]
+            "outputs", [self.x], [Vv, Hv, soc, soc_drop_pct, comfort_term, total_time]
         )
         opts = {
             "ipopt.print_level": 0,
@@ -268,9 +311,9 @@ class TripNLP:
         }
         if solver == "fatrop":
             opts = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0}
-        elif solver != "ipopt":
-            raise InputError(f"solver must be 'ipopt' or 'fatrop', got {solver!r}")
         self.solver_name = solver
+        if expand:
+            opts["expand"] = True
         self.solver = ca.nlpsol("eco", solver, {"x": self.x, "f": f, "g": self.g}, opts)
         self.soc0 = soc0
         self.build_time_s = time.perf_counter() - t0
@@ -281,23 +324,23 @@ class TripNLP:
         durations: list[float] | None = None,
         soc: np.ndarray | None = None,
     ) -> None:
-        """Initial guess from given speed samples per phase (e.g. the reference cycle)."""
+        """Initial guess from speed samples per phase (e.g. the reference cycle's)."""
         x0 = self.x0.copy()
-        off = 0
-        for i, ph in enumerate(self.trip.phases):
+        for i, (ph, entry) in enumerate(zip(self.trip.phases, self._layout, strict=True)):
             n = ph.n_intervals
-            x0[off : off + n + 1] = speeds[i]
-            off += n + 1
-            if ph.duration_s is None:
-                x0[off] = (durations[i] if durations else x0[off] * n) / n
-                off += 1
-            if self.trip.position_dependent:
-                seg = np.concatenate([[0.0], np.cumsum(0.5 * (speeds[i][1:] + speeds[i][:-1]))])
+            off, cnt = entry["v"]
+            x0[off : off + cnt] = speeds[i][1:-1]
+            if "h" in entry:
+                off, cnt = entry["h"]
+                x0[off : off + cnt] = (durations[i] if durations else n) / n
+            if "s" in entry:
+                sp = speeds[i]
+                seg = np.concatenate([[0.0], np.cumsum(0.5 * (sp[1:] + sp[:-1]))])
                 seg = seg / max(seg[-1], 1e-9) * ph.distance_m
-                x0[off : off + n + 1] = ph.start_m + seg
-                off += n + 1
+                off, cnt = entry["s"]
+                x0[off : off + cnt] = ph.start_m + seg[1:-1]
         if soc is not None:
-            x0[off : off + soc.size] = soc
+            x0[self._soc_offset : self._soc_offset + soc.size] = soc
         self.x0 = x0
 
     def solve(
@@ -317,16 +360,13 @@ class TripNLP:
         dt = time.perf_counter() - t0
         st = self.solver.stats()
         x = np.asarray(sol["x"]).ravel()
-        v, hh, soc, drop, comfort_term, _, _ = (np.asarray(o).ravel() for o in self._outputs(x))
-        times = np.concatenate([[0.0], np.cumsum(hh)])
-        speeds = v
-        success = bool(st.get("success", False))
+        v, hh, soc, drop, comfort_term, _ = (np.asarray(o).ravel() for o in self._outputs(x))
         return Solution(
-            time_s=times,
-            speed_mps=np.maximum(speeds, 0.0),
+            time_s=np.concatenate([[0.0], np.cumsum(hh)]),
+            speed_mps=np.maximum(v, 0.0),
             soc=np.r_[self.soc0, soc],
             predicted_soc_drop=float(drop[0]) / 100,
-            success=success,
+            success=bool(st.get("success", False)),
             status=str(st.get("return_status", "unknown")),
             iterations=int(st.get("iter_count", 0)),
             solve_time_s=dt,
