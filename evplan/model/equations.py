@@ -246,6 +246,11 @@ class ModelFunctions:
     battery_step : casadi.Function
         ``(soc, battery_power_w, dt_s, p) -> (soc_next, *BATTERY_OUTPUTS)``: explicit
         coulomb-counting step with the current evaluated at the start-of-step SOC.
+    longitudinal : casadi.Function
+        ``(speed_mps, wheel_force_n, grade, wind_speed_mps, p) -> acceleration_mps2``:
+        Newton's law with the same road forces and effective mass (forward-facing use).
+    traction_limit : casadi.Function
+        ``(speed_mps, p) -> max_wheel_force_n``: the motor torque curve at the wheels.
     """
 
     def __init__(self, vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0):
@@ -278,6 +283,26 @@ class ModelFunctions:
 
         soc, pb, dt = ca.SX.sym("soc"), ca.SX.sym("battery_power_w"), ca.SX.sym("dt_s")
         outs = self._battery(soc, pb, P, ocv, sw)
+        # forward dynamics: acceleration from the force at the wheels (for driver models)
+        fw = ca.SX.sym("wheel_force_n")
+        fa, fr, fg, _ = road_forces(v, 0.0, grade, wind, P, sw)
+        self.longitudinal = ca.Function(
+            "longitudinal",
+            [v, fw, grade, wind, p],
+            [(fw - fa - fr - fg) / effective_mass(P)],
+            ["speed_mps", "wheel_force_n", "grade", "wind_speed_mps", "p"],
+            ["acceleration_mps2"],
+        )
+        ratio = P["driveline.gear_ratio"] * P["driveline.final_drive_ratio"]
+        r_w = P["body.wheel_radius_m"]
+        self.traction_limit = ca.Function(
+            "traction_limit",
+            [v, p],
+            [motor_torque_limit(v / r_w * ratio, P, sw) * ratio
+             * P["driveline.transmission_efficiency"] / r_w],
+            ["speed_mps", "p"],
+            ["max_wheel_force_n"],
+        )  # fmt: skip
         self.battery = ca.Function(
             "battery",
             [soc, pb, p],

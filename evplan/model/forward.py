@@ -1,0 +1,236 @@
+"""Forward-facing simulation: a driver commands wheel force, the vehicle responds.
+
+Per cycle interval the closed loop is integrated in ``substeps`` explicit-Euler steps
+(the loop's fastest time constant is ~1/bandwidth ≈ 1 s, so 0.1-s steps are ample) inside
+one SX step Function, accumulated over the whole cycle with ``mapaccum`` — no Python loop
+over time. In each substep:
+
+* reference speed linear within the interval, error ``e = v_ref − v``;
+* command ``F = F_ff + K_p e + K_i z`` (``F_ff``: the wheel force the backward model needs
+  for the reference; gains scheduled on the reference speed);
+* traction limited by the motor torque curve at the wheels (``traction_limit``); braking
+  is not limited (regeneration first, friction brakes take the rest, as in the backward
+  model); integration of ``e`` stops while traction saturates (anti-windup);
+* ``dv/dt`` from the model's ``longitudinal`` Function; speed kept ≥ 0.
+
+The driven trace is then evaluated by :func:`evplan.simulate` — the same Functions, the
+same result type and energy audit.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.cycles.quality import BANDS, j2951, within_bands
+from evplan.model.driver import DriverDesign, DriverGains, design_driver
+from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, evaluate, simulate
+from evplan.units import MPH_TO_MPS
+
+#: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
+TRACE_TOLERANCE_MPS = 2 * MPH_TO_MPS
+
+_STEPS: dict = {}
+
+
+@dataclass(frozen=True, eq=False)
+class ForwardResult:
+    """Result of :func:`simulate_forward`.
+
+    Attributes
+    ----------
+    result : SimulationResult
+        The driven trace, evaluated like any cycle (summary, audit, time series).
+    backward : SimulationResult
+        The target trace, backward-facing (for the SOC comparison).
+    target, driven : DriveCycle
+    tracking : pandas.DataFrame
+        ``time_s``, ``target_speed_mps``, ``speed_mps``, ``error_mps``.
+    misses : pandas.DataFrame
+        Stretches where the driven speed is more than 2 mph below the target: start,
+        end, largest error, distance lost.
+    metrics : dict
+        SAE J2951 metrics (see :mod:`evplan.cycles.quality`) and ``within_bands``.
+    design : DriverDesign or None
+    soc_gap : float
+        Forward minus backward SOC drop [-].
+    """
+
+    result: SimulationResult
+    backward: SimulationResult
+    target: DriveCycle
+    driven: DriveCycle
+    tracking: pd.DataFrame
+    misses: pd.DataFrame
+    metrics: dict
+    design: DriverDesign | None
+    gains: DriverGains
+    soc_gap: float
+
+    @property
+    def soc_gap_percent(self) -> float:
+        """SOC-drop difference relative to the backward-facing drop [%]."""
+        return 100 * self.soc_gap / self.backward.summary["soc_drop"]
+
+    def summary(self) -> dict:
+        """Forward-simulation digest for JSON output."""
+        return {
+            "soc_drop_forward": self.result.summary["soc_drop"],
+            "soc_drop_backward": self.backward.summary["soc_drop"],
+            "soc_gap_percent": self.soc_gap_percent,
+            "max_speed_error_mps": float(self.tracking["error_mps"].abs().max()),
+            "falls_behind_segments": len(self.misses),
+            "j2951": self.metrics,
+            "margins": self.design.margins.to_dict(orient="records") if self.design else None,
+        }
+
+
+def _step_function(vehicle: Vehicle, substeps: int) -> ca.Function:
+    key = (vehicle.structure_key(), substeps)
+    if key in _STEPS:
+        return _STEPS[key]
+    fns = model_functions(vehicle)
+    x = ca.SX.sym("x", 2)  # speed, integral of the speed error
+    u = ca.SX.sym("u", 8)  # vref0, vref1, f_ff, kp, ki, grade, wind, h
+    p = ca.SX.sym("p", vehicle.parameter_vector().size)
+    v, z = x[0], x[1]
+    vr0, vr1, fff, kp, ki, grade, wind, h = (u[i] for i in range(8))
+    dt = h / substeps
+    for j in range(substeps):
+        vr = vr0 + (vr1 - vr0) * (j + 1) / substeps
+        e = vr - v
+        f_cmd = fff + kp * e + ki * z
+        f_max = fns.traction_limit(v, p)
+        sat = f_cmd > f_max
+        f_app = ca.fmin(f_cmd, f_max)
+        acc = fns.longitudinal(v, f_app, grade, wind, p)
+        v_next = ca.fmax(v + acc * dt, 0)
+        z = z + ca.if_else(ca.logic_and(sat, e > 0), 0, e) * dt
+        v = ca.if_else(ca.logic_and(vr <= 0, v_next < 0.05), 0, v_next)
+    step = ca.Function("closed_loop_step", [x, u, p], [ca.vertcat(v, z)])
+    _STEPS[key] = step
+    return step
+
+
+def simulate_forward(
+    vehicle: Vehicle,
+    cycle: DriveCycle,
+    driver: DriverDesign | DriverGains | None = None,
+    *,
+    substeps: int = 10,
+) -> ForwardResult:
+    """Closed-loop (forward-facing) simulation of ``vehicle`` driven along ``cycle``.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : DriveCycle
+        Target trace.
+    driver : DriverDesign or DriverGains, optional
+        Default: :func:`evplan.model.driver.design_driver` for the vehicle.
+    substeps : int
+        Integration substeps per cycle interval.
+
+    Returns
+    -------
+    ForwardResult
+        Never fails because the vehicle cannot keep up: ``misses`` says where and by how
+        much it falls behind.
+    """
+    design = None
+    if driver is None:
+        design = design_driver(vehicle)
+        gains = design.gains
+    elif isinstance(driver, DriverDesign):
+        design, gains = driver, driver.gains
+    else:
+        gains = driver
+    backward = simulate(vehicle, cycle)
+    ts = backward.timeseries
+    n = cycle.n_samples - 1
+    vmean = cycle.interval_speed_mps
+    kp, ki = gains.at(vmean)
+    fff = ts["tractive_force_n"].to_numpy()[1:] if gains.feedforward else np.zeros(n)
+    u = np.vstack([
+        cycle.speed_mps[:-1], cycle.speed_mps[1:], fff, kp, ki,
+        0.5 * (cycle.grade[1:] + cycle.grade[:-1]),
+        0.5 * (cycle.wind_speed_mps[1:] + cycle.wind_speed_mps[:-1]), cycle.dt_s,
+    ])  # fmt: skip
+    step = _step_function(vehicle, substeps)
+    acc = step.mapaccum("closed_loop", n)
+    p = vehicle.parameter_vector()
+    (X,) = evaluate(acc, np.array([cycle.speed_mps[0], 0.0]), u, np.tile(p[:, None], (1, n)))
+    v = np.concatenate([[cycle.speed_mps[0]], X[0]])
+    driven = DriveCycle(
+        name=f"{cycle.name}_driven",
+        time_s=cycle.time_s,
+        speed_mps=v,
+        grade=cycle.grade,
+        wind_speed_mps=cycle.wind_speed_mps,
+        provenance=f"forward simulation of {vehicle.name} on {cycle.name}",
+        surrogate=cycle.surrogate,
+    )
+    result = simulate(vehicle, driven)
+    err = cycle.speed_mps - v
+    tracking = pd.DataFrame(
+        {
+            "time_s": cycle.time_s,
+            "target_speed_mps": cycle.speed_mps,
+            "speed_mps": v,
+            "error_mps": err,
+        }
+    )
+    body, env = vehicle.body, vehicle.environment
+    m_eff = _effective_mass(vehicle)
+    metrics = j2951(
+        cycle.time_s, cycle.speed_mps, v,
+        f0_n=body.rolling_resistance_coefficient * body.mass_kg * env.gravity_mps2,
+        f1_n_per_mps=0.0,
+        f2_n_per_mps2=0.5 * env.air_density_kgpm3 * body.drag_coefficient * body.frontal_area_m2,
+        mass_kg=m_eff,
+    )  # fmt: skip
+    metrics["within_bands"] = within_bands(metrics)
+    metrics["bands"] = {k: list(b) for k, b in BANDS.items()}
+    return ForwardResult(
+        result=result, backward=backward, target=cycle, driven=driven, tracking=tracking,
+        misses=_behind(cycle, v), metrics=metrics, design=design, gains=gains,
+        soc_gap=result.summary["soc_drop"] - backward.summary["soc_drop"],
+    )  # fmt: skip
+
+
+def _effective_mass(vehicle: Vehicle) -> float:
+    """Effective mass [kg] from the model itself: the inertia force at 1 m/s²."""
+    fns = model_functions(vehicle)
+    out = fns.power_flow(10.0, 1.0, 0.0, 0.0, vehicle.parameter_vector())
+    return float(out[POWER_FLOW_OUTPUTS.index("inertia_force_n")])
+
+
+def _behind(cycle: DriveCycle, v: np.ndarray) -> pd.DataFrame:
+    err = cycle.speed_mps - v
+    bad = err > TRACE_TOLERANCE_MPS
+    rows = []
+    k, n = 0, bad.size
+    d_t, d_v = cycle.distance_m, DriveCycle(name="x", time_s=cycle.time_s, speed_mps=v).distance_m
+    while k < n:
+        if not bad[k]:
+            k += 1
+            continue
+        s = k
+        while k < n and bad[k]:
+            k += 1
+        e = k - 1
+        rows.append(
+            {
+                "start_s": cycle.time_s[s],
+                "end_s": cycle.time_s[e],
+                "max_error_mps": float(err[s : e + 1].max()),
+                "distance_behind_m": float(d_t[e] - d_v[e]),
+            }
+        )
+    return pd.DataFrame(rows, columns=["start_s", "end_s", "max_error_mps", "distance_behind_m"])
