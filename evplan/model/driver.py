@@ -146,9 +146,7 @@ def design_driver(
     gains = DriverGains(tuple(speeds_mps), tuple(kps), tuple(kis))
     design = DriverDesign(gains, bandwidth_radps, phase_margin_deg, pd.DataFrame(), plants)
     rows = []
-    checks = sorted(
-        {*speeds_mps, *(0.5 * (x + y) for x, y in zip(speeds_mps, speeds_mps[1:], strict=False))}
-    )
+    checks = sorted({*speeds_mps, *(0.5 * (x + y) for x, y in itertools.pairwise(speeds_mps))})
     for s in checks:
         plant = control.ss2tf(linearize(vehicle, s))
         kp, ki = (float(x) for x in gains.at(s))
