@@ -49,6 +49,8 @@ def _cmd_simulate(args) -> int:
 
     vehicle = load_vehicle(args.vehicle)
     cycle = load_cycle(args.cycle)
+    if args.forward:
+        return _simulate_forward(args, vehicle, cycle)
     result = simulate(vehicle, cycle, initial_soc=args.initial_soc)
     print(_fmt_summary(result.summary, result.audit))
     if result.summary["trace_miss_steps"]:
@@ -61,6 +63,63 @@ def _cmd_simulate(args) -> int:
     if args.out:
         out = result.write(args.out)
         print(f"  wrote {out / 'timeseries.csv'} and {out / 'summary.json'}")
+    return 0
+
+
+def _simulate_forward(args, vehicle, cycle) -> int:
+    import json
+    from pathlib import Path
+
+    from evplan.model.driver import design_driver
+    from evplan.model.forward import simulate_forward
+    from evplan.model.simulate import atomic_write
+    from evplan.reports.forward import write_forward_report
+
+    if args.initial_soc is not None:
+        vehicle = vehicle.replace(**{"battery.initial_soc": args.initial_soc})
+    design = design_driver(
+        vehicle, bandwidth_radps=args.bandwidth_radps, phase_margin_deg=args.phase_margin_deg
+    )
+    fr = simulate_forward(vehicle, cycle, design)
+    print(_fmt_summary(fr.result.summary, fr.result.audit))
+    s = fr.summary()
+    m = fr.metrics
+    print(
+        f"  forward vs backward SOC drop: {s['soc_drop_forward'] * 100:.4f} vs "
+        f"{s['soc_drop_backward'] * 100:.4f} %-pt ({s['soc_gap_percent']:+.3f} % of the drop)"
+    )
+    print(
+        f"  tracking: max error {s['max_speed_error_mps'] * 3.6:.2f} km/h, "
+        f"falls behind in {s['falls_behind_segments']} stretches"
+    )
+    print(
+        "  J2951: "
+        + ", ".join(
+            f"{k} {m[k]:+.3f}"
+            for k in (
+                "ER_percent",
+                "DR_percent",
+                "EER_percent",
+                "ASCR_percent",
+                "IWR_percent",
+                "RMSSE_mps",
+            )
+        )
+    )
+    mg = design.margins
+    print(
+        f"  driver: PI + feedforward, phase margin {mg.phase_margin_deg.min():.1f}-"
+        f"{mg.phase_margin_deg.max():.1f} deg over {mg.speed_mps.min():g}-"
+        f"{mg.speed_mps.max():g} m/s, gain margin {mg.gain_margin.min():g}"
+    )
+    if args.out:
+        out = Path(args.out)
+        fr.result.write(out)
+        atomic_write(out / "tracking.csv", fr.tracking.to_csv(index=False))
+        doc = {**fr.result.to_json_dict(), "forward": s}
+        atomic_write(out / "summary.json", json.dumps(doc, indent=2, default=float) + "\n")
+        write_forward_report(fr, out / "forward_report.pdf")
+        print(f"  wrote {out}/timeseries.csv, tracking.csv, summary.json, forward_report.pdf")
     return 0
 
 
@@ -363,6 +422,24 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="SOC at the start, 0-1 (default: from the vehicle file)",
+    )
+    sim.add_argument(
+        "--forward",
+        action="store_true",
+        help="forward-facing: a PI + feedforward driver (designed with python-control) "
+        "commands the vehicle; adds tracking, J2951 metrics, stability margins",
+    )
+    sim.add_argument(
+        "--bandwidth-radps",
+        type=float,
+        default=0.8,
+        help="driver loop crossover [rad/s] (with --forward)",
+    )
+    sim.add_argument(
+        "--phase-margin-deg",
+        type=float,
+        default=65.0,
+        help="driver phase margin [deg] (with --forward)",
     )
     sim.set_defaults(func=_cmd_simulate)
 

@@ -74,6 +74,22 @@ class DriverDesign:
         """Reference-to-speed transfer function ``L/(1 + L)`` at ``speed_mps``."""
         return control.feedback(self.open_loop(speed_mps), 1)
 
+    def bode_data(self, speed_mps: float, omega_radps=None) -> pd.DataFrame:
+        """Open-loop frequency response: ``omega_radps``, ``magnitude_db``, ``phase_deg``."""
+        w = np.logspace(-3, 2, 400) if omega_radps is None else np.asarray(omega_radps, float)
+        resp = control.frequency_response(self.open_loop(speed_mps), w)
+        mag = np.abs(np.asarray(resp.complex).ravel())
+        phase = np.degrees(np.unwrap(np.angle(np.asarray(resp.complex).ravel())))
+        return pd.DataFrame(
+            {"omega_radps": w, "magnitude_db": 20 * np.log10(mag), "phase_deg": phase}
+        )
+
+    def step_data(self, speed_mps: float, duration_s: float = 12.0) -> pd.DataFrame:
+        """Closed-loop unit step response: ``time_s``, ``response``."""
+        t = np.linspace(0, duration_s, 600)
+        resp = control.step_response(self.closed_loop(speed_mps), t)
+        return pd.DataFrame({"time_s": resp.time, "response": np.asarray(resp.outputs).ravel()})
+
 
 def _nearest_plant(plants: dict, speed: float):
     key = min(plants, key=lambda s: abs(s - speed))

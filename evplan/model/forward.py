@@ -124,6 +124,7 @@ def simulate_forward(
     driver: DriverDesign | DriverGains | None = None,
     *,
     substeps: int = 10,
+    initial_speed_mps: float | None = None,
 ) -> ForwardResult:
     """Closed-loop (forward-facing) simulation of ``vehicle`` driven along ``cycle``.
 
@@ -136,6 +137,8 @@ def simulate_forward(
         Default: :func:`evplan.model.driver.design_driver` for the vehicle.
     substeps : int
         Integration substeps per cycle interval.
+    initial_speed_mps : float, optional
+        Speed at the start [m/s]; default: the target's first speed.
 
     Returns
     -------
@@ -165,8 +168,9 @@ def simulate_forward(
     step = _step_function(vehicle, substeps)
     acc = step.mapaccum("closed_loop", n)
     p = vehicle.parameter_vector()
-    (X,) = evaluate(acc, np.array([cycle.speed_mps[0], 0.0]), u, np.tile(p[:, None], (1, n)))
-    v = np.concatenate([[cycle.speed_mps[0]], X[0]])
+    v0 = float(cycle.speed_mps[0] if initial_speed_mps is None else initial_speed_mps)
+    (X,) = evaluate(acc, np.array([v0, 0.0]), u, np.tile(p[:, None], (1, n)))
+    v = np.concatenate([[v0], X[0]])
     driven = DriveCycle(
         name=f"{cycle.name}_driven",
         time_s=cycle.time_s,

@@ -1,0 +1,172 @@
+"""PDF pages for forward-facing (closed-loop driver) simulations."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from evplan.reports import figures as F
+from evplan.reports.pdf import write_pdf
+
+
+def tracking_page(fr):
+    """Target vs driven speed, tracking error, SOC forward vs backward, J2951 metrics."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    gs = fig.add_gridspec(3, 2, width_ratios=[2.2, 1], height_ratios=[1.2, 1, 1])
+    tr = fr.tracking
+    ax = fig.add_subplot(gs[0, 0])
+    ax.plot(
+        tr["time_s"],
+        tr["target_speed_mps"] * 3.6,
+        color=F.COLORS["baseline"],
+        lw=1.2,
+        label="target",
+    )
+    ax.plot(
+        tr["time_s"],
+        tr["speed_mps"] * 3.6,
+        color=F.COLORS["optimal"],
+        lw=0.8,
+        label="driven (closed loop)",
+    )
+    for r in fr.misses.itertuples():
+        ax.axvspan(r.start_s, r.end_s, color=F.COLORS["power"], alpha=0.15)
+    ax.set_ylabel("Speed [km/h]")
+    ax.set_title(
+        f"{fr.target.name}: target vs driven"
+        + (f" — falls behind in {len(fr.misses)} stretches (shaded)" if len(fr.misses) else ""),
+        loc="left",
+        fontsize=10,
+    )
+    ax.legend(fontsize=8, loc="upper right")
+    ax.grid(True, lw=0.3)
+    ax = fig.add_subplot(gs[1, 0], sharex=ax)
+    F.plot_series(
+        ax,
+        tr,
+        "error_mps",
+        scale=3.6,
+        unit_label="Target − driven [km/h]",
+        color=F.COLORS["current"],
+    )
+    ax.axhline(2 * 1.609344, color="k", ls="--", lw=0.6)
+    ax = fig.add_subplot(gs[2, 0], sharex=ax)
+    F.plot_series(
+        ax,
+        fr.backward.timeseries,
+        "soc",
+        scale=100,
+        unit_label="SOC [%]",
+        color=F.COLORS["baseline"],
+        name="backward (trace followed exactly)",
+    )
+    F.plot_series(
+        ax,
+        fr.result.timeseries,
+        "soc",
+        scale=100,
+        unit_label="SOC [%]",
+        color=F.COLORS["optimal"],
+        name="forward (driver)",
+    )
+    ax.legend(fontsize=8)
+    s = fr.summary()
+    m = fr.metrics
+    rows = [
+        [
+            k.replace("_percent", " [%]").replace("_mps", " [m/s]"),
+            f"{m[k]:+.3f}",
+            ("ok" if m["within_bands"].get(k) else "OUT") if k in m["within_bands"] else "-",
+        ]
+        for k in (
+            "ER_percent",
+            "DR_percent",
+            "EER_percent",
+            "ASCR_percent",
+            "IWR_percent",
+            "RMSSE_mps",
+        )
+    ]
+    rows += [
+        ["SOC drop fwd [%-pt]", f"{s['soc_drop_forward'] * 100:.4f}", ""],
+        ["SOC drop bwd [%-pt]", f"{s['soc_drop_backward'] * 100:.4f}", ""],
+        ["SOC gap [% of drop]", f"{s['soc_gap_percent']:+.3f}", ""],
+        ["max |error| [km/h]", f"{s['max_speed_error_mps'] * 3.6:.2f}", ""],
+    ]
+    F.draw_table(
+        fig.add_subplot(gs[:2, 1]),
+        rows,
+        ["SAE J2951", "value", "EPA band"],
+        fontsize=7.5,
+        col_widths=[0.5, 0.28, 0.22],
+        highlight=[i for i, r in enumerate(rows) if r[2] == "OUT"],
+    )
+    return fig
+
+
+def design_page(design):
+    """Driver design: Bode plot, closed-loop step response, margins over speed."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    gs = fig.add_gridspec(2, 2)
+    axm, axs = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
+    axp = fig.add_subplot(gs[1, 0], sharex=axm)
+    for speed in design.gains.speeds_mps:
+        b = design.bode_data(speed)
+        axm.semilogx(b["omega_radps"], b["magnitude_db"], lw=0.9, label=f"{speed:g} m/s")
+        axp.semilogx(b["omega_radps"], b["phase_deg"], lw=0.9)
+        st = design.step_data(speed)
+        axs.plot(st["time_s"], st["response"], lw=0.9, label=f"{speed:g} m/s")
+    axm.axhline(0, color="k", lw=0.5)
+    axm.axvline(design.bandwidth_radps, color="k", ls=":", lw=0.6)
+    axm.set_ylabel("|L(jω)| [dB]")
+    axm.set_title(
+        f"Open loop (PI × plant), crossover {design.bandwidth_radps:g} rad/s",
+        loc="left",
+        fontsize=10,
+    )
+    axm.legend(fontsize=7)
+    axp.axhline(-180 + design.phase_margin_deg, color="k", ls="--", lw=0.6)
+    axp.set_ylabel("∠L(jω) [deg]")
+    axp.set_xlabel("Angular frequency [rad/s]")
+    axs.set_xlabel("Time [s]")
+    axs.set_ylabel("Speed response to a 1 m/s step [m/s]")
+    axs.set_title("Closed-loop step response", loc="left", fontsize=10)
+    for a in (axm, axp, axs):
+        a.grid(True, which="both", lw=0.3)
+    mg = design.margins
+    rows = [
+        [
+            f"{r.speed_mps:g}",
+            f"{r.kp_n_per_mps:.0f}",
+            f"{r.ki_n_per_m:.0f}",
+            "inf" if not np.isfinite(r.gain_margin) else f"{r.gain_margin:.2f}",
+            f"{r.phase_margin_deg:.1f}",
+            f"{r.crossover_radps:.3f}",
+        ]
+        for r in mg.itertuples()
+    ]
+    F.draw_table(
+        fig.add_subplot(gs[1, 1]),
+        rows,
+        [
+            "speed [m/s]",
+            "Kp [N/(m/s)]",
+            "Ki [N/m]",
+            "gain margin",
+            "phase margin [°]",
+            "crossover [rad/s]",
+        ],
+        fontsize=7,
+        title=f"Margins (requested phase margin {design.phase_margin_deg:g}°)",
+    )
+    return fig
+
+
+def write_forward_report(fr, path) -> int:
+    """PDF with the tracking page and, when the driver was designed here, the design page."""
+
+    def pages():
+        yield tracking_page(fr)
+        if fr.design is not None:
+            yield design_page(fr.design)
+
+    return write_pdf(path, pages(), title=f"evplan forward simulation {fr.target.name}")
