@@ -5,7 +5,8 @@ Prints medians over repeated runs:
 * the model evaluation alone (the mapped power-flow and SOC-recurrence Functions);
 * simulated seconds per wall second;
 * a batch of 1000 UDDS simulations with masses 1000-2500 kg (``simulate_batch``), and its
-  ratio to 1000 sequential ``simulate()`` calls estimated from the single-run median.
+  ratio to 1000 sequential ``simulate()`` calls estimated from the single-run median;
+* a forward-facing (closed-loop driver) UDDS simulation.
 """
 
 from __future__ import annotations
@@ -61,6 +62,15 @@ def main() -> None:
     print(
         f"batch of 1000 UDDS variants (mass 1000-2500 kg): {t_batch:.3f} s "
         f"(1000 x simulate() would take {seq:.2f} s; speed-up {seq / t_batch:.1f}x)"
+    )
+    from evplan.model.driver import design_driver
+    from evplan.model.forward import simulate_forward
+
+    design = design_driver(vehicle)
+    t_fwd = median_time(lambda: simulate_forward(vehicle, cycle, design), 20)
+    print(
+        f"forward-facing UDDS (PI driver, 10 substeps/s, incl. the backward evaluation of "
+        f"the driven trace): {t_fwd * 1e3:.1f} ms"
     )
     out = evplan.simulate_batch(vehicle, cycle, {"body.mass_kg": masses[[0, -1]]})
     print(
