@@ -70,6 +70,7 @@ def _simulate_forward(args, vehicle, cycle) -> int:
     import json
     from pathlib import Path
 
+    from evplan.cycles.quality import METRICS as J2951_METRICS
     from evplan.model.driver import design_driver
     from evplan.model.forward import simulate_forward
     from evplan.model.simulate import atomic_write
@@ -92,20 +93,7 @@ def _simulate_forward(args, vehicle, cycle) -> int:
         f"  tracking: max error {s['max_speed_error_mps'] * 3.6:.2f} km/h, "
         f"falls behind in {s['falls_behind_segments']} stretches"
     )
-    print(
-        "  J2951: "
-        + ", ".join(
-            f"{k} {m[k]:+.3f}"
-            for k in (
-                "ER_percent",
-                "DR_percent",
-                "EER_percent",
-                "ASCR_percent",
-                "IWR_percent",
-                "RMSSE_mps",
-            )
-        )
-    )
+    print("  J2951: " + ", ".join(f"{k} {m[k]:+.3f}" for k in J2951_METRICS))
     mg = design.margins
     print(
         f"  driver: PI + feedforward, phase margin {mg.phase_margin_deg.min():.1f}-"

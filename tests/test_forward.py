@@ -10,7 +10,7 @@ import pytest
 import evplan
 from evplan.cli import main
 from evplan.cycles import DriveCycle
-from evplan.cycles.quality import BANDS, j2951
+from evplan.cycles.quality import BANDS, METRICS, j2951
 from evplan.model import model_functions
 from evplan.model.driver import DriverGains, design_driver, linearize
 from evplan.model.forward import TRACE_TOLERANCE_MPS, simulate_forward
@@ -76,14 +76,7 @@ def test_j2951_identical_trace_is_exactly_zero():
         f2_n_per_mps2=0.43,
         mass_kg=1711.0,
     )
-    for k in (
-        "ER_percent",
-        "DR_percent",
-        "EER_percent",
-        "ASCR_percent",
-        "IWR_percent",
-        "RMSSE_mps",
-    ):
+    for k in METRICS:
         assert m[k] == 0.0
 
 

@@ -33,6 +33,9 @@ import numpy as np
 from evplan.errors import InputError
 from evplan.units import MPH_TO_MPS
 
+#: The rating metrics, in J2951's order.
+METRICS = ("ER_percent", "DR_percent", "EER_percent", "ASCR_percent", "IWR_percent", "RMSSE_mps")
+
 #: EPA tolerance bands (lower, upper) for the J2951 metrics it applies.
 BANDS = {"IWR_percent": (-2.0, 4.5), "RMSSE_mps": (0.0, 0.8 * MPH_TO_MPS)}
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from evplan.cycles.quality import METRICS
 from evplan.reports import figures as F
 from evplan.reports.pdf import write_pdf
 
@@ -77,14 +78,7 @@ def tracking_page(fr):
             f"{m[k]:+.3f}",
             ("ok" if m["within_bands"].get(k) else "OUT") if k in m["within_bands"] else "-",
         ]
-        for k in (
-            "ER_percent",
-            "DR_percent",
-            "EER_percent",
-            "ASCR_percent",
-            "IWR_percent",
-            "RMSSE_mps",
-        )
+        for k in METRICS
     ]
     rows += [
         ["SOC drop fwd [%-pt]", f"{s['soc_drop_forward'] * 100:.4f}", ""],
