@@ -317,55 +317,32 @@ def _cmd_pareto(args) -> int:
     import json
     from pathlib import Path
 
-    import numpy as np
-
     from evplan.cycles import load_cycle
     from evplan.model import load_vehicle
     from evplan.model.simulate import atomic_write
-    from evplan.ocp import minimum_time, pareto, trip_from_cycle
+    from evplan.ocp import default_pareto_times, pareto, pareto_table
     from evplan.reports.eco import write_pareto_report
 
     vehicle = load_vehicle(args.vehicle)
     cycle = load_cycle(args.cycle)
     comfort = _comfort(args)
     if args.trip_times_s:
-        times = [float(x) for x in args.trip_times_s.split(",")]
+        try:
+            times = [float(x) for x in args.trip_times_s.split(",")]
+        except ValueError:
+            raise EvplanError(
+                f"--trip-times-s takes numbers separated by commas, got {args.trip_times_s!r}"
+            ) from None
     else:
-        trip, _ = trip_from_cycle(cycle, "same-stops")
-        t_min = minimum_time(vehicle, trip, comfort)
+        times, t_min = default_pareto_times(vehicle, cycle, args.points, comfort)
         _progress(f"fastest feasible trip: {t_min:.0f} s (cycle: {cycle.duration_s:.0f} s)")
-        lo = max(1.03 * t_min, 0.8 * cycle.duration_s)
-        times = list(np.linspace(lo, 1.3 * cycle.duration_s, args.points))
     results = pareto(vehicle, cycle, times, comfort=comfort, solver=args.solver, progress=_progress)
-    rows = [
-        "trip_time_limit_s,trip_time_s,success,status,soc_drop,resimulated_soc_drop,"
-        "mismatch_percent,same_stops_bound,no_stop_bound,iterations,solve_time_s"
-    ]
-    for r in results:
-        b = r.bounds or {}
-        rows.append(
-            ",".join(
-                str(x)
-                for x in (
-                    r.extra["trip_time_limit_s"],
-                    r.trip_time_s,
-                    r.success,
-                    r.status,
-                    r.predicted_soc_drop,
-                    r.resimulated_soc_drop,
-                    r.mismatch_percent,
-                    b.get("same_stops_soc_drop", ""),
-                    b.get("no_stop_soc_drop", ""),
-                    r.iterations,
-                    r.solve_time_s,
-                )
-            )
-        )
-    print("\n".join(rows))
+    table = pareto_table(results)
+    print(table.to_string(index=False))
     if args.out:
         out = Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
-        atomic_write(out / "pareto.csv", "\n".join(rows) + "\n")
+        atomic_write(out / "pareto.csv", table.to_csv(index=False))
         atomic_write(
             out / "summary.json", json.dumps([r.summary() for r in results], indent=2) + "\n"
         )

@@ -371,7 +371,8 @@ class ModelFunctions:
         res = ns / npar * P["battery.cell_resistance_ohm"]
         cap_ah = npar * P["battery.cell_capacity_ah"]
         disc = voc**2 - 4 * res * pb
-        current = 2 * pb / (voc + ca.sqrt(ca.fmax(disc, 0)))
+        # (smooth variant: the root stays differentiable where the power is infeasible)
+        current = 2 * pb / (voc + ca.sqrt(sw.max(disc, 0, 100.0)))
         v_term = voc - current * res
         loss = current**2 * res
         p_max = voc**2 / (4 * res)

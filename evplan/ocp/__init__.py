@@ -4,7 +4,16 @@ The NLPs call the same CasADi model Functions as :func:`evplan.simulate`, on the
 discretisation; see ``docs/ocp_formulation.md``.
 """
 
-from evplan.ocp.eco import MODES, OcpResult, minimum_time, optimize, pareto, trip_from_cycle
+from evplan.ocp.eco import (
+    MODES,
+    OcpResult,
+    default_pareto_times,
+    minimum_time,
+    optimize,
+    pareto,
+    pareto_table,
+    trip_from_cycle,
+)
 from evplan.ocp.problem import Comfort, Phase, Trip, TripNLP
 
 __all__ = [
@@ -14,8 +23,10 @@ __all__ = [
     "Phase",
     "Trip",
     "TripNLP",
+    "default_pareto_times",
     "minimum_time",
     "optimize",
     "pareto",
+    "pareto_table",
     "trip_from_cycle",
 ]

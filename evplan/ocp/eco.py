@@ -278,7 +278,7 @@ def solve_trip(
     else:
         message = f"solver did not converge: {sol.status}"
         if nlp.free_timing:
-            t_min = minimum_time(vehicle, trip, comfort)
+            t_min = minimum_time(vehicle, trip, comfort, guesses)
             if limit is not None and t_min > limit:
                 message = (
                     f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
@@ -301,8 +301,16 @@ def _guess_duration(speeds: np.ndarray) -> float:
     return float(len(speeds) - 1)
 
 
-def minimum_time(vehicle: Vehicle, trip: Trip, comfort: Comfort = DEFAULT_COMFORT) -> float:
-    """The shortest trip time (dwell included) the vehicle can achieve [s]."""
+def minimum_time(
+    vehicle: Vehicle,
+    trip: Trip,
+    comfort: Comfort = DEFAULT_COMFORT,
+    guesses: list[np.ndarray] | None = None,
+) -> float:
+    """The shortest trip time (dwell included) the vehicle can achieve [s].
+
+    ``guesses``: speed samples per phase to start from (e.g. the reference cycle's).
+    """
     free = Trip(
         phases=[Phase(**{**ph.__dict__, "duration_s": None}) for ph in trip.phases],
         name=trip.name, trip_time_limit_s=None, initial_dwell_s=trip.initial_dwell_s,
@@ -310,6 +318,8 @@ def minimum_time(vehicle: Vehicle, trip: Trip, comfort: Comfort = DEFAULT_COMFOR
         position_dependent=trip.position_dependent, meta=dict(trip.meta),
     )  # fmt: skip
     nlp = TripNLP(vehicle, free, comfort, objective="time")
+    if guesses is not None:
+        nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
     sol = nlp.solve()
     if not sol.success:
         raise InputError(f"cannot find the minimum trip time ({sol.status})")
@@ -438,3 +448,38 @@ def pareto(
                 f"{res.predicted_soc_drop * 100:.3f} %-pt, {res.status}, {res.solve_time_s:.2f} s"
             )
     return out
+
+
+def default_pareto_times(
+    vehicle: Vehicle, cycle: DriveCycle, points: int = 10, comfort: Comfort = DEFAULT_COMFORT
+) -> tuple[list[float], float]:
+    """Trip-time limits for a Pareto study and the fastest feasible time [s].
+
+    From just above the fastest feasible trip (3 % margin, or 80 % of the cycle's
+    duration if that is longer) to 130 % of the cycle's duration.
+    """
+    trip, guesses = trip_from_cycle(cycle, "same-stops")
+    t_min = minimum_time(vehicle, trip, comfort, guesses)
+    lo = max(1.03 * t_min, 0.8 * cycle.duration_s)
+    return [float(t) for t in np.linspace(lo, 1.3 * cycle.duration_s, points)], t_min
+
+
+def pareto_table(results: list[OcpResult]) -> pd.DataFrame:
+    """One row per Pareto point: limit, time, status, SOC drops, mismatch, bounds, solver."""
+    rows = []
+    for r in results:
+        b = r.bounds or {}
+        rows.append({
+            "trip_time_limit_s": r.extra.get("trip_time_limit_s"),
+            "trip_time_s": r.trip_time_s,
+            "success": r.success,
+            "status": r.status,
+            "soc_drop": r.predicted_soc_drop,
+            "resimulated_soc_drop": r.resimulated_soc_drop,
+            "mismatch_percent": r.mismatch_percent,
+            "same_stops_bound_soc_drop": b.get("same_stops_soc_drop"),
+            "no_stop_bound_soc_drop": b.get("no_stop_soc_drop"),
+            "iterations": r.iterations,
+            "solve_time_s": r.solve_time_s,
+        })  # fmt: skip
+    return pd.DataFrame(rows)
