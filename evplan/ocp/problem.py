@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from evplan.errors import EvplanError, InputError
+from evplan.errors import InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 
@@ -400,4 +400,4 @@ def _trapezoid_guess(n: int, distance_m: float, duration_s: float) -> np.ndarray
     return shape * distance_m / max(area, 1e-9)
 
 
-__all__ = ["Comfort", "EvplanError", "Phase", "Solution", "Trip", "TripNLP"]
+__all__ = ["Comfort", "Phase", "Solution", "Trip", "TripNLP"]
