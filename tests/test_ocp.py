@@ -14,7 +14,7 @@ import pytest
 import evplan
 from evplan.cli import main
 from evplan.cycles import DriveCycle, available
-from evplan.errors import InputError
+from evplan.errors import EvplanError, InputError
 from evplan.model import model_functions
 from evplan.ocp import Comfort, optimize, pareto
 from evplan.ocp.dp import dp_microtrip
@@ -255,3 +255,9 @@ def test_example_script_runs(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "NEDC saving" in proc.stdout
+
+
+def test_fatrop_is_refused_with_a_clear_reason():
+    ece = _rezero(evplan.load_cycle("nedc").microtrips()[2])
+    with pytest.raises(EvplanError, match="fatrop: its structure detection"):
+        optimize(LEAF, cycle=ece, solver="fatrop")

@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from evplan.errors import InputError
+from evplan.errors import EvplanError, InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 
@@ -310,11 +310,23 @@ class TripNLP:
             "ipopt.linear_solver": "mumps",
         }
         if solver == "fatrop":
-            opts = {"print_time": False, "structure_detection": "auto", "fatrop.print_level": 0}
+            opts = {
+                "print_time": False,
+                "structure_detection": "auto",
+                "fatrop.print_level": 0,
+                "equality": [bool(lo == hi) for lo, hi in zip(self.lbg, self.ubg, strict=True)],
+            }
         self.solver_name = solver
         if expand:
             opts["expand"] = True
-        self.solver = ca.nlpsol("eco", solver, {"x": self.x, "f": f, "g": self.g}, opts)
+        try:
+            self.solver = ca.nlpsol("eco", solver, {"x": self.x, "f": f, "g": self.g}, opts)
+        except RuntimeError:
+            raise EvplanError(
+                f"{solver}: its structure detection does not accept this formulation "
+                "(variables are not ordered stage by stage: the SOC chain and the per-phase "
+                "distance sums couple stages); use solver 'ipopt'"
+            ) from None
         self.soc0 = soc0
         self.build_time_s = time.perf_counter() - t0
 
