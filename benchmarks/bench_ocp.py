@@ -51,6 +51,11 @@ def main() -> None:
         f"{front[0].build_time_s:.2f} s NLP build), all converged: "
         f"{all(r.success for r in front)}"
     )
+    for r in front:
+        print(
+            f"  limit {r.extra['trip_time_limit_s']:6.0f} s: SOC drop "
+            f"{r.predicted_soc_drop * 100:.4f} %-pt, {r.iterations:4d} it, {r.solve_time_s:6.2f} s"
+        )
 
     print("horizon growth, same-schedule:")
     base = None
