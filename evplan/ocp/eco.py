@@ -393,7 +393,7 @@ def optimize(
     )
     baseline = simulate(vehicle, cycle)
     grade_fn = trip.phases[0].grade if trip.position_dependent else None
-    res, _, _ = solve_trip(
+    res, nlp, _ = solve_trip(
         vehicle,
         trip,
         mode=mode,
@@ -404,6 +404,42 @@ def optimize(
         grade_fn=grade_fn,
         trip_time_s=None,
     )
+    if mode == "same-stops" and not res.success and not res.message.startswith("infeasible"):
+        # IPOPT is sensitive to the start: from the cycle's own trace it sometimes stalls
+        # (NEDC), from the same-schedule optimum sometimes (UDDS). Try the other one.
+        sched = optimize(
+            vehicle,
+            cycle=cycle,
+            mode="same-schedule",
+            comfort=comfort,
+            solver=solver,
+            speed_limit_mps=speed_limit_mps,
+        )
+        if sched.success:
+            prof = sched.as_cycle()  # on the cycle's own time grid
+            starts = [b[0] for b in cycle.microtrip_bounds()]
+            seeds = [
+                prof.speed_mps[k : k + ph.n_intervals + 1]
+                for k, ph in zip(starts, trip.phases, strict=True)
+            ]
+            first = res
+            nlp.set_initial_speeds(seeds, [float(ph.n_intervals) for ph in trip.phases])
+            res, _, _ = solve_trip(
+                vehicle,
+                trip,
+                mode=mode,
+                comfort=comfort,
+                solver=solver,
+                baseline=baseline,
+                grade_fn=grade_fn,
+                nlp=nlp,
+            )
+            res.extra["initial_guess"] = (
+                f"same-schedule optimum (from the cycle: {first.status}, "
+                f"{first.iterations} iterations, {first.solve_time_s:.1f} s)"
+            )
+            res.solve_time_s += first.solve_time_s + sched.solve_time_s
+            res.iterations += first.iterations
     return res
 
 
@@ -438,6 +474,21 @@ def pareto(
             warm=warm,
             trip_time_s=t,
         )
+        if not res.success and warm is not None and not res.message.startswith("infeasible"):
+            first = res  # the warm start stalled: start again from the cycle
+            nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
+            res, nlp, sol = solve_trip(
+                vehicle,
+                trip,
+                mode="same-stops",
+                comfort=comfort,
+                solver=solver,
+                baseline=baseline,
+                nlp=nlp,
+                trip_time_s=t,
+            )
+            res.solve_time_s += first.solve_time_s
+            res.iterations += first.iterations
         res.extra["trip_time_limit_s"] = t
         out.append(res)
         if sol.success:
