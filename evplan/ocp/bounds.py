@@ -15,15 +15,17 @@ is converted to SOC at the starting open-circuit voltage (the highest of the tri
 
 from __future__ import annotations
 
-import numpy as np
-
+from evplan.model.equations import BATTERY_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 from evplan.units import J_PER_WH
 
 
 def _ocv0(vehicle: Vehicle) -> float:
-    b = vehicle.battery
-    return b.cells_in_series * float(np.interp(b.initial_soc, b.cell_ocv_soc, b.cell_ocv_v))
+    """Pack open-circuit voltage at the initial SOC, from the model's battery Function."""
+    out = model_functions(vehicle).battery(
+        vehicle.battery.initial_soc, 0.0, vehicle.parameter_vector()
+    )
+    return float(out[BATTERY_OUTPUTS.index("ocv_v")])
 
 
 def lower_bounds(vehicle: Vehicle, trip, trip_time_s: float) -> dict:

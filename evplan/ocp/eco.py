@@ -263,7 +263,7 @@ def solve_trip(
         nlp.set_initial_speeds(
             guesses,
             [
-                ph.duration_s or _guess_duration(g)
+                ph.duration_s or float(len(g) - 1)
                 for ph, g in zip(trip.phases, guesses, strict=True)
             ],
             soc=None,
@@ -295,10 +295,6 @@ def solve_trip(
         comfort_term=sol.comfort_term, name=trip.name,
     )  # fmt: skip
     return res, nlp, sol
-
-
-def _guess_duration(speeds: np.ndarray) -> float:
-    return float(len(speeds) - 1)
 
 
 def minimum_time(
@@ -404,7 +400,7 @@ def optimize(
         grade_fn=grade_fn,
         trip_time_s=None,
     )
-    if mode == "same-stops" and not res.success and not res.message.startswith("infeasible"):
+    if mode == "same-stops" and _stalled(res):
         # IPOPT is sensitive to the start: from the cycle's own trace it sometimes stalls
         # (NEDC), from the same-schedule optimum sometimes (UDDS). Try the other one.
         sched = optimize(
@@ -423,24 +419,59 @@ def optimize(
                 for k, ph in zip(starts, trip.phases, strict=True)
             ]
             first = res
-            nlp.set_initial_speeds(seeds, [float(ph.n_intervals) for ph in trip.phases])
-            res, _, _ = solve_trip(
+            res, _, _ = _retry_from(
                 vehicle,
                 trip,
-                mode=mode,
+                nlp,
+                first,
+                seeds,
                 comfort=comfort,
                 solver=solver,
                 baseline=baseline,
                 grade_fn=grade_fn,
-                nlp=nlp,
             )
             res.extra["initial_guess"] = (
                 f"same-schedule optimum (from the cycle: {first.status}, "
                 f"{first.iterations} iterations, {first.solve_time_s:.1f} s)"
             )
-            res.solve_time_s += first.solve_time_s + sched.solve_time_s
-            res.iterations += first.iterations
+            res.solve_time_s += sched.solve_time_s
     return res
+
+
+def _retry_from(
+    vehicle,
+    trip,
+    nlp,
+    first: OcpResult,
+    seeds,
+    *,
+    comfort,
+    solver,
+    baseline,
+    grade_fn=None,
+    trip_time_s=None,
+) -> tuple[OcpResult, TripNLP, Solution]:
+    """Solve ``nlp`` again from the speed samples ``seeds``; account for the failed try."""
+    nlp.set_initial_speeds(seeds, [float(ph.n_intervals) for ph in trip.phases])
+    res, nlp, sol = solve_trip(
+        vehicle,
+        trip,
+        mode=first.mode,
+        comfort=comfort,
+        solver=solver,
+        baseline=baseline,
+        grade_fn=grade_fn,
+        nlp=nlp,
+        trip_time_s=trip_time_s,
+    )
+    res.solve_time_s += first.solve_time_s
+    res.iterations += first.iterations
+    return res, nlp, sol
+
+
+def _stalled(res: OcpResult) -> bool:
+    """Failed for a numerical reason (not because the time limit is infeasible)."""
+    return not res.success and not res.message.startswith("infeasible")
 
 
 def pareto(
@@ -474,21 +505,18 @@ def pareto(
             warm=warm,
             trip_time_s=t,
         )
-        if not res.success and warm is not None and not res.message.startswith("infeasible"):
-            first = res  # the warm start stalled: start again from the cycle
-            nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
-            res, nlp, sol = solve_trip(
+        if warm is not None and _stalled(res):  # the warm start stalled: start from the cycle
+            res, nlp, sol = _retry_from(
                 vehicle,
                 trip,
-                mode="same-stops",
+                nlp,
+                res,
+                guesses,
                 comfort=comfort,
                 solver=solver,
                 baseline=baseline,
-                nlp=nlp,
                 trip_time_s=t,
             )
-            res.solve_time_s += first.solve_time_s
-            res.iterations += first.iterations
         res.extra["trip_time_limit_s"] = t
         out.append(res)
         if sol.success:
