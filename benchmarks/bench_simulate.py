@@ -6,7 +6,8 @@ Prints medians over repeated runs:
 * simulated seconds per wall second;
 * a batch of 1000 UDDS simulations with masses 1000-2500 kg (``simulate_batch``), and its
   ratio to 1000 sequential ``simulate()`` calls estimated from the single-run median;
-* a forward-facing (closed-loop driver) UDDS simulation.
+* a forward-facing (closed-loop driver) UDDS simulation;
+* the range on repeated UDDS (``estimate_range``), for the Leaf and a 1.4x larger pack.
 """
 
 from __future__ import annotations
@@ -17,8 +18,8 @@ import time
 import numpy as np
 
 import evplan
-from evplan.model.equations import POWER_FLOW_OUTPUTS
-from evplan.model.simulate import _evaluator, _interval_inputs, evaluate
+from evplan.model.range import estimate_range
+from evplan.model.simulate import cycle_evaluator, evaluate, interval_inputs
 
 
 def median_time(fn, repeats: int) -> float:
@@ -39,13 +40,12 @@ def main() -> None:
     for name in ("udds", "wltc_class3b"):
         cycle = evplan.load_cycle(name)
         t_sim = median_time(lambda c=cycle: evplan.simulate(vehicle, c), 30)
-        ev = _evaluator(vehicle)
+        ev = cycle_evaluator(vehicle)
         p = vehicle.parameter_vector()
-        _, nc, v, a, g, w, dt = _interval_inputs(cycle)
+        _, nc, v, a, g, w, dt = interval_inputs(cycle)
 
         def model_only(ev=ev, nc=nc, v=v, a=a, g=g, w=w, dt=dt, p=p):
-            pf = evaluate(ev.power_flow(nc), v, a, g, w, p)
-            evaluate(ev.battery(nc), 1.0, pf[POWER_FLOW_OUTPUTS.index("battery_power_w")], dt, p)
+            evaluate(ev.function(nc), 1.0, v, a, g, w, dt, p)
 
         t_model = median_time(model_only, 30)
         single[name] = t_sim
@@ -71,6 +71,17 @@ def main() -> None:
     print(
         f"forward-facing UDDS (PI driver, 10 substeps/s, incl. the backward evaluation of "
         f"the driven trace): {t_fwd * 1e3:.1f} ms"
+    )
+    t_range = median_time(lambda: estimate_range(vehicle, cycle), 5)
+    rr = estimate_range(vehicle, cycle)
+    print(
+        f"range on repeated UDDS: {rr.range_km:.1f} km ({rr.cycles_completed} cycles) in "
+        f"{t_range:.3f} s"
+    )
+    big = vehicle.replace(**{"battery.cell_capacity_ah": 41.7 * 4.0 / 3.0 * 1.05})
+    t_big = median_time(lambda: estimate_range(big, cycle), 3)
+    print(
+        f"range with a 1.4x pack: {estimate_range(big, cycle).range_km:.1f} km in {t_big:.3f} s"
     )
     out = evplan.simulate_batch(vehicle, cycle, {"body.mass_kg": masses[[0, -1]]})
     print(

@@ -1,13 +1,27 @@
-"""The ``evplan`` command line: thin wrappers over the library (no physics here)."""
+"""The ``evplan`` command line: thin wrappers over the library (no physics here).
+
+Exit codes: 0 done; 1 the run could not be completed (solver failure, infeasible
+problem, a battery that cannot deliver the power); 2 bad input (a file, an argument,
+an output path), reported before anything is computed where it can be; 3 an internal
+error (a bug: please report it; ``EVPLAN_DEBUG=1`` shows the traceback).
+"""
 
 from __future__ import annotations
 
 import argparse
+import os
 import shlex
 import sys
+import warnings
 from collections.abc import Sequence
 
-from evplan.errors import EvplanError
+from evplan.errors import (
+    EXIT_BAD_INPUT,
+    EXIT_FAILED,
+    EvplanError,
+    EvplanWarning,
+    InfeasibleError,
+)
 
 
 def _fmt_summary(summary: dict, audit: dict) -> str:
@@ -40,44 +54,71 @@ def _fmt_summary(summary: dict, audit: dict) -> str:
         ("regenerated", f"{audit['regenerated_wh']:.1f} Wh"),
         ("trace misses", f"{summary['trace_miss_steps']} steps"),
     ]
+    if summary["depleted"]:
+        rows.append((
+            "DEPLETED",
+            f"SOC reached {summary['min_soc_limit'] * 100:.1f} % at "
+            f"t = {summary['depleted_at_s']:.1f} s after {summary['range_m'] / 1000:.3f} km",
+        ))  # fmt: skip
+    if summary["time_at_max_soc_s"] > 0:
+        rows.append((
+            "battery full",
+            f"{summary['time_at_max_soc_s']:.0f} s at max_soc, "
+            f"{summary['soc_limit_friction_wh']:.1f} Wh to the friction brakes",
+        ))  # fmt: skip
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
 
+def _warn(lines) -> None:
+    for line in lines:
+        print(f"evplan: warning: {line}", file=sys.stderr)
+
+
+def _outputs(args, names):
+    """The run's :class:`~evplan.io.OutputSet`, checked now (before computing), or None."""
+    from evplan.io import OutputSet
+
+    if args.out is None:
+        return None
+    return OutputSet(args.out, names)
+
+
+def _commit(out, files: dict[str, str]) -> None:
+    """Write ``files`` as the output set ``out`` and say exactly what was written."""
+    if out is None:
+        return
+    with out:
+        for name, text in files.items():
+            out.write(name, text)
+    print(f"  {out.describe()}")
+
+
 def _cmd_simulate(args) -> int:
     from evplan import load_cycle, load_vehicle, simulate
+    from evplan.model.simulate import SIMULATION_FILES
 
     vehicle = load_vehicle(args.vehicle)
-    cycle = load_cycle(args.cycle)
+    cycle = load_cycle(args.cycle, elevation_window_m=args.elevation_window_m)
     if args.forward:
         return _simulate_forward(args, vehicle, cycle)
+    out = _outputs(args, SIMULATION_FILES)
     result = simulate(vehicle, cycle, initial_soc=args.initial_soc)
     print(_fmt_summary(result.summary, result.audit))
-    if result.summary["trace_miss_steps"]:
-        d = result.trace_misses
-        print(
-            f"  warning: the vehicle cannot follow the trace at {len(d)} steps (first at "
-            f"t = {d['time_s'].iloc[0]:g} s); see trace_miss in timeseries.csv",
-            file=sys.stderr,
-        )
-    if args.out:
-        out = result.write(args.out)
-        print(f"  wrote {out / 'timeseries.csv'} and {out / 'summary.json'}")
+    _warn(result.warnings)
+    _commit(out, result.files())
     return 0
 
 
 def _simulate_forward(args, vehicle, cycle) -> int:
-    import json
-    from pathlib import Path
-
     from evplan.cycles.quality import METRICS as J2951_METRICS
     from evplan.model.driver import design_driver
     from evplan.model.forward import simulate_forward
-    from evplan.model.simulate import atomic_write
     from evplan.reports.forward import write_forward_report
 
     if args.initial_soc is not None:
         vehicle = vehicle.replace(**{"battery.initial_soc": args.initial_soc})
+    out = _outputs(args, ["timeseries.csv", "tracking.csv", "summary.json", "forward_report.pdf"])
     design = design_driver(
         vehicle, bandwidth_radps=args.bandwidth_radps, phase_margin_deg=args.phase_margin_deg
     )
@@ -100,14 +141,37 @@ def _simulate_forward(args, vehicle, cycle) -> int:
         f"{mg.phase_margin_deg.max():.1f} deg over {mg.speed_mps.min():g}-"
         f"{mg.speed_mps.max():g} m/s, gain margin {mg.gain_margin.min():g}"
     )
-    if args.out:
-        out = Path(args.out)
-        fr.result.write(out)
-        atomic_write(out / "tracking.csv", fr.tracking.to_csv(index=False))
-        doc = {**fr.result.to_json_dict(), "forward": s}
-        atomic_write(out / "summary.json", json.dumps(doc, indent=2, default=float) + "\n")
-        write_forward_report(fr, out / "forward_report.pdf")
-        print(f"  wrote {out}/timeseries.csv, tracking.csv, summary.json, forward_report.pdf")
+    _warn(fr.warnings)
+    if out is not None:
+        files = fr.result.files(extra={"forward": s})
+        files["tracking.csv"] = fr.tracking.to_csv(index=False)
+        with out:
+            for name, text in files.items():
+                out.write(name, text)
+            write_forward_report(fr, out.path("forward_report.pdf"))
+        print(f"  {out.describe()}")
+    return 0
+
+
+def _cmd_range(args) -> int:
+    from evplan import load_cycle, load_vehicle
+    from evplan.model.range import RANGE_FILES, estimate_range
+
+    vehicle = load_vehicle(args.vehicle)
+    cycle = load_cycle(args.cycle, elevation_window_m=args.elevation_window_m)
+    out = _outputs(args, RANGE_FILES)
+    _progress(f"driving {cycle.name} repeatedly with {vehicle.name} until the battery is empty")
+    res = estimate_range(vehicle, cycle, initial_soc=args.initial_soc)
+    s = res.summary()
+    tag = " (SURROGATE trace)" if s["cycle_is_surrogate"] else ""
+    print(f"  range on repeated {s['cycle']}{tag}: {s['range_km']:.1f} km")
+    print(
+        f"  {s['cycles_completed']} complete cycles, SOC {s['initial_soc'] * 100:.1f} % -> "
+        f"{s['min_soc_limit'] * 100:.1f} % at t = {s['depleted_at_s']:.0f} s, "
+        f"{s['energy_wh_per_km']:.1f} Wh/km"
+    )
+    _warn(w for w in s["warnings"] if not w.startswith("battery depleted"))
+    _commit(out, res.files())
     return 0
 
 
@@ -158,16 +222,36 @@ def _progress(msg: str) -> None:
     print(f"  {msg}", file=sys.stderr, flush=True)
 
 
+def _check_vehicle_out(path) -> None:
+    """A calibrated vehicle file replaces only a file evplan calibrate wrote."""
+    from evplan.errors import OutputError
+
+    if not str(path).strip():
+        raise OutputError("--out is empty: give the .toml file to write", source="--out")
+    if path.is_dir():
+        raise OutputError("is a folder; give the .toml file to write", source=str(path))
+    if path.exists():
+        head = path.read_bytes()[:200]
+        if not head.startswith(b"# Generated by: evplan calibrate"):
+            raise OutputError(
+                "exists and was not written by evplan calibrate; move it away or choose "
+                "another --out",
+                source=str(path),
+            )
+
+
 def _cmd_calibrate(args) -> int:
     from pathlib import Path
 
     from evplan.cycles import load_cycle
+    from evplan.io import atomic_write
     from evplan.model import calibrate as cal
     from evplan.model import load_vehicle
-    from evplan.model.simulate import atomic_write
 
     reference = load_vehicle(args.reference)
     targets, _ = cal.load_targets(args.targets)
+    if args.out:
+        _check_vehicle_out(Path(args.out))
     if args.dt_s is None:
         args.dt_s = cal.PAPER_TIME_STEP_S
     keys = args.cycles.split(",") if args.cycles else sorted({t.cycle for t in targets})
@@ -199,13 +283,14 @@ def _cmd_calibrate(args) -> int:
             time_step_s=args.dt_s,
         )
         out.parent.mkdir(parents=True, exist_ok=True)
+        _check_vehicle_out(out)
         atomic_write(out, text)
         print(f"wrote {out}")
     return 0 if result.success else 1
 
 
 def _cmd_reproduce(args) -> int:
-    from evplan.reports.paper import PAPER_VEHICLE, PDF_NAME, reproduce
+    from evplan.reports.paper import PAPER_VEHICLE, reproduce
 
     rep = reproduce(
         args.out,
@@ -220,10 +305,9 @@ def _cmd_reproduce(args) -> int:
             f"  {r.cycle:<22} {r.figure:<24} paper {r.paper:>10.4g}  evplan {r.evplan:>10.4g}"
             f"  {r.deviation_percent:+6.1f} %{note}"
         )
-    print(
-        f"wrote {args.out}/{PDF_NAME}, comparison.csv and "
-        + ", ".join(f"{k}/" for k in rep.results)
-    )
+    print(f"wrote into {args.out}/: " + ", ".join(
+        str(p.relative_to(args.out)) for p in rep.written
+    ))  # fmt: skip
     return 0
 
 
@@ -266,31 +350,34 @@ def _print_ocp(res) -> None:
 
 
 def _cmd_optimize(args) -> int:
-    from pathlib import Path
-
     from evplan.cycles import load_cycle
+    from evplan.errors import InputError
     from evplan.model import load_vehicle
     from evplan.ocp import optimize
+    from evplan.ocp.eco import OCP_FILES
     from evplan.ocp.route import load_route
     from evplan.reports.eco import write_eco_report
 
     if (args.cycle is None) == (args.route is None):
-        raise EvplanError("give exactly one of --cycle or --route")
+        raise InputError("give exactly one of --cycle or --route")
     vehicle = load_vehicle(args.vehicle)
     comfort = _comfort(args)
     route = None
     if args.route:
         route = load_route(args.route)
         if args.trip_time_s is None:
-            raise EvplanError("--route needs --trip-time-s (the trip-time limit)")
+            raise InputError("--route needs --trip-time-s (the trip-time limit)")
         if args.mode:
-            raise EvplanError("--mode applies to --cycle; a route always has free timing")
+            raise InputError("--mode applies to --cycle; a route always has free timing")
+    else:
+        cycle = load_cycle(args.cycle)
+    out = _outputs(args, [*OCP_FILES, "eco_driving.pdf"])
+    if route is not None:
         _progress(f"optimising {route.name} for {vehicle.name} within {args.trip_time_s:g} s")
         res = optimize(
             vehicle, route=route, trip_time_s=args.trip_time_s, comfort=comfort, solver=args.solver
         )
     else:
-        cycle = load_cycle(args.cycle)
         mode = args.mode or "same-schedule"
         _progress(f"optimising {cycle.name} ({mode}) for {vehicle.name}")
         res = optimize(
@@ -302,30 +389,32 @@ def _cmd_optimize(args) -> int:
             solver=args.solver,
         )
     _print_ocp(res)
-    if args.out:
-        out = Path(args.out)
-        res.write(out)
-        write_eco_report(res, out / "eco_driving.pdf", route=route)
-        print(f"  wrote {out}/profile.csv, summary.json, comparison.csv, eco_driving.pdf")
+    if out is not None:
+        with out:
+            for name, text in res.files().items():
+                out.write(name, text)
+            if res.success:
+                write_eco_report(res, out.path("eco_driving.pdf"), route=route)
+        print(f"  {out.describe()}")
     if not res.success:
         print(f"evplan: error: {res.message or res.status}", file=sys.stderr)
-        return 1
+        return EXIT_FAILED
     return 0
 
 
 def _cmd_pareto(args) -> int:
-    import json
-    from pathlib import Path
-
     from evplan.cycles import load_cycle
+    from evplan.io import to_json
     from evplan.model import load_vehicle
-    from evplan.model.simulate import atomic_write
     from evplan.ocp import default_pareto_times, pareto, pareto_table
     from evplan.reports.eco import write_pareto_report
 
     vehicle = load_vehicle(args.vehicle)
     cycle = load_cycle(args.cycle)
     comfort = _comfort(args)
+    if args.points < 2:
+        raise EvplanError(f"--points must be at least 2, got {args.points}")
+    out = _outputs(args, ["pareto.csv", "summary.json", "pareto.pdf"])
     if args.trip_times_s:
         try:
             times = [float(x) for x in args.trip_times_s.split(",")]
@@ -333,22 +422,21 @@ def _cmd_pareto(args) -> int:
             raise EvplanError(
                 f"--trip-times-s takes numbers separated by commas, got {args.trip_times_s!r}"
             ) from None
+        if not all(t > 0 and t < float("inf") for t in times):
+            raise EvplanError(f"--trip-times-s must be positive, got {args.trip_times_s!r}")
     else:
         times, t_min = default_pareto_times(vehicle, cycle, args.points, comfort)
         _progress(f"fastest feasible trip: {t_min:.0f} s (cycle: {cycle.duration_s:.0f} s)")
     results = pareto(vehicle, cycle, times, comfort=comfort, solver=args.solver, progress=_progress)
     table = pareto_table(results)
     print(table.to_string(index=False))
-    if args.out:
-        out = Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write(out / "pareto.csv", table.to_csv(index=False))
-        atomic_write(
-            out / "summary.json", json.dumps([r.summary() for r in results], indent=2) + "\n"
-        )
-        write_pareto_report(results, out / "pareto.pdf")
-        print(f"  wrote {out}/pareto.csv, summary.json, pareto.pdf")
-    return 0 if all(r.success for r in results) else 1
+    if out is not None:
+        with out:
+            out.write("pareto.csv", table.to_csv(index=False))
+            out.write("summary.json", to_json([r.summary() for r in results]))
+            write_pareto_report(results, out.path("pareto.pdf"))
+        print(f"  {out.describe()}")
+    return 0 if all(r.success for r in results) else EXIT_FAILED
 
 
 def _add_ocp_options(p) -> None:
@@ -367,10 +455,15 @@ def _add_ocp_options(p) -> None:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command."""
+    from evplan import __version__
+
     parser = argparse.ArgumentParser(
         prog="evplan",
         description="Battery-electric vehicle energy simulation and eco-driving planning.",
+        epilog="Exit codes: 0 done; 1 solver failure or infeasible run; 2 bad input; "
+        "3 internal error.",
     )
+    parser.add_argument("--version", action="version", version=f"evplan {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
 
     sim = sub.add_parser(
@@ -387,6 +480,12 @@ def build_parser() -> argparse.ArgumentParser:
         type=float,
         default=None,
         help="SOC at the start, 0-1 (default: from the vehicle file)",
+    )
+    sim.add_argument(
+        "--elevation-window-m",
+        type=float,
+        default=None,
+        help="smoothing window for an elevation column [m] (default 100; 0: none)",
     )
     sim.add_argument(
         "--forward",
@@ -407,6 +506,24 @@ def build_parser() -> argparse.ArgumentParser:
         help="driver phase margin [deg] (with --forward)",
     )
     sim.set_defaults(func=_cmd_simulate)
+
+    rng = sub.add_parser(
+        "range",
+        help="driving range: repeat a cycle until the battery reaches min_soc",
+        description="Drive a cycle back to back (SAE J1634 multi-cycle style) from the start "
+        "SOC until the battery reaches its lower limit (min_soc) and report the range in km "
+        "and the SOC trace.",
+    )
+    rng.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
+    rng.add_argument("--cycle", required=True, help="packaged cycle name or CSV path")
+    rng.add_argument(
+        "--initial-soc", type=float, default=None, help="SOC at the start, 0-1 (default: vehicle)"
+    )
+    rng.add_argument(
+        "--elevation-window-m", type=float, default=None, help="elevation smoothing window [m]"
+    )
+    rng.add_argument("--out", help="folder for summary.json, per_cycle.csv, soc_trace.csv")
+    rng.set_defaults(func=_cmd_range)
 
     opt = sub.add_parser(
         "optimize",
@@ -511,14 +628,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     args = parser.parse_args(argv)
     args.argv = argv
     try:
-        return int(args.func(args) or 0)
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always", EvplanWarning)
+            code = int(args.func(args) or 0)
+        _warn(" ".join(str(w.message).split()) for w in caught)
+        return code
     except EvplanError as exc:
         msg = " ".join(str(exc).split())
         print(f"evplan: error: {msg}", file=sys.stderr)
-        return 2
+        return EXIT_FAILED if isinstance(exc, InfeasibleError) else EXIT_BAD_INPUT
     except KeyboardInterrupt:
         print("evplan: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:  # a bug: one line, not a traceback (EVPLAN_DEBUG=1 shows it)
+        if os.environ.get("EVPLAN_DEBUG"):
+            raise
+        msg = " ".join(f"{type(exc).__name__}: {exc}".split())[:500]
+        print(
+            f"evplan: internal error (please report it; EVPLAN_DEBUG=1 shows details): {msg}",
+            file=sys.stderr,
+        )
+        return 3
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -1,7 +1,8 @@
 """Exception types raised by evplan.
 
-Every error a user can cause by bad input is an :class:`EvplanError`; the CLI turns
-it into a one-line message on stderr and a non-zero exit code.
+Every error a user can cause by bad input is an :class:`InputError` (CLI exit code 2);
+a run that cannot be completed as asked is an :class:`InfeasibleError` (exit code 1).
+Both are :class:`EvplanError`; the CLI turns them into a one-line message on stderr.
 """
 
 from __future__ import annotations
@@ -36,5 +37,21 @@ class InputError(EvplanError, ValueError):
         super().__init__(where + message)
 
 
-class BatteryPowerError(EvplanError):
+class OutputError(InputError):
+    """An output path that cannot be used: evplan refuses before computing anything."""
+
+
+class InfeasibleError(EvplanError):
+    """The run cannot be completed as asked (CLI exit code 1, like a solver failure)."""
+
+
+class BatteryPowerError(InfeasibleError):
     """The demanded battery power exceeds what the battery can deliver (``Voc²/4R``)."""
+
+
+#: CLI exit codes: done, solver failure or infeasible, bad input.
+EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
+
+
+class EvplanWarning(UserWarning):
+    """Something the user should know about their input or result; the run goes on."""

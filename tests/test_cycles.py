@@ -134,10 +134,19 @@ def test_read_csv_header_conventions(tmp_path, header, factor, bom):
 def test_read_csv_grade_and_elevation(tmp_path):
     c = read_csv(_write(tmp_path, "time_s,speed_mps,grade_percent\n0,10,2\n1,10,2\n2,10,-1\n"))
     np.testing.assert_allclose(c.grade, [0.02, 0.02, -0.01])
-    c = read_csv(_write(tmp_path, "time_s,speed_mps,elevation_m\n0,10,100\n1,10,100.5\n2,10,100\n"))
-    np.testing.assert_allclose(c.grade, [0.05, 0.05, -0.05])
-    c = read_csv(_write(tmp_path, "Time (s),Speed (mph),Elevation (ft)\n0,10,0\n1,10,2\n"))
-    assert c.grade[1] == pytest.approx(2 * 0.3048 / (10 * 0.44704))
+    # elevation: each interval's slope is sin θ = Δz/Δs, assigned once (no smoothing here)
+    c = read_csv(
+        _write(tmp_path, "time_s,speed_mps,elevation_m\n0,10,100\n1,10,100.5\n2,10,100\n"),
+        elevation_window_m=0,
+    )
+    np.testing.assert_allclose(c.interval_grade, np.tan(np.arcsin([0.05, -0.05])), rtol=1e-12)
+    np.testing.assert_allclose(c.grade[1:], c.interval_grade)  # row k shows interval k
+    c = read_csv(
+        _write(tmp_path, "Time (s),Speed (mph),Elevation (ft)\n0,10,0\n1,10,2\n"),
+        elevation_window_m=0,
+    )
+    sin = 2 * 0.3048 / (10 * 0.44704)
+    assert c.interval_grade[0] == pytest.approx(sin / np.sqrt(1 - sin**2), rel=1e-12)
 
 
 def test_load_cycle_dispatches_name_and_path(tmp_path):

@@ -294,7 +294,7 @@ def test_no_nan_or_inf_at_standstill_and_soc_bounds(vehicle):
         for p_w in [-50e3, 0.0, 50e3]:
             assert all(np.isfinite(list(battery(vehicle, soc, p_w).values())))
     res = simulate(vehicle, load("udds"), initial_soc=1.0)
-    assert np.isfinite(res.timeseries.drop(columns="trace_miss").to_numpy()).all()
+    assert np.isfinite(res.timeseries.drop(columns=["trace_miss", "at_max_soc"]).to_numpy()).all()
 
 
 def test_batch_equals_individual_simulations(vehicle):

@@ -9,7 +9,10 @@ Discretisation conventions (used by every consumer of a cycle, the simulator inc
   ``(v_k - v_{k-1}) / Δt_k`` (piecewise-constant acceleration, ``acceleration_mps2[0] = 0``);
 * the **distance** is the cumulative trapezoidal integral of speed, which is exact for
   piecewise-constant acceleration;
-* the speed used for forces in interval ``k`` is the interval mean ``(v_{k-1} + v_k)/2``.
+* the speed used for forces in interval ``k`` is the interval mean ``(v_{k-1} + v_k)/2``;
+* each interval has **one** grade (:attr:`DriveCycle.interval_grade`): with an elevation
+  profile, ``sin θ = Δz/Δs`` of the interval, so the grade work over a trip is exactly
+  ``m g Δz``; with sampled grades, the mean of the interval's two samples.
 
 With these conventions the kinetic-energy change over any run of intervals is exactly
 ``½ m (v_end² - v_start²)``.
@@ -30,6 +33,10 @@ from evplan.units import kmh_to_mps
 MAX_SPEED_MPS = kmh_to_mps(250.0)
 #: Accelerations beyond ±this are rejected as absurd [m/s²] (about 1 g).
 MAX_ABS_ACCELERATION_MPS2 = 10.0
+#: Head/tail winds beyond ±this are rejected as absurd [m/s] (216 km/h).
+MAX_ABS_WIND_MPS = 60.0
+#: Road slopes beyond this ``|sin θ|`` are impossible for a vehicle (about 45°).
+MAX_ABS_SIN_SLOPE = 0.7
 #: Below this speed the vehicle counts as standing still [m/s].
 STOP_SPEED_MPS = 1e-3
 
@@ -79,6 +86,10 @@ class DriveCycle:
     grade : array_like, optional
         Road grade (rise over run, ``0.05`` = 5 %) at each sample [-]; zeros if omitted.
         Use :meth:`with_grade_profile` to give grade as a function of distance.
+    elevation_m : array_like, optional
+        Road elevation at each sample [m], instead of ``grade``: each interval's slope is
+        then ``sin θ = Δz/Δs`` (changes while standing still do not enter the physics;
+        :func:`evplan.cycles.read_csv` removes them and smooths noisy profiles).
     wind_speed_mps : array_like, optional
         Head-wind speed at each sample, positive against the direction of travel [m/s];
         zeros if omitted.
@@ -86,6 +97,8 @@ class DriveCycle:
         Where the trace comes from.
     surrogate : bool
         True when the trace is a synthetic stand-in for a published cycle.
+    notes : tuple of str
+        What was done to the data on reading (e.g. elevation smoothing), one line each.
 
     Notes
     -----
@@ -99,12 +112,15 @@ class DriveCycle:
     wind_speed_mps: np.ndarray | None = None
     provenance: str = ""
     surrogate: bool = False
+    elevation_m: np.ndarray | None = None
+    notes: tuple[str, ...] = ()
 
     def __post_init__(self) -> None:
+        if not isinstance(self.name, str):
+            raise InputError(f"name must be a string, got {type(self.name).__name__}")
         t = _as_array("time_s", self.time_s)
         n = t.size
         v = _as_array("speed_mps", self.speed_mps, n)
-        g = _as_array("grade", np.zeros(n) if self.grade is None else self.grade, n)
         w = _as_array(
             "wind_speed_mps",
             np.zeros(n) if self.wind_speed_mps is None else self.wind_speed_mps,
@@ -112,9 +128,23 @@ class DriveCycle:
         )
         object.__setattr__(self, "time_s", t)
         object.__setattr__(self, "speed_mps", v)
-        object.__setattr__(self, "grade", g)
         object.__setattr__(self, "wind_speed_mps", w)
-        validate_trace(self.name, t, v, g, w)
+        object.__setattr__(self, "notes", tuple(str(x) for x in self.notes))
+        if self.elevation_m is not None:
+            if self.grade is not None:
+                raise InputError(f"cycle {self.name!r}: give grade or elevation_m, not both")
+            z = _as_array("elevation_m", self.elevation_m, n)
+            object.__setattr__(self, "elevation_m", z)
+            validate_trace(self.name, t, v, np.zeros(n), w)
+            _validate_elevation(self.name, z, self._interval_sin(), t)
+            ig = self.interval_grade
+            g = np.concatenate([ig[:1], ig]) if ig.size else np.zeros(n)
+            g.setflags(write=False)
+            object.__setattr__(self, "grade", g)
+        else:
+            g = _as_array("grade", np.zeros(n) if self.grade is None else self.grade, n)
+            object.__setattr__(self, "grade", g)
+            validate_trace(self.name, t, v, g, w)
 
     # ----------------------------------------------------------------- derived
     @property
@@ -136,6 +166,45 @@ class DriveCycle:
     def interval_speed_mps(self) -> np.ndarray:
         """Mean speed of each interval, ``(v_{k-1}+v_k)/2``, length ``N-1`` [m/s]."""
         return 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])
+
+    def _interval_sin(self) -> np.ndarray:
+        """``sin θ = Δz/Δs`` per interval from the elevation (0 where ``Δs = 0``)."""
+        ds = self.interval_speed_mps * self.dt_s
+        dz = np.diff(self.elevation_m)
+        out = np.zeros(ds.size)
+        moving = ds > 0
+        out[moving] = dz[moving] / ds[moving]
+        return out
+
+    @property
+    def interval_grade(self) -> np.ndarray:
+        """The grade (rise over run, ``tan θ``) of each interval, length ``N-1`` [-].
+
+        From an elevation profile: ``tan θ`` of ``sin θ = Δz/Δs`` (the slope along the
+        road), so that ``Σ m g sin θ Δs = m g Δz``. From sampled grades: the mean of the
+        interval's two samples.
+        """
+        if self.elevation_m is not None:
+            s = np.clip(self._interval_sin(), -MAX_ABS_SIN_SLOPE, MAX_ABS_SIN_SLOPE)
+            return s / np.sqrt(1 - s**2)
+        return 0.5 * (self.grade[1:] + self.grade[:-1])
+
+    @property
+    def interval_wind_speed_mps(self) -> np.ndarray:
+        """Mean head wind of each interval, length ``N-1`` [m/s]."""
+        return 0.5 * (self.wind_speed_mps[1:] + self.wind_speed_mps[:-1])
+
+    def road_elevation_m(self) -> np.ndarray:
+        """Elevation at each sample [m]: the given profile, or the integral of the grade.
+
+        For sampled grades, ``z_k = Σ sin θ_j Δs_j`` over the intervals up to ``k``
+        (starting at 0), the profile that gives the same grade work.
+        """
+        if self.elevation_m is not None:
+            return self.elevation_m
+        g = self.interval_grade
+        dz = g / np.sqrt(1 + g**2) * self.interval_speed_mps * self.dt_s
+        return np.concatenate([[0.0], np.cumsum(dz)])
 
     @property
     def acceleration_mps2(self) -> np.ndarray:
@@ -200,7 +269,11 @@ class DriveCycle:
             "wind_speed_mps": self.wind_speed_mps,
             "provenance": self.provenance,
             "surrogate": self.surrogate,
+            "elevation_m": self.elevation_m,
+            "notes": self.notes,
         }
+        if self.elevation_m is not None:
+            fields["grade"] = None  # derived from the elevation
         fields.update(changes)
         return DriveCycle(**fields)
 
@@ -227,7 +300,7 @@ class DriveCycle:
             if dd.size < 1 or np.any(np.diff(dd) <= 0):
                 raise InputError("grade breakpoints must be strictly increasing in distance")
             g = np.interp(d, dd, np.asarray(grade, dtype=float))
-        return self._replace(grade=g)
+        return self._replace(grade=g, elevation_m=None)
 
     def resample(self, dt_s: float) -> DriveCycle:
         """Linearly interpolate all signals onto a uniform grid of step ``dt_s`` [s].
@@ -246,11 +319,16 @@ class DriveCycle:
         def interp(y):
             return np.interp(t, self.time_s, y)
 
+        road = (
+            {"elevation_m": interp(self.elevation_m)}
+            if self.elevation_m is not None
+            else {"grade": interp(self.grade)}
+        )
         return self._replace(
             time_s=t,
             speed_mps=interp(self.speed_mps),
-            grade=interp(self.grade),
             wind_speed_mps=interp(self.wind_speed_mps),
+            **road,
         )
 
     def repeat(self, n: int) -> DriveCycle:
@@ -295,8 +373,12 @@ class DriveCycle:
                     name=f"{self.name}[{i}]",
                     time_s=self.time_s[s : e + 1],
                     speed_mps=self.speed_mps[s : e + 1],
-                    grade=self.grade[s : e + 1],
                     wind_speed_mps=self.wind_speed_mps[s : e + 1],
+                    **(
+                        {"elevation_m": self.elevation_m[s : e + 1]}
+                        if self.elevation_m is not None
+                        else {"grade": self.grade[s : e + 1]}
+                    ),
                 )
             )
         return out
@@ -305,16 +387,17 @@ class DriveCycle:
         """Return the trace as a DataFrame with unit-suffixed columns."""
         import pandas as pd
 
-        return pd.DataFrame(
-            {
-                "time_s": self.time_s,
-                "speed_mps": self.speed_mps,
-                "distance_m": self.distance_m,
-                "acceleration_mps2": self.acceleration_mps2,
-                "grade": self.grade,
-                "wind_speed_mps": self.wind_speed_mps,
-            }
-        )
+        cols = {
+            "time_s": self.time_s,
+            "speed_mps": self.speed_mps,
+            "distance_m": self.distance_m,
+            "acceleration_mps2": self.acceleration_mps2,
+            "grade": self.grade,
+            "wind_speed_mps": self.wind_speed_mps,
+        }
+        if self.elevation_m is not None:
+            cols["elevation_m"] = self.elevation_m
+        return pd.DataFrame(cols)
 
     def __repr__(self) -> str:
         s = self.stats()
@@ -396,10 +479,45 @@ def validate_trace(name: str, t, v, g, w, *, source: str | None = None, rows=Non
     if bad.size:
         k = bad[0]
         raise InputError(
-            f"{label(k)}grade {g[k]:g} is beyond ±1 (45°); grade is rise over run, "
-            "use a *_percent column for percent",
+            f"{label(k)}grade {g[k]:g} is beyond ±1 (45°); grade is rise over run "
+            "(0.05 = 5 %): give percent in a grade_percent column",
             source=src,
             row=where(k),
+        )
+    bad = np.flatnonzero(np.abs(w) > MAX_ABS_WIND_MPS)
+    if bad.size:
+        k = bad[0]
+        raise InputError(
+            f"{label(k)}wind speed {w[k]:g} m/s is beyond ±{MAX_ABS_WIND_MPS:g} m/s "
+            f"({MAX_ABS_WIND_MPS * 3.6:.0f} km/h); check the wind column and its unit",
+            source=src,
+            row=where(k),
+        )
+
+
+def _validate_elevation(name, z, sin_slope, t, *, source=None, rows=None, column="elevation_m"):
+    """Reject elevation profiles that no road has: non-finite, absurd, or too steep."""
+    src = source or f"cycle {name!r}"
+    bad = np.flatnonzero(~np.isfinite(z) | (np.abs(z) > 12000))
+    if bad.size:
+        k = bad[0]
+        raise InputError(
+            f"column {column!r}: elevation {z[k]:g} m is not a plausible road elevation "
+            "(|z| ≤ 12 000 m)",
+            source=src,
+            row=int(rows[k]) if rows is not None else None,
+        )
+    bad = np.flatnonzero(np.abs(sin_slope) > MAX_ABS_SIN_SLOPE)
+    if bad.size:
+        k = bad[0] + 1
+        raise InputError(
+            f"column {column!r}: the elevation changes by {z[k] - z[k - 1]:+.2f} m while the "
+            f"vehicle moves {(z[k] - z[k - 1]) / sin_slope[k - 1]:.2f} m, a slope of "
+            f"{np.degrees(np.arcsin(np.clip(sin_slope[k - 1], -1, 1))):.0f}°; no road is that "
+            "steep: check the elevation unit and the speed column (or smooth over a longer "
+            "window)",
+            source=src,
+            row=int(rows[k]) if rows is not None else None,
         )
 
 
@@ -419,6 +537,9 @@ def concat(cycles: list[DriveCycle], name: str | None = None) -> DriveCycle:
     """
     if not cycles:
         raise InputError("concat needs at least one cycle")
+    with_elevation = any(c.elevation_m is not None for c in cycles)
+    z0 = cycles[0].road_elevation_m()
+    z = [z0]
     t, v, g, w = (
         [cycles[0].time_s],
         [cycles[0].speed_mps],
@@ -435,6 +556,8 @@ def concat(cycles: list[DriveCycle], name: str | None = None) -> DriveCycle:
             )
         t.append(c.time_s[1:] - c.time_s[0] + end)
         v.append(c.speed_mps[1:])
+        zc = c.road_elevation_m()
+        z.append(zc[1:] - zc[0] + z[-1][-1])
         g.append(c.grade[1:])
         w.append(c.wind_speed_mps[1:])
         end = t[-1][-1]
@@ -443,8 +566,10 @@ def concat(cycles: list[DriveCycle], name: str | None = None) -> DriveCycle:
         name=name or "+".join(c.name for c in cycles),
         time_s=np.concatenate(t),
         speed_mps=np.concatenate(v),
-        grade=np.concatenate(g),
+        grade=None if with_elevation else np.concatenate(g),
+        elevation_m=np.concatenate(z) if with_elevation else None,
         wind_speed_mps=np.concatenate(w),
         provenance="; ".join(dict.fromkeys(c.provenance for c in cycles if c.provenance)),
         surrogate=any(c.surrogate for c in cycles),
+        notes=tuple(dict.fromkeys(n for c in cycles for n in c.notes)),
     )

@@ -7,14 +7,16 @@ import hashlib
 import io
 import re
 import tomllib
+import warnings
 from functools import cache
 from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
-from evplan.cycles.cycle import DriveCycle, validate_trace
-from evplan.errors import InputError
+from evplan.cycles.cycle import DriveCycle, _validate_elevation, validate_trace
+from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
+from evplan.errors import EvplanWarning, InputError
 from evplan.units import FT_TO_M, kmh_to_mps, mph_to_mps
 
 _DATA = resources.files("evplan.cycles") / "data"
@@ -72,15 +74,23 @@ def load(name: str) -> DriveCycle:
     return cycle._replace(provenance=prov, surrogate=surrogate)
 
 
-def load_cycle(name_or_path: str | Path) -> DriveCycle:
+def load_cycle(name_or_path: str | Path, **read_options) -> DriveCycle:
     """Load a packaged cycle by name, or a CSV file by path.
 
     Anything containing a path separator or ending in ``.csv`` is read as a file; other
     strings are packaged names. No current-directory lookup happens for names.
+    ``read_options`` go to :func:`read_csv` (e.g. ``elevation_window_m``).
     """
+    if isinstance(name_or_path, DriveCycle):
+        return name_or_path
+    if not isinstance(name_or_path, str | Path):
+        raise InputError(
+            f"expected a cycle name or a CSV path, got {type(name_or_path).__name__}",
+            source="cycle",
+        )
     s = str(name_or_path)
     if isinstance(name_or_path, Path) or "/" in s or "\\" in s or s.lower().endswith(".csv"):
-        return read_csv(s)
+        return read_csv(s, **read_options)
     return load(s)
 
 
@@ -134,7 +144,9 @@ _ACCEPTED = (
 )
 
 
-def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
+def read_csv(
+    path: str | Path, *, name: str | None = None, elevation_window_m: float | None = None
+) -> DriveCycle:
     """Read a drive cycle from a CSV file.
 
     Accepted headers (case-insensitive; a UTF-8 byte-order mark is ignored):
@@ -143,8 +155,10 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
     * speed, exactly one of: ``speed_mps``, ``speed_kmh``, ``speed_mph``; DriveCAT-style
       ``Speed (mph)``, ``Speed (km/h)``, ``Speed (m/s)``;
     * optional road data: ``grade`` (rise/run), ``grade_percent`` / ``Grade (%)``,
-      ``elevation_m`` / ``elevation_ft`` (grade is then d(elevation)/d(distance)),
-      ``wind_speed_mps`` (head wind positive).
+      ``elevation_m`` / ``elevation_ft`` (the interval's slope is then
+      ``sin θ = Δz/Δs``, after the cleaning of :func:`evplan.cycles.road.clean_elevation`:
+      changes at rest removed, smoothed over distance), ``wind_speed_mps`` (head wind
+      positive).
 
     Parameters
     ----------
@@ -152,6 +166,15 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
         CSV file.
     name : str, optional
         Cycle name (default: the file stem).
+    elevation_window_m : float, optional
+        Elevation smoothing window [m] (default
+        :data:`~evplan.cycles.road.DEFAULT_ELEVATION_WINDOW_M`; 0: none).
+
+    Warns
+    -----
+    EvplanWarning
+        When the elevation cleaning removed more than 0.5 m at rest or moved the profile
+        by more than 1 m (the sizes are in the message and in ``cycle.notes``).
 
     Raises
     ------
@@ -166,11 +189,18 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
         raise InputError("no such file", source=src)
     try:
         text = path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise InputError(f"cannot read the file ({exc.strerror or exc})", source=src) from None
     except UnicodeDecodeError as exc:
         raise InputError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=src) from None
-    rows = [
-        (i + 1, r) for i, r in enumerate(csv.reader(io.StringIO(text))) if any(c.strip() for c in r)
-    ]
+    try:
+        rows = [
+            (i + 1, r)
+            for i, r in enumerate(csv.reader(io.StringIO(text)))
+            if any(c.strip() for c in r)
+        ]
+    except csv.Error as exc:
+        raise InputError(f"not a readable CSV file ({exc})", source=src) from None
     if not rows:
         raise InputError("empty file: expected a header line and data rows", source=src)
     header_line, header = rows[0]
@@ -238,26 +268,38 @@ def read_csv(path: str | Path, *, name: str | None = None) -> DriveCycle:
             )
 
     t, v = values["time"], values["speed"]
-    if "elevation" in values:
-        validate_trace(name or path.stem, t, v, np.zeros(n), np.zeros(n), source=src, rows=line_no)
-        d = np.zeros(n)
-        d[1:] = np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))
-        grade = np.zeros(n)
-        dd = np.diff(d)
-        moving = dd > 1e-6
-        seg = np.zeros(n - 1)
-        seg[moving] = np.diff(values["elevation"])[moving] / dd[moving]
-        grade[1:] = seg
-        grade[0] = seg[0] if n > 1 else 0.0
-    else:
-        grade = values.get("grade", np.zeros(n))
     wind = values.get("wind", np.zeros(n))
-    validate_trace(name or path.stem, t, v, grade, wind, source=src, rows=line_no)
+    cname = name or path.stem
+    if "elevation" not in values:
+        grade = values.get("grade", np.zeros(n))
+        validate_trace(cname, t, v, grade, wind, source=src, rows=line_no)
+        return DriveCycle(
+            name=cname, time_s=t, speed_mps=v, grade=grade, wind_speed_mps=wind,
+            provenance=f"read from {path}",
+        )  # fmt: skip
+    validate_trace(cname, t, v, np.zeros(n), wind, source=src, rows=line_no)
+    column = roles["elevation"][2]
+    raw = values["elevation"]
+    _validate_elevation(cname, raw, np.zeros(n - 1), t, source=src, rows=line_no, column=column)
+    d = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    window = DEFAULT_ELEVATION_WINDOW_M if elevation_window_m is None else elevation_window_m
+    try:
+        window = float(window)
+        if not (window >= 0 and np.isfinite(window)):
+            raise ValueError
+    except (TypeError, ValueError):
+        raise InputError(
+            f"elevation_window_m must be a number ≥ 0, got {elevation_window_m!r}",
+            source="elevation_window_m",
+        ) from None
+    z, info = clean_elevation(d, raw, window)
+    ds = np.diff(d)
+    sin_slope = np.divide(np.diff(z), ds, out=np.zeros(n - 1), where=ds > 0)
+    _validate_elevation(cname, z, sin_slope, t, source=src, rows=line_no, column=column)
+    notes = info.notes()
+    if info.removed_at_rest_m > 0.5 or info.max_smoothing_change_m > 1.0:
+        warnings.warn(f"{src}: " + "; ".join(notes), EvplanWarning, stacklevel=2)
     return DriveCycle(
-        name=name or path.stem,
-        time_s=t,
-        speed_mps=v,
-        grade=grade,
-        wind_speed_mps=wind,
-        provenance=f"read from {path}",
-    )
+        name=cname, time_s=t, speed_mps=v, elevation_m=z, wind_speed_mps=wind,
+        provenance=f"read from {path}", notes=tuple(notes),
+    )  # fmt: skip

@@ -45,7 +45,7 @@ import pandas as pd
 from evplan.cycles import DriveCycle
 from evplan.errors import EvplanError, InputError
 from evplan.model.params import PARAMETER_NAMES, SI_CONVERSIONS, Vehicle
-from evplan.model.simulate import _evaluator, _interval_inputs, simulate
+from evplan.model.simulate import cycle_evaluator, interval_inputs, simulate
 
 _TARGETS = resources.files("evplan.model") / "data" / "targets"
 
@@ -333,7 +333,7 @@ class _Fit:
         self.hi = np.array([bounds[n][1] for n in parameters])
         self.center = np.clip(self.prior, self.lo, self.hi)
         self.scale = 0.5 * (self.hi - self.lo)
-        ev = _evaluator(reference, ("battery_power_w",))
+        ev = cycle_evaluator(reference, ("battery_power_w", "battery_current_a"))
         self.soc0 = reference.battery.initial_soc
         self.x = ca.MX.sym("x", len(parameters))
         p_sym = ca.MX(reference.parameter_vector())
@@ -343,10 +343,9 @@ class _Fit:
             )
         self.signals = {}
         for name in self.used:
-            n, nc, v, a, g, w, dt = _interval_inputs(cycles[name])
-            pb = ev.power_flow(nc)(v, a, g, w, p_sym)
-            bat = ev.battery(nc)(self.soc0, pb, dt, p_sym)
-            self.signals[name] = (n, pb, bat[1], bat[2])
+            n, nc, v, a, g, w, dt = interval_inputs(cycles[name])
+            _, soc, pb, cur = ev.function(nc)(self.soc0, v, a, g, w, dt, p_sym)
+            self.signals[name] = (n, pb, soc, cur)
         self.peaks = None
 
     def vehicle_at(self, x) -> Vehicle:

@@ -17,11 +17,16 @@ Equations (after Urazel & Keskin, eqs. 1–13; SI units throughout):
 * wheel torque ``T_w = F r``, motor speed ``ω_m = G v / r``;
 * traction (``T_w ≥ 0``): ``T_m = T_w / (G η_t)`` (driveline losses are supplied by the
   motor); braking: the motor is asked for ``regen_gain·T_w·η_t/G``, limited by its torque
-  curve and by the battery charge-power limit at the shaft; friction brakes take the rest;
+  curve and by what the battery accepts at its terminals (``max_charge_power_w``, and
+  near ``max_soc`` only what fills it to ``max_soc`` in the step, as a BMS does); the
+  torque at which the battery power equals ``−acceptance`` has a closed form because the
+  loss is quadratic in torque (see :func:`charge_limited_torque`); friction brakes take
+  the rest;
 * motor torque limit ``T_max(ω) = min(T_peak, P_peak/ω)``;
-* motor losses ``P_loss(|T_m|, ω_m)`` from a 2-D lookup table (CasADi interpolant, B-spline
-  by default, so it is twice differentiable for the optimiser), tabulated from the
-  physics-based loss model ``k_c T² + k_i ω + k_w ω³`` and scaled by ``loss_scale``;
+* motor losses ``P_loss = loss_scale·(k_c T² + k_i ω + k_w ω³)`` (copper, iron, windage),
+  evaluated from the coefficients in ``p`` (``map_method = "analytic"``, the default), or
+  the same loss model tabulated on a torque–speed grid and used as a 2-D lookup table
+  (``"bspline"``/``"linear"``, the paper's method; the table is then structural);
 * motor electrical power ``P_e = T_m ω_m + P_loss``; battery terminal power
   ``P_b = P_e + P_aux``;
 * battery: ``Voc(SOC) = n_s·ocv_cell(SOC)``, ``R = n_s R_cell / n_p``; the current solves
@@ -66,6 +71,9 @@ POWER_FLOW_OUTPUTS: tuple[str, ...] = (
     "inertia_power_w",
     "torque_shortfall_nm",
     "speed_excess_radps",
+    "power_shortfall_w",
+    "charge_acceptance_w",
+    "soc_limit_brake_power_w",
 )
 
 #: Outputs of :attr:`ModelFunctions.battery`, in order.
@@ -184,7 +192,7 @@ def motor_torque_limit(omega, P: Params, sw: Switches = EXACT):
 
 
 def loss_table(vehicle: Vehicle) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Torque grid [N·m], speed grid [rad/s] and loss table [W] of the motor map.
+    """Torque grid [N·m], speed grid [rad/s] and loss table [W] of a tabulated motor map.
 
     The grid spans 0–110 % of peak torque and maximum speed so that demands just past
     the limits (which the simulator flags) are still interpolated, not extrapolated.
@@ -231,6 +239,52 @@ def _motor_loss_lookup(vehicle: Vehicle) -> ca.Function:
     )
 
 
+def charge_limited_torque(omega, acceptance_w, P: Params, sw: Switches = EXACT):
+    """Regenerative motor torque at which the battery takes exactly ``acceptance_w`` [N·m].
+
+    In braking the battery terminal power is ``P_b(T) = T ω + s(k_c T² + k_i ω + k_w ω³)
+    + P_aux`` (``s`` the loss scale), a parabola in the torque ``T``. ``P_b = −A`` has the
+    root nearest zero ``T = −2c / (ω + √(ω² − 4ac))`` with ``a = s k_c`` and
+    ``c = s(k_i ω + k_w ω³) + P_aux + A`` (written so that it has no cancellation and
+    holds for ``k_c = 0``). Where ``ω² < 4ac`` no torque makes the battery take ``A``
+    and the returned torque lies beyond the parabola's vertex, so it never binds.
+    """
+    s = P["motor.loss_scale"]
+    a = s * P["motor.copper_loss_coefficient_w_per_nm2"]
+    w = ca.fmax(omega, 1e-3)
+    c = (
+        s
+        * (
+            P["motor.iron_loss_coefficient_w_per_radps"] * w
+            + P["motor.windage_loss_coefficient_w_per_radps3"] * w**3
+        )
+        + P["auxiliaries.power_w"]
+        + acceptance_w
+    )
+    # floored above zero: where the target is out of reach the root does not bind, and a
+    # sqrt(0) would put an infinite derivative (NaN in gradients) into the graph
+    disc = sw.max(w**2 - 4 * a * c, 1e-9, 1.0)
+    return -2 * c / (w + ca.sqrt(disc))
+
+
+def charge_acceptance(soc, dt, ocv, P: Params, sw: Switches = EXACT):
+    """Most charging power the battery takes at its terminals in a step of ``dt`` [W].
+
+    The smaller of ``max_charge_power_w`` and the power that brings the SOC exactly to
+    ``max_soc`` at the end of the step (the current ``I`` with
+    ``η_c I dt / (3600 C) = max_soc − soc``; terminal power ``Voc I + R I²``), so a BMS
+    never lets the SOC pass its upper limit: what the battery refuses goes to the
+    friction brakes.
+    """
+    ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
+    voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
+    res = ns / npar * P["battery.cell_resistance_ohm"]
+    cap_ah = npar * P["battery.cell_capacity_ah"]
+    headroom = ca.fmax(P["battery.max_soc"] - soc, 0)
+    i_acc = headroom * 3600 * cap_ah / (P["battery.charge_efficiency"] * ca.fmax(dt, 1e-9))
+    return sw.min(P["battery.max_charge_power_w"], voc * i_acc + res * i_acc**2, 100.0)
+
+
 # ----------------------------------------------------------------- catalogue
 class ModelFunctions:
     """Named CasADi Functions of one vehicle structure (see module docstring).
@@ -238,14 +292,23 @@ class ModelFunctions:
     Attributes
     ----------
     motor_loss : casadi.Function
-        ``(torque_nm, speed_radps, p) -> loss_w``: the 2-D lookup (on ``|torque|``).
+        ``(torque_nm, speed_radps, p) -> loss_w`` (on ``|torque|``).
     power_flow : casadi.Function
-        ``(speed_mps, acceleration_mps2, grade, wind_speed_mps, p) -> POWER_FLOW_OUTPUTS``.
+        ``(speed_mps, acceleration_mps2, grade, wind_speed_mps, p) -> POWER_FLOW_OUTPUTS``,
+        with the battery accepting up to ``max_charge_power_w`` (SOC not known).
+    power_flow_limited : casadi.Function
+        The same with the charge acceptance as an input:
+        ``(speed_mps, acceleration_mps2, grade, wind_speed_mps, charge_acceptance_w, p)``.
     battery : casadi.Function
         ``(soc, battery_power_w, p) -> BATTERY_OUTPUTS``.
     battery_step : casadi.Function
         ``(soc, battery_power_w, dt_s, p) -> (soc_next, *BATTERY_OUTPUTS)``: explicit
         coulomb-counting step with the current evaluated at the start-of-step SOC.
+    step : casadi.Function
+        ``(soc, speed_mps, acceleration_mps2, grade, wind_speed_mps, dt_s, p) ->
+        (soc_next, *POWER_FLOW_OUTPUTS, *BATTERY_OUTPUTS)``: one interval of the
+        simulation with the SOC-dependent charge acceptance (:func:`charge_acceptance`);
+        what the simulator and the optimiser both use.
     longitudinal : casadi.Function
         ``(speed_mps, wheel_force_n, grade, wind_speed_mps, p) -> acceleration_mps2``:
         Newton's law with the same road forces and effective mass (forward-facing use).
@@ -259,25 +322,39 @@ class ModelFunctions:
         sw = self.sw = Switches(smooth, smoothing_scale)
         p = ca.SX.sym("p", n_params())
         P = Params(p)
-        lut = _motor_loss_lookup(vehicle)
-        ocv = _ocv_lookup(vehicle, sw)
+        ocv = self._ocv = _ocv_lookup(vehicle, sw)
 
         tq, om = ca.SX.sym("torque_nm"), ca.SX.sym("speed_radps")
+        if vehicle.motor.map_method == "analytic":
+            t_abs = sw.abs(tq, 1.0)
+            loss = P["motor.loss_scale"] * (
+                P["motor.copper_loss_coefficient_w_per_nm2"] * t_abs**2
+                + P["motor.iron_loss_coefficient_w_per_radps"] * om
+                + P["motor.windage_loss_coefficient_w_per_radps3"] * om**3
+            )
+        else:
+            lut = _motor_loss_lookup(vehicle)
+            loss = P["motor.loss_scale"] * sw.max(lut(ca.vertcat(sw.abs(tq, 1.0), om)), 0, 1.0)
         self.motor_loss = ca.Function(
-            "motor_loss",
-            [tq, om, p],
-            [P["motor.loss_scale"] * sw.max(lut(ca.vertcat(sw.abs(tq, 1.0), om)), 0, 1.0)],
-            ["torque_nm", "speed_radps", "p"],
-            ["loss_w"],
+            "motor_loss", [tq, om, p], [loss], ["torque_nm", "speed_radps", "p"], ["loss_w"]
         )
 
         v, a = ca.SX.sym("speed_mps"), ca.SX.sym("acceleration_mps2")
         grade, wind = ca.SX.sym("grade"), ca.SX.sym("wind_speed_mps")
+        acc_w = ca.SX.sym("charge_acceptance_w")
+        flow_in = ["speed_mps", "acceleration_mps2", "grade", "wind_speed_mps"]
+        self.power_flow_limited = ca.Function(
+            "power_flow_limited",
+            [v, a, grade, wind, acc_w, p],
+            list(self._power_flow(v, a, grade, wind, acc_w, P, p)),
+            [*flow_in, "acceptance_w", "p"],
+            list(POWER_FLOW_OUTPUTS),
+        )
         self.power_flow = ca.Function(
             "power_flow",
             [v, a, grade, wind, p],
-            list(self._power_flow(v, a, grade, wind, P, p)),
-            ["speed_mps", "acceleration_mps2", "grade", "wind_speed_mps", "p"],
+            self.power_flow_limited(v, a, grade, wind, P["battery.max_charge_power_w"], p),
+            [*flow_in, "p"],
             list(POWER_FLOW_OUTPUTS),
         )
 
@@ -318,10 +395,23 @@ class ModelFunctions:
             ["soc", "battery_power_w", "dt_s", "p"],
             ["soc_next", *BATTERY_OUTPUTS],
         )
+        # one interval with the SOC-dependent acceptance: the simulator's and the OCP's step
+        flow = self.power_flow_limited(v, a, grade, wind, charge_acceptance(soc, dt, ocv, P, sw), p)
+        bs = self.battery_step(soc, flow[POWER_FLOW_OUTPUTS.index("battery_power_w")], dt, p)
+        soc_next = bs[0]
+        if not smooth:  # the acceptance fills to max_soc exactly; drop the round-off above
+            soc_next = ca.fmin(soc_next, ca.fmax(P["battery.max_soc"], soc))
+        self.step = ca.Function(
+            "step",
+            [soc, v, a, grade, wind, dt, p],
+            [soc_next, *flow, *bs[1:]],
+            ["soc", *flow_in, "dt_s", "p"],
+            ["soc_next", *POWER_FLOW_OUTPUTS, *BATTERY_OUTPUTS],
+        )
         self._chunked: dict = {}
 
     # ---------------------------------------------------------------- physics
-    def _power_flow(self, v, a, grade, wind, P: Params, p):
+    def _power_flow(self, v, a, grade, wind, acceptance_w, P: Params, p):
         sw = self.sw
         f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P, sw)
         f_total = f_aero + f_roll + f_grade + f_inertia
@@ -333,14 +423,19 @@ class ModelFunctions:
         w_motor = w_wheel * G
         p_wheel = f_total * v
         t_lim = motor_torque_limit(w_motor, P, sw)
-        # braking: motor torque limited by its curve and by the charge limit at the shaft
-        t_regen = P["driveline.regen_gain"] * t_wheel * eta / G
-        t_regen = sw.max(t_regen, -t_lim, 10.0)
-        t_regen = sw.max(t_regen, -P["battery.max_charge_power_w"] / ca.fmax(w_motor, 1e-3), 10.0)
+        # braking: motor torque limited by its curve and by what the battery accepts at its
+        # terminals (closed form); the SOC-limit share is what acceptance < max charge costs
+        t_ask = sw.max(P["driveline.regen_gain"] * t_wheel * eta / G, -t_lim, 10.0)
+        t_full = sw.max(
+            t_ask, charge_limited_torque(w_motor, P["battery.max_charge_power_w"], P, sw), 10.0
+        )
+        t_regen = sw.max(t_ask, charge_limited_torque(w_motor, acceptance_w, P, sw), 10.0)
         # traction where the tractive force is positive (smoothed over about ±300 N)
         t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
         p_mech = t_motor * w_motor
         p_wheel_motor_side = sw.select(f_total, p_wheel, t_regen * G / eta * w_wheel, 300.0)
+        braking = sw.select(f_total, 0.0, 1.0, 300.0)
+        p_soc_limit = braking * (t_regen - t_full) * G / eta * w_wheel  # >= 0
         traction = f_total >= 0
         p_friction = p_wheel_motor_side - p_wheel  # >= 0: dissipated by friction brakes
         p_driveline = p_mech - p_wheel_motor_side  # >= 0 in both directions
@@ -355,13 +450,14 @@ class ModelFunctions:
         )
         shortfall = ca.if_else(traction, ca.fmax(t_motor - t_lim, 0), 0)
         speed_excess = ca.fmax(w_motor - P["motor.max_speed_radps"], 0)
+        power_short = ca.fmax(p_batt - P["battery.max_discharge_power_w"], 0)
         return (
             f_aero, f_roll, f_grade, f_inertia, f_total,
             t_wheel, w_wheel, p_wheel,
             w_motor, t_motor, t_lim, p_mech, p_loss, p_elec, eff,
             p_driveline, p_friction, p_aux + 0 * v, p_batt,
             f_aero * v, f_roll * v, f_grade * v, f_inertia * v,
-            shortfall, speed_excess,
+            shortfall, speed_excess, power_short, acceptance_w + 0 * v, p_soc_limit,
         )  # fmt: skip
 
     @staticmethod
@@ -383,47 +479,52 @@ class ModelFunctions:
         return current, voc, v_term, loss, p_max, soc_rate
 
     # ---------------------------------------------------------------- chunked
-    def chunked(self, outputs: tuple[str, ...] | None = None):
-        """Functions that evaluate :data:`CHUNK` samples per call.
+    def chunked(self, outputs: tuple[str, ...] | None = None) -> ca.Function:
+        """:attr:`step` run over :data:`CHUNK` intervals in sequence, in one Function.
 
-        ``map`` pays a per-call overhead of about a microsecond; evaluating ``CHUNK``
-        lanes per call (the scalar Functions inlined on ``1×CHUNK`` symbols) amortises it.
-        These are the same Functions, only batched.
+        ``map``/``mapaccum`` pay a per-call overhead of about a microsecond; unrolling
+        ``CHUNK`` steps per call (once, at build time) amortises it. The simulator
+        accumulates this Function over a cycle with ``mapaccum`` (SOC carried).
+
+        Parameters
+        ----------
+        outputs : tuple of str, optional
+            Names from :data:`STEP_OUTPUTS` to return (all by default).
 
         Returns
         -------
-        (power_flow_chunk, battery_chunk)
-            ``power_flow_chunk(V, A, GRADE, WIND, p)`` with ``1×CHUNK`` rows -> the selected
-            power-flow outputs (all by default); ``battery_chunk(soc0, PB, DT, p)`` ->
-            ``(soc_end, SOC, *BATTERY_OUTPUTS)`` running ``CHUNK`` steps in sequence.
+        casadi.Function
+            ``(soc0, V, A, GRADE, WIND, DT, p) -> (soc_end, SOC, *outputs)`` with ``1×CHUNK``
+            rows; ``SOC`` holds the SOC at the end of each interval.
         """
         key = outputs
         if key in self._chunked:
             return self._chunked[key]
+        names = outputs or STEP_OUTPUTS
+        idx = [STEP_OUTPUTS.index(n) + 1 for n in names]
         K = CHUNK
-        V, A = ca.SX.sym("v", 1, K), ca.SX.sym("a", 1, K)
-        GR, W = ca.SX.sym("grade", 1, K), ca.SX.sym("wind", 1, K)
+        ins = [ca.SX.sym(n, 1, K) for n in ("v", "a", "grade", "wind", "dt")]
         p = ca.SX.sym("p", n_params())
-        res = self.power_flow.map(K)(V, A, GR, W, p)
-        names = outputs or POWER_FLOW_OUTPUTS
-        sel = [res[POWER_FLOW_OUTPUTS.index(n)] for n in names]
-        pf_chunk = ca.Function("power_flow_chunk", [V, A, GR, W, p], sel)
-
-        soc0 = ca.SX.sym("soc0")
-        PB, DT = ca.SX.sym("pb", 1, K), ca.SX.sym("dt", 1, K)
-        soc = soc0
-        cols: list[list] = [[] for _ in range(1 + len(BATTERY_OUTPUTS))]
+        soc = soc0 = ca.SX.sym("soc0")
+        socs: list = []
+        cols: list[list] = [[] for _ in idx]
         for k in range(K):  # unrolled once, at build time
-            out = self.battery_step(soc, PB[k], DT[k], p)
+            out = self.step(soc, *(x[k] for x in ins), p)
             soc = out[0]
-            cols[0].append(soc)
-            for j, o in enumerate(out[1:]):
-                cols[j + 1].append(o)
-        bat_chunk = ca.Function(
-            "battery_chunk", [soc0, PB, DT, p], [soc, *[ca.horzcat(*c) for c in cols]]
+            socs.append(soc)
+            for j, i in enumerate(idx):
+                cols[j].append(out[i])
+        f = ca.Function(
+            "step_chunk",
+            [soc0, *ins, p],
+            [soc, ca.horzcat(*socs), *[ca.horzcat(*c) for c in cols]],
         )
-        self._chunked[key] = (pf_chunk, bat_chunk)
-        return pf_chunk, bat_chunk
+        self._chunked[key] = f
+        return f
+
+
+#: Outputs of :attr:`ModelFunctions.step` after ``soc_next``, in order.
+STEP_OUTPUTS: tuple[str, ...] = POWER_FLOW_OUTPUTS + BATTERY_OUTPUTS
 
 
 def model_functions(

@@ -27,10 +27,11 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.cycles.quality import BANDS, j2951, within_bands
+from evplan.errors import InputError
 from evplan.model.driver import DriverDesign, DriverGains, design_driver
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, evaluate, simulate
+from evplan.model.simulate import SimulationResult, _check_inputs, evaluate, simulate
 from evplan.units import MPH_TO_MPS
 
 #: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
@@ -78,9 +79,32 @@ class ForwardResult:
         """SOC-drop difference relative to the backward-facing drop [%]."""
         return 100 * self.soc_gap / self.backward.summary["soc_drop"]
 
+    @property
+    def warnings(self) -> list[str]:
+        """The driven run's warnings and where the driver cannot follow the trace."""
+        out = list(self.result.warnings)
+        if len(self.misses):
+            m = self.misses
+            out.append(
+                f"the driver falls more than {TRACE_TOLERANCE_MPS * 3.6:.1f} km/h behind the "
+                f"trace in {len(m)} stretches (first at t = {m['start_s'].iloc[0]:g} s, up to "
+                f"{m['max_error_mps'].max() * 3.6:.1f} km/h), "
+                f"{m['distance_behind_m'].max():.1f} m behind at worst; the vehicle drives "
+                f"{self.distance_lost_m:.1f} m less than the trace"
+            )
+        return out
+
+    @property
+    def distance_lost_m(self) -> float:
+        """Target distance minus driven distance over the run [m]."""
+        k = len(self.result.timeseries) - 1
+        return float(self.target.distance_m[k] - self.driven.distance_m[k])
+
     def summary(self) -> dict:
         """Forward-simulation digest for JSON output."""
         return {
+            "warnings": self.warnings,
+            "distance_lost_m": self.distance_lost_m,
             "soc_drop_forward": self.result.summary["soc_drop"],
             "soc_drop_backward": self.backward.summary["soc_drop"],
             "soc_gap_percent": self.soc_gap_percent,
@@ -154,31 +178,36 @@ def simulate_forward(
         design, gains = driver, driver.gains
     else:
         gains = driver
+    _check_inputs(vehicle, cycle)
+    if not isinstance(substeps, int) or substeps < 1:
+        raise InputError(f"substeps must be an integer ≥ 1, got {substeps!r}", source="substeps")
     backward = simulate(vehicle, cycle)
-    ts = backward.timeseries
     n = cycle.n_samples - 1
+    p = vehicle.parameter_vector()
     vmean = cycle.interval_speed_mps
     kp, ki = gains.at(vmean)
-    fff = ts["tractive_force_n"].to_numpy()[1:] if gains.feedforward else np.zeros(n)
+    grade, wind = cycle.interval_grade, cycle.interval_wind_speed_mps
+    if gains.feedforward:  # the wheel force the backward model needs for the reference
+        fns = model_functions(vehicle)
+        pf = evaluate(
+            fns.power_flow.map("feedforward", "serial", n, [4], []),
+            vmean, cycle.acceleration_mps2[1:], grade, wind, p,
+        )  # fmt: skip
+        fff = pf[POWER_FLOW_OUTPUTS.index("tractive_force_n")].ravel()
+    else:
+        fff = np.zeros(n)
     u = np.vstack([
-        cycle.speed_mps[:-1], cycle.speed_mps[1:], fff, kp, ki,
-        0.5 * (cycle.grade[1:] + cycle.grade[:-1]),
-        0.5 * (cycle.wind_speed_mps[1:] + cycle.wind_speed_mps[:-1]), cycle.dt_s,
+        cycle.speed_mps[:-1], cycle.speed_mps[1:], fff, kp, ki, grade, wind, cycle.dt_s,
     ])  # fmt: skip
     step = _step_function(vehicle, substeps)
     acc = step.mapaccum("closed_loop", n)
-    p = vehicle.parameter_vector()
     v0 = float(cycle.speed_mps[0] if initial_speed_mps is None else initial_speed_mps)
     (X,) = evaluate(acc, np.array([v0, 0.0]), u, np.tile(p[:, None], (1, n)))
     v = np.concatenate([[v0], X[0]])
-    driven = DriveCycle(
+    driven = cycle._replace(
         name=f"{cycle.name}_driven",
-        time_s=cycle.time_s,
         speed_mps=v,
-        grade=cycle.grade,
-        wind_speed_mps=cycle.wind_speed_mps,
         provenance=f"forward simulation of {vehicle.name} on {cycle.name}",
-        surrogate=cycle.surrogate,
     )
     result = simulate(vehicle, driven)
     err = cycle.speed_mps - v
@@ -204,7 +233,11 @@ def simulate_forward(
     return ForwardResult(
         result=result, backward=backward, target=cycle, driven=driven, tracking=tracking,
         misses=_behind(cycle, v), metrics=metrics, design=design, gains=gains,
-        soc_gap=result.summary["soc_drop"] - backward.summary["soc_drop"],
+        soc_gap=(
+            result.summary["soc_drop"] - backward.summary["soc_drop"]
+            if result.summary["completed"] and backward.summary["completed"]
+            else float("nan")
+        ),
     )  # fmt: skip
 
 

@@ -81,7 +81,12 @@ class Motor:
     """Traction motor and inverter.
 
     Losses follow the physics-based model ``P_loss = k_c T² + k_i ω + k_w ω³`` (copper,
-    iron and windage losses), tabulated on a torque–speed grid and used as a 2-D lookup.
+    iron and windage losses), scaled by ``loss_scale``. ``map_method = "analytic"`` (the
+    default) evaluates that expression; ``"bspline"`` or ``"linear"`` tabulate it on a
+    ``map_torque_points × map_speed_points`` grid and use the table as a 2-D lookup (the
+    paper's method; the B-spline reproduces the expression to about 1e-10 W). A table
+    is baked into the model Functions, so its coefficients and grid cannot be varied in
+    :func:`evplan.simulate_batch`.
     """
 
     peak_torque_nm: float = field(metadata=_p(0, 5000, lo_open=True, doc="peak torque [N·m]"))
@@ -100,7 +105,9 @@ class Motor:
     loss_scale: float = field(
         default=1.0, metadata=_p(0, 5, doc="multiplier on the tabulated losses [-]")
     )
-    map_method: str = field(default="bspline", metadata={"choices": ("bspline", "linear")})
+    map_method: str = field(
+        default="analytic", metadata={"choices": ("analytic", "bspline", "linear")}
+    )
     map_torque_points: int = field(default=26, metadata=_p(5, 200, doc="grid points in torque"))
     map_speed_points: int = field(default=31, metadata=_p(5, 200, doc="grid points in speed"))
 
@@ -135,6 +142,16 @@ class Battery:
         metadata=_p(0, 2e6, lo_open=True, doc="charge (regen) power limit [W]")
     )
     initial_soc: float = field(default=1.0, metadata=_p(0, 1, doc="SOC at the start [-]"))
+    min_soc: float = field(
+        default=0.0,
+        metadata=_p(0, 1, doc="lowest usable SOC: the vehicle stops when it is reached [-]"),
+    )
+    max_soc: float = field(
+        default=1.0,
+        metadata=_p(
+            0, 1, lo_open=True, doc="highest SOC the BMS charges to (regen is cut back) [-]"
+        ),
+    )
 
     @property
     def capacity_ah(self) -> float:
@@ -176,7 +193,20 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(
     for sec, cls in _SECTIONS.items()
     for f in dataclasses.fields(cls)
     if "range" in f.metadata
-    and f.name not in ("map_torque_points", "map_speed_points", "initial_soc")
+    and f.name not in ("map_torque_points", "map_speed_points", "initial_soc", "min_soc")
+)
+
+#: Parameters that are per-run settings rather than entries of ``p`` (they still vary in
+#: :func:`evplan.simulate_batch`): the start SOC and the depletion limit.
+RUN_PARAMETERS: tuple[str, ...] = ("battery.initial_soc", "battery.min_soc")
+
+#: What a tabulated motor map bakes into the model Functions.
+TABLE_PARAMETERS: tuple[str, ...] = (
+    "motor.peak_torque_nm",
+    "motor.max_speed_rpm",
+    "motor.copper_loss_coefficient_w_per_nm2",
+    "motor.iron_loss_coefficient_w_per_radps",
+    "motor.windage_loss_coefficient_w_per_radps3",
 )
 
 #: Parameters stored in non-SI units, converted when the vector ``p`` is packed:
@@ -210,6 +240,7 @@ class Vehicle:
         for sec in _SECTIONS:
             _validate_section(sec, getattr(self, sec), source=self.name)
         _validate_tables(self.battery, source=self.name)
+        _validate_soc_limits(self.battery, source=self.name)
 
     # ----------------------------------------------------------------- vector
     def parameter_vector(self) -> np.ndarray:
@@ -239,18 +270,20 @@ class Vehicle:
     def structure_key(self) -> tuple:
         """What is baked into the model Functions (tables and grids), for caching."""
         m, b = self.motor, self.battery
-        return (
-            m.map_method,
-            m.map_torque_points,
-            m.map_speed_points,
-            m.peak_torque_nm,
-            m.max_speed_rpm,
-            m.copper_loss_coefficient_w_per_nm2,
-            m.iron_loss_coefficient_w_per_radps,
-            m.windage_loss_coefficient_w_per_radps3,
-            tuple(b.cell_ocv_soc),
-            tuple(b.cell_ocv_v),
-        )
+        key: tuple = (m.map_method, tuple(b.cell_ocv_soc), tuple(b.cell_ocv_v))
+        if m.map_method != "analytic":
+            key += (m.map_torque_points, m.map_speed_points)
+            key += tuple(self.get(n) for n in TABLE_PARAMETERS)
+        return key
+
+    def variable_parameters(self) -> tuple[str, ...]:
+        """Dotted names that :func:`evplan.simulate_batch` can vary for this vehicle.
+
+        Every entry of the parameter vector the model Functions read, plus the run
+        settings :data:`RUN_PARAMETERS`; not what a tabulated motor map bakes in.
+        """
+        baked = TABLE_PARAMETERS if self.motor.map_method != "analytic" else ()
+        return tuple(n for n in PARAMETER_NAMES if n not in baked) + RUN_PARAMETERS
 
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict of all parameters (and ``meta``), TOML-compatible."""
@@ -322,6 +355,20 @@ def _validate_section(sec: str, obj, source: str) -> None:
                 f"({f.metadata['doc']})",
                 source=where,
             )
+
+
+def _validate_soc_limits(b: Battery, source: str) -> None:
+    where = f"{source}: [battery]"
+    if not b.min_soc < b.max_soc:
+        raise InputError(
+            f"min_soc ({b.min_soc:g}) must be below max_soc ({b.max_soc:g})", source=where
+        )
+    if not b.min_soc <= b.initial_soc <= b.max_soc:
+        raise InputError(
+            f"initial_soc {b.initial_soc:g} is outside [min_soc, max_soc] = "
+            f"[{b.min_soc:g}, {b.max_soc:g}]",
+            source=where,
+        )
 
 
 def _validate_tables(b: Battery, source: str) -> None:

@@ -1,8 +1,17 @@
 """Backward-facing simulation: the vehicle follows the cycle; what does it take?
 
 :func:`simulate` evaluates the CasADi model Functions over the whole cycle at once
-(``map`` over chunks for the algebraic power flow, ``mapaccum`` for the SOC recurrence;
-no Python loop over time steps) and returns a :class:`SimulationResult`.
+(the catalogue's ``step`` unrolled over chunks of intervals, ``mapaccum`` over the chunks
+with the SOC carried; no Python loop over time steps) and returns a
+:class:`SimulationResult`.
+
+Battery limits: near ``max_soc`` the battery accepts only what fills it to ``max_soc``
+(regeneration is cut back, friction brakes take the rest; reported as
+``time_at_max_soc_s`` and ``soc_limit_friction_wh``). When the SOC would fall below
+``min_soc`` the vehicle cannot go on: the run stops there, the time series ends at the
+last complete interval, and the summary says ``depleted`` with ``depleted_at_s`` and
+``range_m`` (the time and distance at which the SOC reaches ``min_soc``, interpolated
+within the interval).
 
 Time-discretisation (see :mod:`evplan.cycles.cycle`): row ``k ≥ 1`` of the time series
 holds interval ``(t_{k-1}, t_k]`` — the interval-mean speed, the backward-difference
@@ -12,10 +21,7 @@ are ``Σ P_k Δt_k``.
 
 from __future__ import annotations
 
-import json
 import math
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -25,14 +31,15 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.errors import BatteryPowerError, InputError
+from evplan.io import OutputSet, to_json
 from evplan.model.equations import (
     BATTERY_OUTPUTS,
     CHUNK,
-    POWER_FLOW_OUTPUTS,
+    STEP_OUTPUTS,
     ModelFunctions,
     model_functions,
 )
-from evplan.model.params import PARAMETER_NAMES, Vehicle
+from evplan.model.params import TABLE_PARAMETERS, Vehicle
 from evplan.units import J_PER_WH
 
 #: Parts of the energy audit that add up to the battery's internal (Voc·I) energy.
@@ -49,6 +56,10 @@ AUDIT_PARTS: tuple[str, ...] = (
 )
 
 
+#: Files :meth:`SimulationResult.write` writes.
+SIMULATION_FILES: tuple[str, ...] = ("timeseries.csv", "summary.json")
+
+
 @dataclass(frozen=True, eq=False)
 class SimulationResult:
     """Result of :func:`simulate`.
@@ -56,17 +67,20 @@ class SimulationResult:
     Attributes
     ----------
     vehicle, cycle
-        What was simulated.
+        What was simulated (the whole cycle, also when the battery ran out on it).
     timeseries : pandas.DataFrame
-        One row per cycle sample, unit-suffixed columns (see module docstring).
+        One row per cycle sample up to the end of the run (see module docstring).
     summary : dict
-        Scalars: ``final_soc``, ``soc_drop``, ``distance_m``, ``duration_s``,
+        Scalars: ``final_soc``, ``soc_drop``, ``distance_m`` and ``duration_s`` (driven),
         ``battery_energy_wh`` (net at the terminals), ``energy_wh_per_km``, peak battery
-        power and current (``max_``/``min_``), trace-miss count, …
+        power and current (``max_``/``min_``), ``trace_miss_steps``, ``depleted``,
+        ``depleted_at_s``, ``range_m``, ``time_at_max_soc_s``, ``soc_limit_friction_wh``,
+        ``warnings`` (one line each), …
     audit : dict
         Energy audit [Wh]: :data:`AUDIT_PARTS` add up to ``battery_internal_wh``
         (``Σ Voc·I·Δt``); also ``traction_wh`` (positive wheel work), ``regenerated_wh``
-        (energy into the battery terminals) and ``closure_relative_error``.
+        (energy into the battery terminals), ``soc_limit_friction_wh`` (the part of
+        ``friction_brake_wh`` the full battery refused) and ``closure_relative_error``.
     trace_misses : pandas.DataFrame
         Rows where the vehicle cannot follow the trace (torque, speed or battery-power
         limit), with the shortfall; empty when it can.
@@ -79,6 +93,11 @@ class SimulationResult:
     audit: dict
     trace_misses: pd.DataFrame = field(repr=False)
 
+    @property
+    def warnings(self) -> list[str]:
+        """What a user must know about this run, one line each (also in the summary)."""
+        return list(self.summary.get("warnings", []))
+
     def to_json_dict(self) -> dict:
         """Summary, audit, trace-miss digest, vehicle parameters and cycle provenance."""
         return {
@@ -90,51 +109,31 @@ class SimulationResult:
                 "name": self.cycle.name,
                 "surrogate": self.cycle.surrogate,
                 "provenance": self.cycle.provenance,
+                "notes": list(self.cycle.notes),
                 "stats": self.cycle.stats().to_dict(),
             },
+        }
+
+    def files(self, extra: dict | None = None) -> dict[str, str]:
+        """The result as ``{file name: text}``: ``timeseries.csv`` and ``summary.json``.
+
+        ``extra`` is merged into the JSON document (e.g. forward-simulation digests).
+        """
+        return {
+            "timeseries.csv": self.timeseries.to_csv(index=False),
+            "summary.json": to_json({**self.to_json_dict(), **(extra or {})}),
         }
 
     def write(self, out_dir: str | Path) -> Path:
         """Write ``timeseries.csv`` and ``summary.json`` into ``out_dir`` (created if needed).
 
-        Files are written to temporary names and renamed, so an interrupted run never
-        leaves a half-written file.
+        Both files are written together or not at all (see :class:`evplan.io.OutputSet`);
+        a file of those names that evplan did not write is never overwritten.
         """
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        atomic_write(out / "timeseries.csv", self.timeseries.to_csv(index=False))
-        atomic_write(
-            out / "summary.json",
-            json.dumps(self.to_json_dict(), indent=2, default=_json_default) + "\n",
-        )
-        return out
-
-
-_UMASK = os.umask(0)
-os.umask(_UMASK)
-
-
-def atomic_write(path: Path, text: str | bytes) -> None:
-    """Write ``text`` to ``path`` via a temporary file in the same folder and a rename."""
-    path = Path(path)
-    mode = "wb" if isinstance(text, bytes) else "w"
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, mode, **({} if mode == "wb" else {"encoding": "utf-8"})) as fh:
-            fh.write(text)
-        os.chmod(tmp, 0o666 & ~_UMASK)  # mkstemp creates 0600; give the usual permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def _json_default(o):
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    raise TypeError(f"not JSON serialisable: {type(o)}")
+        with OutputSet(out_dir, SIMULATION_FILES) as out:
+            for name, text in self.files().items():
+                out.write(name, text)
+        return Path(out_dir)
 
 
 def _miss_digest(misses: pd.DataFrame) -> dict:
@@ -151,47 +150,54 @@ def _miss_digest(misses: pd.DataFrame) -> dict:
 
 
 # ----------------------------------------------------------------- evaluation
-class _Evaluator:
-    """Mapped chunk Functions for one vehicle structure, cached by chunk count."""
+class CycleEvaluator:
+    """The catalogue's ``step`` chunk accumulated over whole cycles, per chunk count.
 
-    def __init__(self, fns: ModelFunctions, outputs=None):
-        self.pf_chunk, self.bat_chunk = fns.chunked(outputs)
-        self._pf: dict[tuple[int, bool], ca.Function] = {}
-        self._bat: dict[tuple[int, int], ca.Function] = {}
+    Parameters
+    ----------
+    fns : ModelFunctions
+        The vehicle structure's catalogue.
+    outputs : tuple of str, optional
+        Which :data:`~evplan.model.equations.STEP_OUTPUTS` to return (all by default).
+    """
 
-    def power_flow(self, n_chunks: int, repeat_p: bool = False) -> ca.Function:
-        """``pf_chunk`` mapped over ``n_chunks`` chunks.
+    def __init__(self, fns: ModelFunctions, outputs: tuple[str, ...] | None = None):
+        self.chunk = fns.chunked(outputs)
+        self.outputs = outputs or STEP_OUTPUTS
+        self._cache: dict[tuple[int, int], ca.Function] = {}
 
-        ``p`` is one column, or with ``repeat_p`` one column per chunk (batch runs).
+    def function(self, n_chunks: int, n_sims: int = 1) -> ca.Function:
+        """``(soc0, V, A, GRADE, WIND, DT, p) -> (soc_ends, SOC, *outputs)``.
+
+        Inputs are ``1 × n_chunks·CHUNK`` rows (see :func:`interval_inputs`); with
+        ``n_sims > 1`` every input holds ``n_sims`` runs side by side (``p`` one column
+        per run) and the runs are mapped.
         """
-        key = (n_chunks, repeat_p)
-        f = self._pf.get(key)
-        if f is None:
-            reduce_in = [] if repeat_p else [4]
-            f = self.pf_chunk.map("power_flow_cycle", "serial", n_chunks, reduce_in, [])
-            self._pf[key] = f
-        return f
-
-    def battery(self, n_chunks: int, n_sims: int = 1) -> ca.Function:
-        """``bat_chunk`` accumulated over ``n_chunks`` (SOC carried), mapped over ``n_sims``."""
         key = (n_chunks, n_sims)
-        f = self._bat.get(key)
+        f = self._cache.get(key)
         if f is None:
-            acc = self.bat_chunk.mapaccum(n_chunks)
+            acc = self.chunk.mapaccum(n_chunks)
+            L = n_chunks * CHUNK
             soc0 = ca.MX.sym("soc0")
-            pb = ca.MX.sym("pb", 1, n_chunks * CHUNK)
-            dt = ca.MX.sym("dt", 1, n_chunks * CHUNK)
-            p = ca.MX.sym("p", self.bat_chunk.size1_in(3))
-            f = ca.Function(
-                "battery_cycle", [soc0, pb, dt, p], acc(soc0, pb, dt, ca.repmat(p, 1, n_chunks))
-            )
+            rows = [ca.MX.sym(n, 1, L) for n in ("v", "a", "grade", "wind", "dt")]
+            p = ca.MX.sym("p", self.chunk.size1_in(6))
+            f = ca.Function("cycle", [soc0, *rows, p], acc(soc0, *rows, ca.repmat(p, 1, n_chunks)))
             if n_sims > 1:
                 f = f.map(n_sims)
-            self._bat[key] = f
+            self._cache[key] = f
         return f
 
 
-_EVALUATORS: dict[tuple, _Evaluator] = {}
+_EVALUATORS: dict[tuple, CycleEvaluator] = {}
+
+
+def cycle_evaluator(vehicle: Vehicle, outputs: tuple[str, ...] | None = None) -> CycleEvaluator:
+    """The (cached) :class:`CycleEvaluator` for a vehicle's structure."""
+    key = (vehicle.structure_key(), outputs)
+    ev = _EVALUATORS.get(key)
+    if ev is None:
+        ev = _EVALUATORS[key] = CycleEvaluator(model_functions(vehicle), outputs)
+    return ev
 
 
 def evaluate(fn: ca.Function, *args) -> list[np.ndarray]:
@@ -199,7 +205,7 @@ def evaluate(fn: ca.Function, *args) -> list[np.ndarray]:
 
     Passing numpy arrays through CasADi's Python call converts them element by element
     (about 0.1 µs per number, more than the model costs); the buffer interface hands the
-    memory over directly. Scalars and arrays are broadcast only where ``fn`` expects them.
+    memory over directly.
     """
     if len(args) != fn.n_in():
         raise TypeError(f"{fn.name()} takes {fn.n_in()} inputs, got {len(args)}")
@@ -222,29 +228,101 @@ def evaluate(fn: ca.Function, *args) -> list[np.ndarray]:
     return [r.reshape(fn.size_out(i), order="F") for i, r in enumerate(outs)]
 
 
-def _evaluator(vehicle: Vehicle, outputs=None) -> _Evaluator:
-    key = (vehicle.structure_key(), outputs)
-    ev = _EVALUATORS.get(key)
-    if ev is None:
-        ev = _EVALUATORS[key] = _Evaluator(model_functions(vehicle), outputs)
-    return ev
+def interval_inputs(cycle: DriveCycle):
+    """Per-interval model inputs of a cycle, padded to a whole number of chunks.
 
-
-def _interval_inputs(cycle: DriveCycle):
-    """Per-interval model inputs, padded to a whole number of chunks."""
+    Returns
+    -------
+    n, n_chunks, v, a, grade, wind, dt
+        Interval count, chunk count and ``1 × n_chunks·CHUNK`` rows: interval-mean
+        speed [m/s], backward-difference acceleration [m/s²], the interval's grade
+        (:attr:`DriveCycle.interval_grade`), mean head wind [m/s] and duration [s]
+        (padding: at rest for 0 s, which changes nothing).
+    """
     n = cycle.n_samples - 1
-    n_chunks = math.ceil(n / CHUNK)
+    n_chunks = max(1, math.ceil(n / CHUNK))
     pad = n_chunks * CHUNK - n
 
     def padded(x):
         return np.concatenate([x, np.zeros(pad)]).reshape(1, -1)
 
-    v = padded(cycle.interval_speed_mps)
-    a = padded(cycle.acceleration_mps2[1:])
-    g = padded(0.5 * (cycle.grade[1:] + cycle.grade[:-1]))
-    w = padded(0.5 * (cycle.wind_speed_mps[1:] + cycle.wind_speed_mps[:-1]))
-    dt = padded(cycle.dt_s)
-    return n, n_chunks, v, a, g, w, dt
+    return (
+        n,
+        n_chunks,
+        padded(cycle.interval_speed_mps),
+        padded(cycle.acceleration_mps2[1:]),
+        padded(cycle.interval_grade),
+        padded(cycle.interval_wind_speed_mps),
+        padded(cycle.dt_s),
+    )
+
+
+def _check_inputs(vehicle, cycle) -> None:
+    if not isinstance(vehicle, Vehicle):
+        raise InputError(
+            f"vehicle must be an evplan Vehicle (see evplan.load_vehicle), got "
+            f"{type(vehicle).__name__}",
+            source="vehicle",
+        )
+    if not isinstance(cycle, DriveCycle):
+        raise InputError(
+            f"cycle must be an evplan DriveCycle (see evplan.load_cycle), got "
+            f"{type(cycle).__name__}",
+            source="cycle",
+        )
+
+
+def _start_soc(vehicle: Vehicle, initial_soc) -> float:
+    b = vehicle.battery
+    if initial_soc is None:
+        return b.initial_soc
+    try:
+        soc0 = float(initial_soc)
+    except (TypeError, ValueError):
+        raise InputError(f"must be a number, got {initial_soc!r}", source="initial_soc") from None
+    if not b.min_soc <= soc0 <= b.max_soc:
+        raise InputError(
+            f"{soc0:g} is outside the battery's [min_soc, max_soc] = [{b.min_soc:g}, "
+            f"{b.max_soc:g}]",
+            source="initial_soc",
+        )
+    return soc0
+
+
+def depletion_point(cycle: DriveCycle, soc0: float, soc: np.ndarray, min_soc: float):
+    """Where the SOC first falls below ``min_soc``, interpolated within its interval.
+
+    Parameters
+    ----------
+    cycle : DriveCycle
+    soc0 : float
+        SOC at the start.
+    soc : numpy.ndarray
+        SOC at the end of each interval.
+    min_soc : float
+
+    Returns
+    -------
+    (k, time_s, distance_m) or None
+        ``k`` the number of complete intervals before the limit is reached (the run keeps
+        intervals ``0 … k-1``); the time [s] and distance [m] at which the SOC reaches
+        ``min_soc``, assuming the SOC falls linearly within the interval and the
+        acceleration is constant.
+    """
+    below = np.flatnonzero(soc < min_soc)
+    if below.size == 0:
+        return None
+    k = int(below[0])
+    prev = soc0 if k == 0 else float(soc[k - 1])
+    frac = float(np.clip((prev - min_soc) / max(prev - float(soc[k]), 1e-300), 0.0, 1.0))
+    tau = frac * float(cycle.dt_s[k])
+    v0 = float(cycle.speed_mps[k])
+    acc = float(cycle.acceleration_mps2[k + 1])
+    return (
+        k,
+        float(cycle.time_s[k]) + tau,
+        float(cycle.distance_m[k]) + v0 * tau + 0.5 * acc * tau**2,
+    )
 
 
 def simulate(
@@ -262,7 +340,8 @@ def simulate(
     cycle : DriveCycle
         The speed trace (see :func:`evplan.load_cycle`).
     initial_soc : float, optional
-        SOC at the start [-]; default ``vehicle.battery.initial_soc``.
+        SOC at the start [-], within ``[min_soc, max_soc]``; default
+        ``vehicle.battery.initial_soc``.
 
     Returns
     -------
@@ -270,6 +349,8 @@ def simulate(
 
     Raises
     ------
+    InputError
+        Arguments of the wrong type or an initial SOC outside the battery's limits.
     BatteryPowerError
         If at some step the demanded battery power exceeds ``Voc²/(4R)``, the most the
         battery can deliver; the message names the time step.
@@ -279,34 +360,35 @@ def simulate(
     Where the motor cannot deliver the torque or speed the trace demands, or the
     battery power exceeds its discharge limit, the demanded values are kept (the power
     shown is what following the trace *would* take) and the steps are listed in
-    ``trace_misses`` and counted in ``summary["trace_miss_steps"]``.
+    ``trace_misses`` and counted in ``summary["trace_miss_steps"]``. The SOC never
+    leaves ``[min_soc, max_soc]``: see the module docstring.
     """
-    soc0 = vehicle.battery.initial_soc if initial_soc is None else float(initial_soc)
-    if not 0.0 <= soc0 <= 1.0:
-        raise InputError(f"initial_soc must be in [0, 1], got {soc0}", source="initial_soc")
-    ev = _evaluator(vehicle)
-    p = vehicle.parameter_vector()
-    n, n_chunks, v, a, g, w, dt = _interval_inputs(cycle)
-    pf = evaluate(ev.power_flow(n_chunks), v, a, g, w, p)
-    flow = {name: x.ravel()[:n] for name, x in zip(POWER_FLOW_OUTPUTS, pf, strict=True)}
-    pb = pf[POWER_FLOW_OUTPUTS.index("battery_power_w")]
-    bat = evaluate(ev.battery(n_chunks), soc0, pb, dt, p)
-    soc = bat[1].ravel()[:n]
-    batt = {name: x.ravel()[:n] for name, x in zip(BATTERY_OUTPUTS, bat[2:], strict=True)}
-    return _assemble(vehicle, cycle, soc0, flow, soc, batt)
+    _check_inputs(vehicle, cycle)
+    soc0 = _start_soc(vehicle, initial_soc)
+    ev = cycle_evaluator(vehicle)
+    n, n_chunks, v, a, g, w, dt = interval_inputs(cycle)
+    out = evaluate(ev.function(n_chunks), soc0, v, a, g, w, dt, vehicle.parameter_vector())
+    soc = out[1].ravel()[:n]
+    vals = {name: x.ravel()[:n] for name, x in zip(STEP_OUTPUTS, out[2:], strict=True)}
+    return _assemble(vehicle, cycle, soc0, vals, soc)
 
 
-def _assemble(vehicle, cycle, soc0, flow, soc, batt) -> SimulationResult:
-    t = cycle.time_s
-    dt = cycle.dt_s
-    over = flow["battery_power_w"] - batt["battery_max_power_w"]
+def _assemble(vehicle, cycle, soc0, vals, soc) -> SimulationResult:
+    b = vehicle.battery
+    dep = depletion_point(cycle, soc0, soc, b.min_soc)
+    n = soc.size if dep is None else dep[0]
+    vals = {k: x[:n] for k, x in vals.items()}
+    soc = soc[:n]
+    t = cycle.time_s[: n + 1]
+    dt = cycle.dt_s[:n]
+    over = vals["battery_power_w"] - vals["battery_max_power_w"]
     if np.any(over > 0):
         k = int(np.argmax(over > 0))
         raise BatteryPowerError(
             f"cycle {cycle.name!r}, step {k + 1} (t = {t[k + 1]:g} s): the demanded battery "
-            f"power {flow['battery_power_w'][k] / 1000:.1f} kW exceeds the most this battery "
+            f"power {vals['battery_power_w'][k] / 1000:.1f} kW exceeds the most this battery "
             f"can deliver at SOC {soc[k - 1] if k else soc0:.3f}, "
-            f"Voc²/4R = {batt['battery_max_power_w'][k] / 1000:.1f} kW. Use a battery with "
+            f"Voc²/4R = {vals['battery_max_power_w'][k] / 1000:.1f} kW. Use a battery with "
             "more cells or lower resistance, or a gentler cycle"
         )
 
@@ -315,83 +397,183 @@ def _assemble(vehicle, cycle, soc0, flow, soc, batt) -> SimulationResult:
 
     data = {
         "time_s": t,
-        "speed_mps": cycle.speed_mps,
-        "interval_speed_mps": col(cycle.interval_speed_mps),
-        "acceleration_mps2": cycle.acceleration_mps2,
-        "distance_m": cycle.distance_m,
-        "grade": cycle.grade,
-        "wind_speed_mps": cycle.wind_speed_mps,
+        "speed_mps": cycle.speed_mps[: n + 1],
+        "interval_speed_mps": col(cycle.interval_speed_mps[:n]),
+        "acceleration_mps2": cycle.acceleration_mps2[: n + 1],
+        "distance_m": cycle.distance_m[: n + 1],
+        "grade": col(cycle.interval_grade[:n], cycle.interval_grade[0] if n else 0.0),
+        "wind_speed_mps": col(cycle.interval_wind_speed_mps[:n]),
     }
-    for name in POWER_FLOW_OUTPUTS:
-        data[name] = col(flow[name])
+    for name in STEP_OUTPUTS:
+        data[name] = col(vals[name])
     data["soc"] = col(soc, soc0)
-    for name in BATTERY_OUTPUTS:
-        data[name] = col(batt[name])
     # row 0 is the initial state: at rest, the battery at open circuit
-    data["ocv_v"][0] = data["terminal_voltage_v"][0] = batt["ocv_v"][0]
-    data["battery_max_power_w"][0] = batt["battery_max_power_w"][0]
-    p_max = vehicle.battery.max_discharge_power_w
-    data["power_shortfall_w"] = col(np.maximum(flow["battery_power_w"] - p_max, 0.0))
+    first = model_functions(vehicle).battery(soc0, 0.0, vehicle.parameter_vector())
+    for name in ("ocv_v", "terminal_voltage_v", "battery_max_power_w"):
+        data[name][0] = float(first[BATTERY_OUTPUTS.index(name)])
     miss = (
         (data["torque_shortfall_nm"] > 1e-9)
         | (data["speed_excess_radps"] > 1e-9)
         | (data["power_shortfall_w"] > 1e-9)
     )
-    ts = pd.DataFrame(np.column_stack(list(data.values())), columns=list(data))
+    ts = pd.DataFrame(data)
     ts["trace_miss"] = miss
+    ts["at_max_soc"] = col(vals["soc_limit_brake_power_w"] > 1e-9, False)
 
     def energy(x):
         return float(np.sum(x * dt) / J_PER_WH)
 
     audit = {
-        "traction_wh": energy(np.maximum(flow["wheel_power_w"], 0)),
-        "aero_wh": energy(flow["aero_power_w"]),
-        "rolling_wh": energy(flow["rolling_power_w"]),
-        "grade_wh": energy(flow["grade_power_w"]),
-        "inertia_wh": energy(flow["inertia_power_w"]),
-        "friction_brake_wh": energy(flow["friction_brake_power_w"]),
-        "driveline_loss_wh": energy(flow["driveline_loss_w"]),
-        "motor_loss_wh": energy(flow["motor_loss_w"]),
-        "auxiliaries_wh": energy(flow["aux_power_w"]),
-        "battery_loss_wh": energy(batt["battery_loss_w"]),
-        "regenerated_wh": energy(np.maximum(-flow["battery_power_w"], 0)),
-        "battery_terminal_wh": energy(flow["battery_power_w"]),
-        "battery_internal_wh": energy(batt["ocv_v"] * batt["battery_current_a"]),
+        "traction_wh": energy(np.maximum(vals["wheel_power_w"], 0)),
+        "aero_wh": energy(vals["aero_power_w"]),
+        "rolling_wh": energy(vals["rolling_power_w"]),
+        "grade_wh": energy(vals["grade_power_w"]),
+        "inertia_wh": energy(vals["inertia_power_w"]),
+        "friction_brake_wh": energy(vals["friction_brake_power_w"]),
+        "driveline_loss_wh": energy(vals["driveline_loss_w"]),
+        "motor_loss_wh": energy(vals["motor_loss_w"]),
+        "auxiliaries_wh": energy(vals["aux_power_w"]),
+        "battery_loss_wh": energy(vals["battery_loss_w"]),
+        "regenerated_wh": energy(np.maximum(-vals["battery_power_w"], 0)),
+        "soc_limit_friction_wh": energy(vals["soc_limit_brake_power_w"]),
+        "battery_terminal_wh": energy(vals["battery_power_w"]),
+        "battery_internal_wh": energy(vals["ocv_v"] * vals["battery_current_a"]),
     }
     parts = sum(audit[k] for k in AUDIT_PARTS)
     total = audit["battery_internal_wh"]
     audit["closure_relative_error"] = abs(parts - total) / max(abs(total), 1e-12)
 
-    dist_m = cycle.total_distance_m
-    final_soc = float(soc[-1]) if len(soc) else soc0
-    pb, cur = flow["battery_power_w"], batt["battery_current_a"]
+    dist_m = float(data["distance_m"][-1])
+    final_soc = float(soc[-1]) if n else soc0
+    pb, cur = vals["battery_power_w"], vals["battery_current_a"]
+
+    def peak(x, f):
+        return float(f(x)) if x.size else 0.0
+
+    time_at_max = float(np.sum(dt[vals["soc_limit_brake_power_w"] > 1e-9]))
     summary = {
         "vehicle": vehicle.name,
         "cycle": cycle.name,
         "cycle_is_surrogate": cycle.surrogate,
-        "duration_s": cycle.duration_s,
+        "duration_s": float(t[-1] - t[0]),
         "distance_m": dist_m,
+        "cycle_duration_s": cycle.duration_s,
+        "cycle_distance_m": cycle.total_distance_m,
+        "completed": dep is None,
         "initial_soc": soc0,
         "final_soc": final_soc,
         "soc_drop": soc0 - final_soc,
+        "min_soc_limit": b.min_soc,
+        "max_soc_limit": b.max_soc,
+        "depleted": dep is not None,
+        "depleted_at_s": None if dep is None else dep[1],
+        "range_m": None if dep is None else dep[2],
         "battery_energy_wh": audit["battery_terminal_wh"],
         "energy_wh_per_km": audit["battery_terminal_wh"] / (dist_m / 1000) if dist_m else math.nan,
-        "max_battery_power_w": float(pb.max()),
-        "min_battery_power_w": float(pb.min()),
-        "max_battery_current_a": float(cur.max()),
-        "min_battery_current_a": float(cur.min()),
-        "min_terminal_voltage_v": float(batt["terminal_voltage_v"].min()),
-        "max_terminal_voltage_v": float(batt["terminal_voltage_v"].max()),
-        "max_motor_torque_nm": float(flow["motor_torque_nm"].max()),
-        "max_motor_speed_rpm": float(flow["motor_speed_radps"].max() * 60 / (2 * math.pi)),
-        "max_soc": float(max(soc.max(), soc0)),
+        "max_battery_power_w": peak(pb, np.max),
+        "min_battery_power_w": peak(pb, np.min),
+        "max_battery_current_a": peak(cur, np.max),
+        "min_battery_current_a": peak(cur, np.min),
+        "min_terminal_voltage_v": float(data["terminal_voltage_v"].min()),
+        "max_terminal_voltage_v": float(data["terminal_voltage_v"].max()),
+        "max_motor_torque_nm": peak(vals["motor_torque_nm"], np.max),
+        "max_motor_speed_rpm": peak(vals["motor_speed_radps"], np.max) * 60 / (2 * math.pi),
+        "max_soc": float(max(soc.max(initial=soc0), soc0)),
+        "min_soc": float(min(soc.min(initial=soc0), soc0)),
+        "time_at_max_soc_s": time_at_max,
+        "soc_limit_friction_wh": audit["soc_limit_friction_wh"],
         "trace_miss_steps": int(miss.sum()),
     }
     misses = ts.loc[
         miss,
         ["time_s", "speed_mps", "torque_shortfall_nm", "speed_excess_radps", "power_shortfall_w"],
     ].reset_index(drop=True)
+    summary["warnings"] = _warnings(summary, misses, cycle)
     return SimulationResult(vehicle, cycle, ts, summary, audit, misses)
+
+
+def _warnings(s: dict, misses: pd.DataFrame, cycle: DriveCycle) -> list[str]:
+    out = []
+    if s["depleted"]:
+        out.append(
+            f"battery depleted: SOC reached min_soc {s['min_soc_limit']:g} at "
+            f"t = {s['depleted_at_s']:.1f} s after {s['range_m'] / 1000:.3f} km of the "
+            f"{s['cycle_distance_m'] / 1000:.3f} km cycle; the run stops there"
+        )
+    if len(misses):
+        out.append(
+            f"the vehicle cannot follow the trace at {len(misses)} steps (first at "
+            f"t = {misses['time_s'].iloc[0]:g} s); see trace_miss in timeseries.csv"
+        )
+    if s["time_at_max_soc_s"] > 0:
+        out.append(
+            f"battery full (max_soc {s['max_soc_limit']:g}) for {s['time_at_max_soc_s']:.0f} s:"
+            f" regeneration cut back, {s['soc_limit_friction_wh']:.1f} Wh went to the "
+            "friction brakes instead"
+        )
+    return out
+
+
+# ------------------------------------------------------------------- batches
+#: Outputs the batch simulation needs from every interval.
+_BATCH_OUTPUTS = (
+    "battery_power_w",
+    "battery_current_a",
+    "battery_max_power_w",
+    "torque_shortfall_nm",
+    "speed_excess_radps",
+    "power_shortfall_w",
+    "soc_limit_brake_power_w",
+)
+
+
+def _variant_vehicles(vehicle: Vehicle, variants: dict) -> tuple[dict, list[Vehicle]]:
+    if not isinstance(variants, dict) or not variants:
+        raise InputError(
+            "variants must be a non-empty dict of parameter name -> values", source="variants"
+        )
+    allowed = vehicle.variable_parameters()
+    arrays = {}
+    for name, values in variants.items():
+        if name not in allowed:
+            import difflib
+
+            close = difflib.get_close_matches(str(name), allowed, n=1, cutoff=0.6)
+            hint = f" Did you mean {close[0]!r}?" if close else ""
+            why = (
+                " (baked into this vehicle's tabulated motor map)"
+                if name in TABLE_PARAMETERS
+                else ""
+            )
+            raise InputError(
+                f"cannot vary {name!r}{why}.{hint} Parameters that can be varied: "
+                + ", ".join(allowed),
+                source="variants",
+            )
+        try:
+            arr = np.atleast_1d(np.asarray(values, dtype=float))
+        except (TypeError, ValueError):
+            raise InputError(f"{name}: values must be numbers", source="variants") from None
+        if arr.ndim != 1:
+            raise InputError(f"{name}: give a 1-D array of values", source="variants")
+        arrays[name] = arr
+    sizes = {a.size for a in arrays.values()}
+    if len(sizes) != 1:
+        raise InputError(
+            f"variant arrays differ in length: { {k: a.size for k, a in arrays.items()} }",
+            source="variants",
+        )
+    n_sims = sizes.pop()
+    if n_sims == 0:
+        raise InputError("variant arrays are empty", source="variants")
+    cars = []
+    for i in range(n_sims):
+        change = {k: float(a[i]) for k, a in arrays.items()}
+        try:
+            cars.append(vehicle.replace(**change))
+        except InputError as exc:
+            raise InputError(f"variant {i} ({change}): {exc}", source="variants") from None
+    return arrays, cars
 
 
 def simulate_batch(
@@ -403,68 +585,103 @@ def simulate_batch(
 ) -> pd.DataFrame:
     """Simulate many parameter variants of one vehicle on one cycle in one mapped call.
 
+    Every variant is validated like a vehicle file (ranges, SOC limits) and gives the
+    same numbers as ``simulate(vehicle.replace(**variant), cycle)``.
+
     Parameters
     ----------
     vehicle : Vehicle
-        Base vehicle; its structure (motor and OCV tables) is shared by all variants.
+        Base vehicle; its structure (OCV table, a tabulated motor map) is shared.
     cycle : DriveCycle
         The speed trace.
     variants : dict of str to array_like
-        Dotted parameter names (e.g. ``"body.mass_kg"``) mapped to equally long arrays;
-        variant ``i`` sets every named parameter to its ``i``-th value.
+        Dotted parameter names (see :meth:`Vehicle.variable_parameters`) mapped to
+        equally long arrays; variant ``i`` sets every named parameter to its ``i``-th value.
     initial_soc : float, optional
-        SOC at the start [-]; default from the vehicle.
+        SOC at the start [-] for every variant; default from each variant's vehicle.
 
     Returns
     -------
     pandas.DataFrame
         One row per variant: the varied parameters, ``final_soc``, ``soc_drop``,
-        ``battery_energy_wh``, ``energy_wh_per_km``, ``max_battery_power_w``,
-        ``min_battery_power_w``, ``max_battery_current_a``, ``min_battery_current_a``.
+        ``distance_m`` (driven), ``battery_energy_wh``, ``energy_wh_per_km``,
+        ``max_battery_power_w``, ``min_battery_power_w``, ``max_battery_current_a``,
+        ``min_battery_current_a``, ``trace_miss_steps``, ``depleted``, ``depleted_at_s``
+        and ``range_m`` (NaN when not depleted), ``time_at_max_soc_s``,
+        ``soc_limit_friction_wh``, and ``feasible``/``failure``: a variant whose battery
+        cannot deliver the demanded power (``Voc²/4R``) has ``feasible = False``, the
+        reason, and NaN figures.
     """
-    if not variants:
-        raise InputError("variants is empty: give at least one parameter array")
-    arrays = {k: np.atleast_1d(np.asarray(v, dtype=float)) for k, v in variants.items()}
-    sizes = {a.size for a in arrays.values()}
-    if len(sizes) != 1:
-        raise InputError(
-            f"variant arrays differ in length: { {k: a.size for k, a in arrays.items()} }"
-        )
-    n_sims = sizes.pop()
-    base = vehicle.parameter_vector()
-    P = np.tile(base[:, None], (1, n_sims))
-    for name, values in arrays.items():
-        vehicle.get(name)  # validates the name, with a suggestion if misspelt
-        if name == "motor.max_speed_rpm":
-            values = values * 2 * math.pi / 60
-        P[PARAMETER_NAMES.index(name)] = values
-    soc0 = vehicle.battery.initial_soc if initial_soc is None else float(initial_soc)
-    ev = _evaluator(vehicle, ("battery_power_w",))
-    n, n_chunks, v, a, g, w, dt = _interval_inputs(cycle)
+    _check_inputs(vehicle, cycle)
+    arrays, cars = _variant_vehicles(vehicle, variants)
+    n_sims = len(cars)
+    soc0 = np.array([_start_soc(c, initial_soc) for c in cars])
+    min_soc = np.array([c.battery.min_soc for c in cars])
+    P = np.column_stack([c.parameter_vector() for c in cars])
+    ev = cycle_evaluator(vehicle, _BATCH_OUTPUTS)
+    n, n_chunks, v, a, g, w, dt = interval_inputs(cycle)
     tile = (1, n_sims)
-    (pb,) = evaluate(
-        ev.power_flow(n_chunks * n_sims, repeat_p=True),
-        np.tile(v, tile),
-        np.tile(a, tile),
-        np.tile(g, tile),
-        np.tile(w, tile),
-        np.repeat(P, n_chunks, axis=1),
-    )
-    bat = evaluate(
-        ev.battery(n_chunks, n_sims), np.full((1, n_sims), soc0), pb, np.tile(dt, tile), P
+    out = evaluate(
+        ev.function(n_chunks, n_sims),
+        soc0.reshape(1, -1),
+        *(np.tile(x, tile) for x in (v, a, g, w, dt)),
+        P,
     )
     L = n_chunks * CHUNK
-    soc = bat[1].reshape(n_sims, L)[:, :n]
-    cur = bat[2].reshape(n_sims, L)[:, :n]
-    pbm = pb.reshape(n_sims, L)[:, :n]
-    e_wh = (pbm * cycle.dt_s).sum(axis=1) / J_PER_WH
-    out = pd.DataFrame(arrays)
-    out["final_soc"] = soc[:, -1]
-    out["soc_drop"] = soc0 - soc[:, -1]
-    out["battery_energy_wh"] = e_wh
-    out["energy_wh_per_km"] = e_wh / (cycle.total_distance_m / 1000)
-    out["max_battery_power_w"] = pbm.max(axis=1)
-    out["min_battery_power_w"] = pbm.min(axis=1)
-    out["max_battery_current_a"] = cur.max(axis=1)
-    out["min_battery_current_a"] = cur.min(axis=1)
-    return out
+    soc = out[1].reshape(n_sims, L)[:, :n]
+    sig = {k: x.reshape(n_sims, L)[:, :n] for k, x in zip(_BATCH_OUTPUTS, out[2:], strict=True)}
+    below = soc < min_soc[:, None]
+    depleted = below.any(axis=1)
+    n_ok = np.where(depleted, below.argmax(axis=1), n)
+    valid = np.arange(n)[None, :] < n_ok[:, None]
+    dts = cycle.dt_s[None, :]
+
+    def masked(x, fill):
+        return np.where(valid, x, fill)
+
+    def energy(x):
+        return (masked(x, 0.0) * dts).sum(axis=1) / J_PER_WH
+
+    dist = np.append(cycle.distance_m, 0.0)[n_ok]
+    e_wh = energy(sig["battery_power_w"])
+    final = np.where(n_ok > 0, soc[np.arange(n_sims), np.maximum(n_ok - 1, 0)], soc0)
+    res = pd.DataFrame(arrays)
+    res["final_soc"] = final
+    res["soc_drop"] = soc0 - final
+    res["distance_m"] = dist
+    res["battery_energy_wh"] = e_wh
+    with np.errstate(divide="ignore", invalid="ignore"):
+        res["energy_wh_per_km"] = np.where(dist > 0, e_wh / (dist / 1000), np.nan)
+    pb, cur = sig["battery_power_w"], sig["battery_current_a"]
+    res["max_battery_power_w"] = masked(pb, -np.inf).max(axis=1, initial=-np.inf)
+    res["min_battery_power_w"] = masked(pb, np.inf).min(axis=1, initial=np.inf)
+    res["max_battery_current_a"] = masked(cur, -np.inf).max(axis=1, initial=-np.inf)
+    res["min_battery_current_a"] = masked(cur, np.inf).min(axis=1, initial=np.inf)
+    miss = (
+        (sig["torque_shortfall_nm"] > 1e-9)
+        | (sig["speed_excess_radps"] > 1e-9)
+        | (sig["power_shortfall_w"] > 1e-9)
+    )
+    res["trace_miss_steps"] = (miss & valid).sum(axis=1)
+    res["depleted"] = depleted
+    points = [
+        depletion_point(cycle, soc0[i], soc[i], min_soc[i]) if depleted[i] else None
+        for i in range(n_sims)
+    ]
+    res["depleted_at_s"] = [np.nan if q is None else q[1] for q in points]
+    res["range_m"] = [np.nan if q is None else q[2] for q in points]
+    at_max = (sig["soc_limit_brake_power_w"] > 1e-9) & valid
+    res["time_at_max_soc_s"] = (at_max * dts).sum(axis=1)
+    res["soc_limit_friction_wh"] = energy(sig["soc_limit_brake_power_w"])
+    over = ((sig["battery_power_w"] - sig["battery_max_power_w"]) > 0) & valid
+    res["feasible"] = ~over.any(axis=1)
+    res["failure"] = ""
+    for i in np.flatnonzero(over.any(axis=1)):
+        k = int(over[i].argmax())
+        res.loc[i, "failure"] = (
+            f"battery cannot deliver the demanded power at t = {cycle.time_s[k + 1]:g} s"
+        )
+    metric_cols = [c for c in res.columns if c not in arrays and c not in ("feasible", "failure")]
+    num = [c for c in metric_cols if c not in ("depleted", "trace_miss_steps")]
+    res.loc[~res["feasible"], num] = np.nan
+    return res

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -14,8 +13,9 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
+from evplan.io import OutputSet, to_json
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, atomic_write, simulate
+from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.bounds import lower_bounds
 from evplan.ocp.problem import Comfort, Phase, Solution, Trip, TripNLP
 
@@ -125,6 +125,9 @@ class OcpResult:
             "bounds": self.bounds,
             **self.extra,
         }
+        if not self.success:  # the solver's last iterate is no result: no SOC figures
+            for k in ("soc_drop", "resimulated_soc_drop", "mismatch_percent", "saving_percent"):
+                s[k] = None
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
 
     def comparison(self) -> pd.DataFrame:
@@ -150,23 +153,63 @@ class OcpResult:
             )
         return df
 
+    def files(self) -> dict[str, str]:
+        """The result as ``{file name: text}`` (see :meth:`write`); only ``summary.json``
+        when the solve failed."""
+        out = {}
+        if self.success and self.simulation is not None:
+            ts = self.simulation.timeseries
+            out["profile.csv"] = ts[["time_s", "speed_mps", "grade"]].to_csv(index=False)
+            out["timeseries.csv"] = ts.to_csv(index=False)
+            out["comparison.csv"] = self.comparison().to_csv()
+        out["summary.json"] = to_json(self.summary())
+        return out
+
     def write(self, out_dir: str | Path) -> Path:
         """Write ``profile.csv`` (``time_s, speed_mps, grade``: readable by ``load_cycle``),
-        ``timeseries.csv`` (the re-simulation), ``comparison.csv`` and ``summary.json``."""
-        out = Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        if self.simulation is not None:
-            ts = self.simulation.timeseries
-            atomic_write(
-                out / "profile.csv", ts[["time_s", "speed_mps", "grade"]].to_csv(index=False)
-            )
-            atomic_write(out / "timeseries.csv", ts.to_csv(index=False))
-            atomic_write(out / "comparison.csv", self.comparison().to_csv())
-        atomic_write(out / "summary.json", json.dumps(self.summary(), indent=2) + "\n")
-        return out
+        ``timeseries.csv`` (the re-simulation), ``comparison.csv`` and ``summary.json``
+        as one set (see :class:`evplan.io.OutputSet`); a failed solve writes only
+        ``summary.json`` and removes the profile files of an earlier run."""
+        with OutputSet(out_dir, OCP_FILES) as out:
+            for name, text in self.files().items():
+                out.write(name, text)
+        return Path(out_dir)
+
+
+#: Files :meth:`OcpResult.write` may write.
+OCP_FILES: tuple[str, ...] = ("profile.csv", "timeseries.csv", "comparison.csv", "summary.json")
 
 
 # ------------------------------------------------------------------- building
+def _positive(x, name: str) -> float:
+    try:
+        value = float(x)
+    except (TypeError, ValueError):
+        raise InputError(f"must be a number of seconds, got {x!r}", source=name) from None
+    if not (math.isfinite(value) and value > 0):
+        raise InputError(f"must be a positive number of seconds, got {x!r}", source=name)
+    return value
+
+
+def _check_args(vehicle, cycle, comfort, solver) -> None:
+    """Validate the arguments of the planners before anything is built or solved."""
+    if not isinstance(vehicle, Vehicle):
+        raise InputError(
+            f"vehicle must be an evplan Vehicle, got {type(vehicle).__name__}", source="vehicle"
+        )
+    if cycle is not None and not isinstance(cycle, DriveCycle):
+        raise InputError(
+            f"cycle must be an evplan DriveCycle, got {type(cycle).__name__}", source="cycle"
+        )
+    if not isinstance(comfort, Comfort):
+        raise InputError(
+            f"comfort must be an evplan.ocp.Comfort, got {type(comfort).__name__}",
+            source="comfort",
+        )
+    if solver not in ("ipopt", "fatrop"):
+        raise InputError(f"solver must be 'ipopt' or 'fatrop', got {solver!r}", source="solver")
+
+
 def _check_cycle(cycle: DriveCycle) -> None:
     if cycle.speed_mps[0] > 1e-9 or cycle.speed_mps[-1] > 1e-9:
         raise InputError(f"cycle {cycle.name!r} must start and end at rest for eco-driving")
@@ -362,6 +405,13 @@ def optimize(
     """
     if (cycle is None) == (route is None):
         raise InputError("give exactly one of cycle= or route=")
+    _check_args(vehicle, cycle, comfort, solver)
+    if trip_time_s is not None:
+        trip_time_s = _positive(trip_time_s, "trip_time_s")
+    if mode is not None and mode not in MODES[:2]:
+        raise InputError(
+            f"mode must be 'same-schedule' or 'same-stops', got {mode!r}", source="mode"
+        )
     if route is not None:
         from evplan.ocp.route import trip_from_route
 
@@ -487,7 +537,16 @@ def pareto(
 
     The NLP is built once; limits are solved from the tightest to the loosest.
     """
-    times = sorted(float(t) for t in trip_times_s)
+    _check_args(vehicle, cycle, comfort, solver)
+    try:
+        raw = list(trip_times_s)
+    except TypeError:
+        raise InputError(
+            "trip_times_s must be a list of times [s]", source="trip_times_s"
+        ) from None
+    if not raw:
+        raise InputError("give at least one trip-time limit", source="trip_times_s")
+    times = sorted(_positive(t, "trip_times_s") for t in raw)
     trip, guesses = trip_from_cycle(cycle, "same-stops", trip_time_s=times[0])
     baseline = simulate(vehicle, cycle)
     nlp = TripNLP(vehicle, trip, comfort, solver=solver)
@@ -537,6 +596,12 @@ def default_pareto_times(
     From just above the fastest feasible trip (3 % margin, or 80 % of the cycle's
     duration if that is longer) to 130 % of the cycle's duration.
     """
+    _check_args(vehicle, cycle, comfort, "ipopt")
+    if isinstance(points, bool) or not isinstance(points, int | np.integer) or points < 2:
+        raise InputError(
+            f"the number of Pareto points must be an integer ≥ 2, got {points!r}",
+            source="points",
+        )
     trip, guesses = trip_from_cycle(cycle, "same-stops")
     t_min = minimum_time(vehicle, trip, comfort, guesses)
     lo = max(1.03 * t_min, 0.8 * cycle.duration_s)
@@ -553,9 +618,10 @@ def pareto_table(results: list[OcpResult]) -> pd.DataFrame:
             "trip_time_s": r.trip_time_s,
             "success": r.success,
             "status": r.status,
-            "soc_drop": r.predicted_soc_drop,
-            "resimulated_soc_drop": r.resimulated_soc_drop,
-            "mismatch_percent": r.mismatch_percent,
+            # a failed point has no SOC figures: the solver's last iterate is no result
+            "soc_drop": r.predicted_soc_drop if r.success else math.nan,
+            "resimulated_soc_drop": r.resimulated_soc_drop if r.success else math.nan,
+            "mismatch_percent": r.mismatch_percent if r.success else math.nan,
             "same_stops_bound_soc_drop": b.get("same_stops_soc_drop"),
             "no_stop_bound_soc_drop": b.get("no_stop_soc_drop"),
             "iterations": r.iterations,

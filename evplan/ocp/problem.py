@@ -7,8 +7,9 @@ samples, the interval lengths, positions (when road data depend on position) and
 Everything else is exactly what :func:`evplan.simulate` does with a cycle:
 
 * acceleration ``(v_k − v_{k−1})/h``, forces at the interval-mean speed, distance by the
-  trapezoidal rule — the same :func:`evplan.model.equations` ``power_flow`` Function;
-* SOC by the same explicit ``battery_step`` Function, as equality constraints;
+  trapezoidal rule, SOC by coulomb counting — the same :func:`evplan.model.equations`
+  ``step`` Function (with the BMS charge acceptance near ``max_soc``), the SOC chain as
+  equality constraints, the SOC bounded by ``[min_soc, max_soc]``;
 * the objective is the SOC drop ``soc_0 − soc_N``.
 
 So re-simulating the optimal profile reproduces the predicted SOC drop up to the solver
@@ -52,6 +53,23 @@ class Comfort:
     max_deceleration_mps2: float = 2.5
     max_jerk_mps3: float | None = 2.5
     weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name, hi in (("max_acceleration_mps2", 10.0), ("max_deceleration_mps2", 10.0)):
+            x = getattr(self, name)
+            if isinstance(x, bool) or not isinstance(x, int | float) or not 0 < x <= hi:
+                raise InputError(f"must be a number in (0, {hi:g}], got {x!r}", source=name)
+        j = self.max_jerk_mps3
+        if j is not None and (
+            isinstance(j, bool) or not isinstance(j, int | float) or not 0 < j <= 100
+        ):
+            raise InputError(
+                f"must be a number in (0, 100] or None (no bound), got {j!r}",
+                source="max_jerk_mps3",
+            )
+        w = self.weight
+        if isinstance(w, bool) or not isinstance(w, int | float) or not 0 <= w < 1e6:
+            raise InputError(f"must be a number ≥ 0, got {w!r}", source="weight")
 
 
 @dataclass(frozen=True)
@@ -167,10 +185,12 @@ class TripNLP:
         )
         psx = ca.SX.sym("p", p.size)
         vbar, acc = 0.5 * (vp + vn), (vn - vp) / h
-        pf = fns.power_flow(vbar, acc, 0.5 * (gp + gn), 0, psx)
+        # the simulator's step: power flow with the SOC-dependent charge acceptance (a full
+        # battery takes no regeneration) and the coulomb-counting SOC update
+        st = fns.step(sp, vbar, acc, 0.5 * (gp + gn), 0, h, psx)
+        nxt, pf = st[0], st[1:]
         pb = pf[_OUT["battery_power_w"]]
         t_m, w_m = pf[_OUT["motor_torque_nm"]], pf[_OUT["motor_speed_radps"]]
-        nxt = fns.battery_step(sp, pb, h, psx)[0]
         stage = ca.Function("stage", [vp, vn, h, sp, sn, gp, gn, psx], [ca.vertcat(
             100 * (sn - nxt),                      # 0: SOC recurrence residual [%-pt]
             acc,                                   # 1: acceleration
@@ -261,7 +281,7 @@ class TripNLP:
                 g0 = float(ph.grade if not callable(ph.grade) else ph.grade(ph.start_m))
                 if g0:
                     Gv[first : first + n + 1] = g0
-        soc = var("soc", N, 0.0, 1.0, np.linspace(soc0, soc0 - 0.05, N))
+        soc = var("soc", N, b.min_soc, b.max_soc, np.linspace(soc0, max(soc0 - 0.05, b.min_soc), N))
         self._soc_offset = sum(x.numel() for x in xs) - N
         socp = ca.vertcat(ca.MX(soc0), soc[:-1])
         out = stage.map(N)(Vv[:-1].T, Vv[1:].T, Hv.T, socp.T, soc.T, Gv[:-1].T, Gv[1:].T, p)
@@ -306,7 +326,9 @@ class TripNLP:
             "ipopt.max_iter": 3000,
             "ipopt.tol": 1e-9,
             "ipopt.acceptable_tol": 1e-6,
-            "ipopt.mu_strategy": "adaptive",
+            # monotone: the adaptive strategy stalls on some starts (NEDC same-stops, short
+            # bang-bang micro-trips) where monotone converges in tens of iterations
+            "ipopt.mu_strategy": "monotone",
             "ipopt.linear_solver": "mumps",
         }
         if solver == "fatrop":

@@ -5,15 +5,15 @@
 
 from __future__ import annotations
 
-import shutil
-import tempfile
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import pandas as pd
 
 from evplan.cycles import DriveCycle, load_cycle, read_csv
+from evplan.errors import InputError
+from evplan.io import OutputSet
 from evplan.model import SimulationResult, Vehicle, load_vehicle, simulate
 from evplan.model.calibrate import (
     CYCLE_ALIASES,
@@ -22,7 +22,7 @@ from evplan.model.calibrate import (
     implied_battery_model,
     load_targets,
 )
-from evplan.model.simulate import atomic_write
+from evplan.model.simulate import SIMULATION_FILES
 from evplan.reports import figures as F
 from evplan.reports.pdf import count_pages, now_text, software_versions, write_pdf
 
@@ -60,6 +60,7 @@ class Reproduction:
     citation: str
     nrel_is_surrogate: bool
     time_step_s: float
+    written: list = field(default_factory=list)
 
 
 def _paper_cycles(nrel_class3: str | Path | None) -> dict[str, tuple[str, DriveCycle]]:
@@ -98,9 +99,14 @@ def run_paper(
     progress : callable, optional
         Called with a short message per step.
     """
+    veh = load_vehicle(vehicle) if isinstance(vehicle, str | Path) else vehicle
+    return _run(veh, _paper_cycles(nrel_class3), time_step_s, progress)
+
+
+def _run(veh, cycles, time_step_s, progress) -> Reproduction:
     say = progress or (lambda _msg: None)
-    veh = load_vehicle(vehicle) if isinstance(vehicle, str) else vehicle
-    cycles = _paper_cycles(nrel_class3)
+    if not (isinstance(time_step_s, int | float) and 0 < time_step_s <= 10):
+        raise InputError(f"must be in (0, 10] s, got {time_step_s!r}", source="time_step_s")
     targets, meta = load_targets("urazel_keskin")
     results: dict[str, SimulationResult] = {}
     folder_of = {}
@@ -140,34 +146,31 @@ def reproduce(
     """Run the paper's study and write ``out_dir``.
 
     Writes ``paper_reproduction.pdf``, ``comparison.csv`` and, per cycle,
-    ``<cycle>/timeseries.csv`` and ``<cycle>/summary.json``. Everything is computed and
-    written into a staging folder first and moved into ``out_dir`` at the end, so bad
-    input or a failure leaves nothing partial behind.
+    ``<cycle>/timeseries.csv`` and ``<cycle>/summary.json`` as one
+    :class:`evplan.io.OutputSet`: the inputs and the output folder are checked before
+    anything is computed, files evplan did not write are never touched, and the set is
+    written together at the end or not at all.
 
     Parameters are those of :func:`run_paper`.
     """
     say = progress or (lambda _msg: None)
-    rep = run_paper(vehicle, nrel_class3=nrel_class3, time_step_s=time_step_s, progress=say)
-    out = Path(out_dir)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(dir=out.parent, prefix=f".{out.name}.staging-"))
-    try:
+    veh = load_vehicle(vehicle) if isinstance(vehicle, str | Path) else vehicle
+    cycles = _paper_cycles(nrel_class3)
+    names = [PDF_NAME, "comparison.csv"]
+    names += [f"{folder}/{n}" for folder, _ in cycles.values() for n in SIMULATION_FILES]
+    out = OutputSet(out_dir, names)
+    rep = _run(veh, cycles, time_step_s, say)
+    with out:
         for folder, res in rep.results.items():
-            res.write(stage / folder)
-        atomic_write(stage / "comparison.csv", rep.comparison.to_csv(index=False))
+            for name, text in res.files().items():
+                out.write(f"{folder}/{name}", text)
+        out.write("comparison.csv", rep.comparison.to_csv(index=False))
         say("writing the PDF report")
         n = write_pdf(
-            stage / PDF_NAME, report_pages(rep), title="evplan: Urazel & Keskin reproduction"
+            out.path(PDF_NAME), report_pages(rep), title="evplan: Urazel & Keskin reproduction"
         )
         say(f"{n} pages")
-        out.mkdir(exist_ok=True)
-        for item in stage.iterdir():
-            dest = out / item.name
-            if dest.is_dir():
-                shutil.rmtree(dest)
-            item.replace(dest)
-    finally:
-        shutil.rmtree(stage, ignore_errors=True)
+    object.__setattr__(rep, "written", out.written)
     return rep
 
 

@@ -1,0 +1,289 @@
+"""Writing results safely: atomic files, one set per run, never a user's file touched.
+
+Every command that writes results goes through :class:`OutputSet`:
+
+* it is opened **before** any computation, with the names the run will write, so a bad
+  ``--out`` (an existing file, an unwritable folder, an empty string) or a path held by a
+  file evplan did not write fails at once, with nothing computed and nothing written;
+* files are staged under temporary names in their final folder and renamed into place
+  together when the run ends without error (an interrupted or failed run leaves the
+  previous set as it was, and no half-written file);
+* a manifest, ``.evplan-manifest.json`` in the output folder, records what evplan wrote
+  there and each file's SHA-256. A later run replaces only files the manifest lists and
+  whose content is unchanged; a file of an earlier run that the new run declares but does
+  not write (e.g. the profile of a failed optimisation) is removed, so the declared names
+  always hold one run's set. A path held by any other file is refused
+  (:class:`OutputError`) with the file named.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from evplan.errors import OutputError
+
+#: Name of the manifest file evplan keeps in every output folder it writes.
+MANIFEST_NAME = ".evplan-manifest.json"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def atomic_write(path: str | Path, data: str | bytes) -> None:
+    """Write ``data`` to ``path`` via a temporary file in the same folder and a rename.
+
+    Use this only for a path evplan owns (see :class:`OutputSet` for result folders).
+    """
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp creates 0600; give the usual permissions
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def json_default(o):
+    """``json.dumps`` fallback for numpy scalars and arrays."""
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o)}")
+
+
+def _finite(o):
+    """Replace NaN/inf floats by None so that the JSON is standard."""
+    if isinstance(o, dict):
+        return {k: _finite(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_finite(v) for v in o]
+    if isinstance(o, float | np.floating) and not math.isfinite(float(o)):
+        return None
+    return o
+
+
+def to_json(doc) -> str:
+    """Standard JSON text (NaN and inf written as null), indented, newline-terminated."""
+    return json.dumps(_finite(doc), indent=2, default=json_default) + "\n"
+
+
+class OutputSet:
+    """The files one run writes into one folder, written together or not at all.
+
+    Parameters
+    ----------
+    out_dir : str or Path
+        The output folder (created when the first file is staged, not before).
+    names : iterable of str
+        Relative paths (``"summary.json"``, ``"udds/timeseries.csv"``) the run may write.
+        Each is checked now: a path held by a file evplan did not write is refused.
+
+    Raises
+    ------
+    OutputError
+        ``out_dir`` is empty, is a file, cannot be created or written, or one of the
+        ``names`` is held by a file that is not evplan's (or that was changed since
+        evplan wrote it). Nothing is written then.
+
+    Examples
+    --------
+    >>> with OutputSet("out", ["summary.json"]) as out:   # doctest: +SKIP
+    ...     out.write("summary.json", text)
+    >>> out.written                                        # doctest: +SKIP
+    """
+
+    def __init__(self, out_dir: str | Path, names):
+        if out_dir is None or not str(out_dir).strip():
+            raise OutputError("--out is empty: give the folder to write into", source="--out")
+        self.dir = Path(out_dir)
+        self.names = list(dict.fromkeys(str(n) for n in names))
+        if self.dir.exists() and not self.dir.is_dir():
+            raise OutputError(
+                "is a file, not a folder: give a folder for the results", source=str(self.dir)
+            )
+        base = self.dir.absolute()
+        while not base.exists():
+            base = base.parent
+        if not base.is_dir():
+            raise OutputError(
+                f"{base} is a file, so the folder cannot be created; choose another --out",
+                source=str(self.dir),
+            )
+        if not os.access(base, os.W_OK | os.X_OK):
+            raise OutputError(
+                f"no permission to write in {base}; choose another --out", source=str(self.dir)
+            )
+        self._created: list[Path] = []
+        self._manifest_path = self.dir / MANIFEST_NAME
+        self._owned = self._read_manifest()
+        for name in self.names:
+            self._check(name)
+        self._staged: dict[str, Path] = {}
+        self.written: list[Path] = []
+
+    # ------------------------------------------------------------- checking
+    def _read_manifest(self) -> dict[str, str]:
+        if not self._manifest_path.is_file():
+            return {}
+        try:
+            doc = json.loads(self._manifest_path.read_text(encoding="utf-8"))
+            files = doc["files"]
+            return {str(k): str(v) for k, v in files.items()}
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise OutputError(
+                "evplan's manifest in this folder is unreadable; remove it (and the files "
+                "you no longer need) or choose another --out",
+                source=str(self._manifest_path),
+            ) from None
+
+    def _is_owned(self, name: str) -> bool:
+        path = self.dir / name
+        return name in self._owned and path.is_file() and _sha256(path) == self._owned[name]
+
+    def _check(self, name: str) -> None:
+        path = self.dir / name
+        if Path(name).is_absolute() or ".." in Path(name).parts:
+            raise OutputError(f"output name {name!r} must stay inside the folder")
+        for parent in list(Path(name).parents)[:-1]:
+            p = self.dir / parent
+            if p.exists() and not p.is_dir():
+                raise OutputError(
+                    f"evplan must write {name} here but {parent} is a file that evplan did "
+                    "not write; move it away or choose another --out",
+                    source=str(p),
+                )
+        if not path.exists() and not path.is_symlink():
+            return
+        if path.is_dir() or path.is_symlink():
+            raise OutputError(
+                f"evplan must write {name} here, but that path is a "
+                f"{'folder' if path.is_dir() else 'symbolic link'}; move it away or choose "
+                "another --out",
+                source=str(path),
+            )
+        if name not in self._owned:
+            raise OutputError(
+                "this file was not written by evplan and evplan must write a file of this "
+                "name here; move it away or choose another --out",
+                source=str(path),
+            )
+        if not self._is_owned(name):
+            raise OutputError(
+                "this file was changed since evplan wrote it; move it away (or delete it) "
+                "or choose another --out",
+                source=str(path),
+            )
+
+    # -------------------------------------------------------------- writing
+    def path(self, name: str) -> Path:
+        """A staging path to write ``name`` to (for writers that take a path, e.g. PDFs)."""
+        if name not in self.names:
+            raise OutputError(f"internal: {name!r} was not declared for this output set")
+        if name not in self._staged:
+            final = self.dir / name
+            missing = [q for q in [final.parent, *final.parent.parents] if not q.exists()]
+            try:
+                final.parent.mkdir(parents=True, exist_ok=True)
+            except OSError as exc:
+                raise OutputError(
+                    f"cannot create the folder ({exc.strerror or exc})", source=str(final.parent)
+                ) from None
+            self._created += missing
+            fd, tmp = tempfile.mkstemp(
+                dir=final.parent, prefix=f".{final.name}.", suffix=".tmp" + final.suffix
+            )
+            os.close(fd)
+            self._staged[name] = Path(tmp)
+        return self._staged[name]
+
+    def write(self, name: str, data: str | bytes) -> None:
+        """Stage ``data`` (text is written as UTF-8) as file ``name``."""
+        with open(self.path(name), "wb") as fh:
+            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+
+    def commit(self) -> list[Path]:
+        """Move the staged files into place, update the manifest, remove stale files.
+
+        Returns the paths written, in the order they were declared.
+        """
+        mask = _umask()
+        for name in self.names:  # still ours? (a file may have appeared meanwhile)
+            if name in self._staged:
+                self._check(name)
+        new = {}
+        for name in self.names:
+            if name not in self._staged:
+                continue
+            tmp, final = self._staged[name], self.dir / name
+            os.chmod(tmp, 0o666 & ~mask)
+            os.replace(tmp, final)
+            new[name] = _sha256(final)
+            self.written.append(final)
+        self._staged.clear()
+        # declared files of an earlier set that this run did not write are evplan's and
+        # stale: remove them, so the declared names hold one run's set
+        keep = {}
+        for name, digest in self._owned.items():
+            path = self.dir / name
+            if name in new or not path.is_file() or _sha256(path) != digest:
+                continue
+            if name in self.names:
+                path.unlink()
+                parent = path.parent
+                while parent != self.dir and parent.is_dir() and not any(parent.iterdir()):
+                    parent.rmdir()
+                    parent = parent.parent
+            else:
+                keep[name] = digest  # another command's output: left alone, still listed
+        new = {**keep, **new}
+        if not new and not self._manifest_path.exists():
+            return self.written
+        self.dir.mkdir(parents=True, exist_ok=True)
+        atomic_write(self._manifest_path, to_json({"written_by": "evplan", "files": new}))
+        return self.written
+
+    def abort(self) -> None:
+        """Discard everything staged; the folder keeps its previous set."""
+        for tmp in self._staged.values():
+            tmp.unlink(missing_ok=True)
+        self._staged.clear()
+        for d in self._created:  # deepest first: folders this set created, if still empty
+            if d.is_dir() and not any(d.iterdir()):
+                d.rmdir()
+        self._created.clear()
+
+    def __enter__(self) -> OutputSet:
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.commit()
+        else:
+            self.abort()
+
+    def describe(self) -> str:
+        """``wrote a, b and c`` for the files committed (paths relative to the folder)."""
+        rel = [str(p.relative_to(self.dir)) for p in self.written]
+        if not rel:
+            return f"wrote nothing into {self.dir}"
+        return f"wrote into {self.dir}/: " + ", ".join(rel)

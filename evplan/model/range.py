@@ -1,0 +1,168 @@
+"""Driving range: a cycle repeated until the battery reaches its lower SOC limit.
+
+As in the multi-cycle test of SAE J1634, the cycle is driven back to back from the start
+SOC until the vehicle cannot go on (``min_soc``); the range is the distance driven until
+then, interpolated within the last interval (see :func:`evplan.model.simulate.simulate`).
+The number of repetitions is estimated from one cycle's SOC drop and the whole repeated
+trace is simulated in one call (no Python loop over cycles or time steps).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.errors import InfeasibleError
+from evplan.io import to_json
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, _check_inputs, _start_soc, simulate
+
+#: Longest repeated trace :func:`estimate_range` simulates [intervals].
+MAX_INTERVALS = 20_000_000
+
+#: Files :meth:`RangeResult.files` returns.
+RANGE_FILES: tuple[str, ...] = ("summary.json", "per_cycle.csv", "soc_trace.csv")
+
+
+@dataclass(frozen=True, eq=False)
+class RangeResult:
+    """Result of :func:`estimate_range`.
+
+    Attributes
+    ----------
+    cycle : DriveCycle
+        The cycle that was repeated.
+    range_m : float
+        Distance driven until the SOC reaches ``min_soc`` [m].
+    cycles_completed : int
+        Whole cycles driven before that.
+    run : SimulationResult
+        The repeated run (time series up to depletion, summary, audit).
+    per_cycle : pandas.DataFrame
+        One row per cycle driven (the last one partly): ``cycle``, ``end_time_s``,
+        ``distance_m``, ``end_soc``, ``energy_wh``, ``energy_wh_per_km``.
+    """
+
+    range_m: float
+    cycles_completed: int
+    run: SimulationResult
+    per_cycle: pd.DataFrame
+    cycle: DriveCycle
+
+    @property
+    def range_km(self) -> float:
+        """Range [km]."""
+        return self.range_m / 1000
+
+    def summary(self) -> dict:
+        """JSON-ready digest."""
+        s = self.run.summary
+        return {
+            "vehicle": s["vehicle"],
+            "cycle": self.cycle.name,
+            "cycle_is_surrogate": self.cycle.surrogate,
+            "range_m": self.range_m,
+            "range_km": self.range_km,
+            "cycles_completed": self.cycles_completed,
+            "depleted_at_s": s["depleted_at_s"],
+            "initial_soc": s["initial_soc"],
+            "min_soc_limit": s["min_soc_limit"],
+            "battery_energy_wh": s["battery_energy_wh"],
+            "energy_wh_per_km": s["energy_wh_per_km"],
+            "trace_miss_steps": s["trace_miss_steps"],
+            "warnings": s["warnings"],
+        }
+
+    def files(self) -> dict[str, str]:
+        """The result as ``{file name: text}`` (see :data:`RANGE_FILES`)."""
+        ts = self.run.timeseries
+        trace = ts[["time_s", "distance_m", "speed_mps", "soc", "battery_power_w"]]
+        return {
+            "summary.json": to_json({**self.summary(), "run": self.run.to_json_dict()}),
+            "per_cycle.csv": self.per_cycle.to_csv(index=False),
+            "soc_trace.csv": trace.to_csv(index=False),
+        }
+
+
+def estimate_range(
+    vehicle: Vehicle, cycle: DriveCycle, *, initial_soc: float | None = None
+) -> RangeResult:
+    """Repeat ``cycle`` until the battery is depleted and return the range.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : DriveCycle
+        Must start and end at the same speed (usually at rest) so that it can be repeated.
+    initial_soc : float, optional
+        SOC at the start [-]; default from the vehicle.
+
+    Raises
+    ------
+    InfeasibleError
+        The battery does not discharge over the cycle (e.g. downhill), or the range is so
+        long that the repeated trace would exceed :data:`MAX_INTERVALS` intervals.
+    """
+    _check_inputs(vehicle, cycle)
+    soc0 = _start_soc(vehicle, initial_soc)
+    min_soc = vehicle.battery.min_soc
+    first = simulate(vehicle, cycle, initial_soc=soc0)
+    if first.summary["depleted"]:
+        return _result(first, cycle, 1)
+    drop = first.summary["soc_drop"]
+    if not drop > 1e-12:
+        raise InfeasibleError(
+            f"the SOC does not fall over one {cycle.name!r} cycle (change {-drop:+.3g}); "
+            "repeating it never depletes the battery, so the range is unbounded"
+        )
+    n = math.ceil((soc0 - min_soc) / drop * 1.05) + 1
+    while True:
+        if n * (cycle.n_samples - 1) > MAX_INTERVALS:
+            raise InfeasibleError(
+                f"the range on {cycle.name!r} exceeds {n} cycles "
+                f"({n * cycle.duration_s / 3600:.0f} h of driving); not simulated"
+            )
+        run = simulate(vehicle, cycle.repeat(n), initial_soc=soc0)
+        if run.summary["depleted"]:
+            return _result(run, cycle, n)
+        n = math.ceil(n * 1.5) + 1  # the SOC drop per cycle grew less than estimated
+
+
+def _result(run: SimulationResult, cycle: DriveCycle, n: int) -> RangeResult:
+    ts = run.timeseries
+    per = cycle.n_samples - 1  # intervals per cycle
+    idx = np.arange(len(ts))
+    which = np.maximum(idx - 1, 0) // per  # row k >= 1 belongs to cycle (k-1)//per
+    ts = ts.assign(_cycle=which)
+    e = ts["battery_power_w"] * np.concatenate([[0.0], np.diff(ts["time_s"])]) / 3600
+    ts = ts.assign(_e=e)
+    rows = []
+    d_prev = 0.0
+    for c, g in ts.iloc[1:].groupby("_cycle"):
+        d_end = float(g["distance_m"].iloc[-1])
+        dist = d_end - d_prev
+        rows.append(
+            {
+                "cycle": int(c) + 1,
+                "end_time_s": float(g["time_s"].iloc[-1]),
+                "distance_m": dist,
+                "end_soc": float(g["soc"].iloc[-1]),
+                "energy_wh": float(g["_e"].sum()),
+                "energy_wh_per_km": float(g["_e"].sum()) / (dist / 1000) if dist > 0 else np.nan,
+                "complete": len(g) == per,
+            }
+        )
+        d_prev = d_end
+    table = pd.DataFrame(rows)
+    completed = int(table["complete"].sum()) if len(table) else 0
+    return RangeResult(
+        range_m=float(run.summary["range_m"]),
+        cycles_completed=completed,
+        run=run,
+        per_cycle=table,
+        cycle=cycle,
+    )
