@@ -371,6 +371,8 @@ def _cmd_optimize(args) -> int:
             raise InputError("--mode applies to --cycle; a route always has free timing")
     else:
         cycle = load_cycle(args.cycle)
+    if args.trip_time_s is not None and not 0 < args.trip_time_s < float("inf"):
+        raise InputError(f"--trip-time-s must be positive, got {args.trip_time_s:g}")
     out = _outputs(args, [*OCP_FILES, "eco_driving.pdf"])
     if route is not None:
         _progress(f"optimising {route.name} for {vehicle.name} within {args.trip_time_s:g} s")

@@ -108,8 +108,12 @@ class Motor:
     map_method: str = field(
         default="analytic", metadata={"choices": ("analytic", "bspline", "linear")}
     )
-    map_torque_points: int = field(default=26, metadata=_p(5, 200, doc="grid points in torque"))
-    map_speed_points: int = field(default=31, metadata=_p(5, 200, doc="grid points in speed"))
+    map_torque_points: int = field(
+        default=26, metadata={**_p(5, 200, doc="grid points in torque"), "integer": True}
+    )
+    map_speed_points: int = field(
+        default=31, metadata={**_p(5, 200, doc="grid points in speed"), "integer": True}
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -342,6 +346,8 @@ def _validate_section(sec: str, obj, source: str) -> None:
             continue
         if isinstance(value, bool) or not isinstance(value, int | float):
             raise InputError(f"must be a number, got {value!r}", source=where)
+        if f.metadata.get("integer") and not isinstance(value, int):
+            raise InputError(f"must be a whole number, got {value!r}", source=where)
         lo, hi, lo_open = f.metadata["range"]
         bad = not math.isfinite(value)
         bad |= lo is not None and (value <= lo if lo_open else value < lo)
@@ -372,8 +378,15 @@ def _validate_soc_limits(b: Battery, source: str) -> None:
 
 
 def _validate_tables(b: Battery, source: str) -> None:
-    soc, ocv = np.asarray(b.cell_ocv_soc, float), np.asarray(b.cell_ocv_v, float)
     where = f"{source}: [battery] cell_ocv_soc/cell_ocv_v"
+    for key in ("cell_ocv_soc", "cell_ocv_v"):
+        values = getattr(b, key)
+        if not isinstance(values, tuple | list):
+            raise InputError(f"{key} must be a list of numbers, got {values!r}", source=where)
+        for i, x in enumerate(values):
+            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+                raise InputError(f"{key}[{i}] must be a finite number, got {x!r}", source=where)
+    soc, ocv = np.asarray(b.cell_ocv_soc, float), np.asarray(b.cell_ocv_v, float)
     if soc.size < 2 or soc.size != ocv.size:
         raise InputError("need two equally long lists with at least 2 points", source=where)
     if np.any(np.diff(soc) <= 0) or soc[0] > 0 or soc[-1] < 1:
@@ -402,9 +415,7 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
     s = str(name_or_path)
     if isinstance(name_or_path, Path) or "/" in s or "\\" in s or s.endswith(".toml"):
         path = Path(s)
-        if not path.is_file():
-            raise InputError("no such file", source=s)
-        return vehicle_from_toml(path.read_text(encoding="utf-8-sig"), source=s)
+        return vehicle_from_toml(read_text_file(path), source=s)
     names = available_vehicles()
     if s not in names:
         raise InputError(
@@ -412,6 +423,23 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
         )
     text = (_VEHICLES / f"{s}.toml").read_text(encoding="utf-8")
     return vehicle_from_toml(text, source=f"{s}.toml")
+
+
+def read_text_file(path: str | Path) -> str:
+    """A UTF-8 text file's content (BOM ignored); located :class:`InputError` otherwise."""
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise InputError("no such file", source=src)
+    try:
+        return path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise InputError(f"cannot read the file ({exc.strerror or exc})", source=src) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the file as UTF-8",
+            source=src,
+        ) from None
 
 
 def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
@@ -425,6 +453,8 @@ def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:
 
 def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
     """Build a :class:`Vehicle` from a nested dict as in a TOML vehicle file."""
+    if not isinstance(data, dict):
+        raise InputError(f"expected a table of tables, got {type(data).__name__}", source=source)
     data = dict(data)
     meta = data.pop("meta", None)
     if not isinstance(meta, dict) or "name" not in meta:

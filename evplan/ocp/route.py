@@ -38,6 +38,7 @@ import casadi as ca
 import numpy as np
 
 from evplan.errors import InputError
+from evplan.model.params import read_text_file
 from evplan.ocp.problem import Phase, Trip
 from evplan.units import kmh_to_mps
 
@@ -129,7 +130,7 @@ def load_route(name_or_path: str | Path) -> Route:
         p = Path(s)
         if not p.is_file():
             raise InputError("no such file", source=s)
-        return read_route_text(p.read_text(encoding="utf-8-sig"), source=s)
+        return read_route_text(read_text_file(p), source=s)
     names = available_routes()
     if s not in names:
         close = difflib.get_close_matches(s, names, n=1)
@@ -174,7 +175,18 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
             raise InputError(f"{where}: {key} must not be negative, got {v}", source=source)
         return float(v)
 
+    def entries(name):
+        items = data.get(name, [])
+        if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
+            raise InputError(
+                f"[[{name}]] must be an array of tables ([[{name}]] headers), got {items!r}"[:300],
+                source=source,
+            )
+        return items
+
     head = data.get("route", {})
+    if not isinstance(head, dict):
+        raise InputError("[route] must be a table (a [route] header)", source=source)
     check_keys("route", head, "[route]")
     length = num(head, "length_m", "[route]", positive=True)
     default = (
@@ -188,7 +200,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
 
     limits = []
     prev_end = None
-    for i, seg in enumerate(data.get("speed_limit", [])):
+    for i, seg in enumerate(entries("speed_limit")):
         where = f"[[speed_limit]] #{i + 1}"
         check_keys("speed_limit", seg, where)
         a = num(seg, "start_m", where, nonneg=True)
@@ -215,7 +227,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
 
     stops = []
     prev = 0.0
-    for i, st in enumerate(data.get("stop", [])):
+    for i, st in enumerate(entries("stop")):
         where = f"[[stop]] #{i + 1}"
         check_keys("stop", st, where)
         x = num(st, "position_m", where, positive=True)
@@ -236,9 +248,26 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         stops.append((x, dwell))
 
     elev = data.get("elevation", {})
+    if not isinstance(elev, dict):
+        raise InputError(
+            "[elevation] must be a table with distance_m = [...] and elevation_m = [...]",
+            source=source,
+        )
     check_keys("elevation", elev, "[elevation]")
-    d = tuple(float(x) for x in elev.get("distance_m", []))
-    e = tuple(float(x) for x in elev.get("elevation_m", []))
+
+    def numbers(key):
+        values = elev.get(key, [])
+        if not isinstance(values, list) or not all(
+            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x)
+            for x in values
+        ):
+            raise InputError(
+                f"[elevation]: {key} must be a list of numbers, got {values!r}", source=source
+            )
+        return tuple(float(x) for x in values)
+
+    d = numbers("distance_m")
+    e = numbers("elevation_m")
     if len(d) != len(e):
         raise InputError(
             f"[elevation]: distance_m has {len(d)} values, elevation_m {len(e)}", source=source
