@@ -80,9 +80,7 @@ def main() -> None:
     )
     big = vehicle.replace(**{"battery.cell_capacity_ah": 41.7 * 4.0 / 3.0 * 1.05})
     t_big = median_time(lambda: estimate_range(big, cycle), 3)
-    print(
-        f"range with a 1.4x pack: {estimate_range(big, cycle).range_km:.1f} km in {t_big:.3f} s"
-    )
+    print(f"range with a 1.4x pack: {estimate_range(big, cycle).range_km:.1f} km in {t_big:.3f} s")
     out = evplan.simulate_batch(vehicle, cycle, {"body.mass_kg": masses[[0, -1]]})
     print(
         f"  energy at 1000 kg: {out['energy_wh_per_km'].iloc[0]:.1f} Wh/km, "

@@ -194,8 +194,14 @@ def test_batch_equals_replace_and_simulate_for_every_variable_name():
     cyc = evplan.load_cycle("us06").resample(1.0)
     names = veh.variable_parameters()
     assert set(PARAMETER_NAMES) <= set(names)
-    keys = ("final_soc", "battery_energy_wh", "max_battery_current_a", "min_battery_power_w",
-            "trace_miss_steps", "time_at_max_soc_s")  # fmt: skip
+    keys = (
+        "final_soc",
+        "battery_energy_wh",
+        "max_battery_current_a",
+        "min_battery_power_w",
+        "trace_miss_steps",
+        "time_at_max_soc_s",
+    )
     base = evplan.simulate(veh, cyc).summary
     for name in names:
         value = _variant_value(veh, name)
@@ -314,14 +320,14 @@ def test_climb_at_rest_is_removed_with_a_warning(tmp_path):
 def test_impossible_elevation_names_the_column(tmp_path):
     t = np.arange(0, 5.0)
     p = _elevation_csv(tmp_path, t, [0, 1, 1, 1, 0], [0, 0, 30, 60, 60])
-    with pytest.raises(InputError, match="elevation_m.*no road is that steep"):
+    with pytest.raises(InputError, match=r"elevation_m.*no road is that steep"):
         read_csv(p, elevation_window_m=0)
 
 
 def test_absurd_wind_is_an_input_error(tmp_path):
     p = tmp_path / "wind.csv"
     p.write_text("time_s,speed_mps,wind_speed_mps\n0,0,0\n1,1,1000\n")
-    with pytest.raises(InputError, match="line 3.*wind speed 1000"):
+    with pytest.raises(InputError, match=r"line 3.*wind speed 1000"):
         read_csv(p)
 
 
@@ -378,12 +384,17 @@ def test_bad_out_fails_before_computing(tmp_path, capsys, kind):
 
 def test_simulate_wrote_line_lists_what_was_written(tmp_path, capsys):
     out = tmp_path / "r"
-    assert main(["simulate", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out",
-                 str(out)]) == 0  # fmt: skip
-    line = [x for x in capsys.readouterr().out.splitlines() if "wrote" in x][0]
+    assert (
+        main(["simulate", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out", str(out)])
+        == 0
+    )
+    line = next(x for x in capsys.readouterr().out.splitlines() if "wrote" in x)
     assert "timeseries.csv" in line and "summary.json" in line
-    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "summary.json",
-                                                     "timeseries.csv"]  # fmt: skip
+    assert sorted(p.name for p in out.iterdir()) == [
+        MANIFEST_NAME,
+        "summary.json",
+        "timeseries.csv",
+    ]
     doc = json.loads((out / "summary.json").read_text())
     assert doc["summary"]["depleted"] is False
 
@@ -408,8 +419,11 @@ def _leaf_text():
     [
         (lambda s: s.replace("Nissan", "Nißan"), "latin-1", "not UTF-8"),
         (lambda s: s.replace("3.30, 3.45", '"3.30", 3.45'), "utf-8", r"cell_ocv_v\[0\]"),
-        (lambda s: s.replace("loss_scale = 1.0", "loss_scale = 1.0\nmap_torque_points = 2.5"),
-         "utf-8", "whole number"),  # fmt: skip
+        (
+            lambda s: s.replace("loss_scale = 1.0", "loss_scale = 1.0\nmap_torque_points = 2.5"),
+            "utf-8",
+            "whole number",
+        ),
         (lambda s: s.replace("min_soc = 0.0", "min_soc = 1.0"), "utf-8", "must be below max_soc"),
     ],
 )
@@ -426,9 +440,13 @@ def test_bad_vehicle_files_give_one_line_errors(tmp_path, capsys, edit, encoding
 
 @pytest.mark.parametrize(
     "elevation",
-    ['[elevation]\ndistance_m = "0, 100"\nelevation_m = [1, 2]', 'elevation = "hilly"',
-     "elevation = 5", "[elevation]\ndistance_m = [0, 1000]\nelevation_m = [1, {a = 1}]"],
-)  # fmt: skip
+    [
+        '[elevation]\ndistance_m = "0, 100"\nelevation_m = [1, 2]',
+        'elevation = "hilly"',
+        "elevation = 5",
+        "[elevation]\ndistance_m = [0, 1000]\nelevation_m = [1, {a = 1}]",
+    ],
+)
 def test_bad_route_elevation_is_a_located_error(elevation):
     from evplan.ocp.route import read_route_text
 
@@ -442,10 +460,26 @@ def test_bad_route_elevation_is_a_located_error(elevation):
     [
         ["pareto", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--points", "0"],
         ["pareto", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--points", "-3"],
-        ["optimize", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc",
-         "--max-acceleration-mps2", "0"],  # fmt: skip
-        ["optimize", "--vehicle", "nissan_leaf_30kwh", "--cycle", "udds", "--mode",
-         "same-stops", "--trip-time-s", "-5"],  # fmt: skip
+        [
+            "optimize",
+            "--vehicle",
+            "nissan_leaf_30kwh",
+            "--cycle",
+            "nedc",
+            "--max-acceleration-mps2",
+            "0",
+        ],
+        [
+            "optimize",
+            "--vehicle",
+            "nissan_leaf_30kwh",
+            "--cycle",
+            "udds",
+            "--mode",
+            "same-stops",
+            "--trip-time-s",
+            "-5",
+        ],
     ],
 )
 def test_bad_planner_arguments_fail_at_once(argv, capsys):
