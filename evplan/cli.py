@@ -455,6 +455,24 @@ def _add_ocp_options(p) -> None:
     p.add_argument("--out", help="output folder")
 
 
+def _add_run_inputs(p) -> None:
+    """Vehicle, cycle, start SOC and elevation smoothing: the inputs of one run."""
+    p.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
+    p.add_argument("--cycle", required=True, help="packaged cycle name or CSV path")
+    p.add_argument(
+        "--initial-soc",
+        type=float,
+        default=None,
+        help="SOC at the start, 0-1 (default: from the vehicle file)",
+    )
+    p.add_argument(
+        "--elevation-window-m",
+        type=float,
+        default=None,
+        help="smoothing window for an elevation column [m] (default 100; 0: none)",
+    )
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command."""
     from evplan import __version__
@@ -474,21 +492,8 @@ def build_parser() -> argparse.ArgumentParser:
         description="Simulate a vehicle following a drive cycle and write timeseries.csv "
         "and summary.json.",
     )
-    sim.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
-    sim.add_argument("--cycle", required=True, help="packaged cycle name or CSV path")
+    _add_run_inputs(sim)
     sim.add_argument("--out", help="output folder for timeseries.csv and summary.json")
-    sim.add_argument(
-        "--initial-soc",
-        type=float,
-        default=None,
-        help="SOC at the start, 0-1 (default: from the vehicle file)",
-    )
-    sim.add_argument(
-        "--elevation-window-m",
-        type=float,
-        default=None,
-        help="smoothing window for an elevation column [m] (default 100; 0: none)",
-    )
     sim.add_argument(
         "--forward",
         action="store_true",
@@ -516,14 +521,7 @@ def build_parser() -> argparse.ArgumentParser:
         "SOC until the battery reaches its lower limit (min_soc) and report the range in km "
         "and the SOC trace.",
     )
-    rng.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
-    rng.add_argument("--cycle", required=True, help="packaged cycle name or CSV path")
-    rng.add_argument(
-        "--initial-soc", type=float, default=None, help="SOC at the start, 0-1 (default: vehicle)"
-    )
-    rng.add_argument(
-        "--elevation-window-m", type=float, default=None, help="elevation smoothing window [m]"
-    )
+    _add_run_inputs(rng)
     rng.add_argument("--out", help="folder for summary.json, per_cycle.csv, soc_trace.csv")
     rng.set_defaults(func=_cmd_range)
 

@@ -22,6 +22,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from evplan.errors import InputError
+
 #: Default length of the elevation smoothing window [m].
 DEFAULT_ELEVATION_WINDOW_M = 100.0
 
@@ -76,7 +78,7 @@ def clean_elevation(
     d = np.asarray(distance_m, float)
     z = np.asarray(elevation_m, float)
     if window_m < 0 or not np.isfinite(window_m):
-        raise ValueError(f"window_m must be ≥ 0, got {window_m}")
+        raise InputError(f"must be a number ≥ 0, got {window_m}", source="elevation_window_m")
     dz = np.diff(z)
     rest = np.diff(d) <= 0
     removed = float(np.abs(dz[rest]).sum())

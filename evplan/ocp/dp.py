@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from evplan.cycles import DriveCycle
+from evplan.errors import InfeasibleError
 from evplan.model.equations import BATTERY_OUTPUTS, POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import evaluate, simulate
@@ -128,7 +129,7 @@ def dp_microtrip(
         hi *= 4
         v, t = run(hi)
     if t[-1] > duration_s:
-        raise ValueError(
+        raise InfeasibleError(
             f"DP: no profile on the grid finishes {distance_m:.0f} m in {duration_s:.0f} s"
         )
     best = (v, t, hi)
