@@ -20,6 +20,9 @@ from evplan.ocp import Comfort, optimize, pareto
 from evplan.ocp.dp import dp_microtrip
 from evplan.ocp.route import available_routes, load_route
 
+#: every test here solves NLPs (seconds each): run with -m slow or the README command
+pytestmark = pytest.mark.slow
+
 ROOT = Path(__file__).resolve().parents[1]
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 #: Re-simulation must reproduce the predicted SOC drop within this share of the drop.

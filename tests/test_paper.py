@@ -125,6 +125,7 @@ def test_over_parameterised_fit_is_visible():
     assert cda == pytest.approx(0.29 * prior.body.frontal_area_m2, rel=0.01)
 
 
+@pytest.mark.slow
 def test_reproduce_writes_the_contract_and_the_report(tmp_path):
     out = tmp_path / "paper"
     rep = reproduce(out)
@@ -143,6 +144,7 @@ def test_reproduce_writes_the_contract_and_the_report(tmp_path):
     assert not any(p.name.startswith(".") for p in tmp_path.iterdir())  # no staging left
 
 
+@pytest.mark.slow
 def test_reproduce_with_a_real_drivecat_file(tmp_path):
     cyc = evplan.load_cycle("nrel_class3_surrogate")
     csv = tmp_path / "drivecat.csv"
@@ -166,6 +168,7 @@ def test_reproduce_bad_nrel_file_fails_clearly_and_writes_nothing(tmp_path, caps
     assert [p.name for p in tmp_path.iterdir()] == ["class3.csv"]
 
 
+@pytest.mark.slow
 def test_example_script_runs(tmp_path):
     proc = subprocess.run(
         [sys.executable, str(ROOT / "examples" / "reproduce_paper.py"), str(tmp_path / "ex")],
