@@ -1,4 +1,5 @@
-"""Writing results safely: atomic files, one set per run, never a user's file touched.
+"""Reading text input and writing results safely: atomic files, one set per run, never a
+user's file touched.
 
 Every command that writes results goes through :class:`OutputSet`:
 
@@ -27,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from evplan.errors import OutputError
+from evplan.errors import InputError, OutputError
 
 #: Name of the manifest file evplan keeps in every output folder it writes.
 MANIFEST_NAME = ".evplan-manifest.json"
@@ -41,6 +42,23 @@ def _umask() -> int:
 
 def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def read_text_file(path: str | Path) -> str:
+    """A UTF-8 text file's content (BOM ignored); a located :class:`InputError` otherwise."""
+    path = Path(path)
+    src = str(path)
+    if not path.is_file():
+        raise InputError("no such file", source=src)
+    try:
+        return path.read_bytes().decode("utf-8-sig")
+    except OSError as exc:
+        raise InputError(f"cannot read the file ({exc.strerror or exc})", source=src) from None
+    except UnicodeDecodeError as exc:
+        raise InputError(
+            f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the file as UTF-8",
+            source=src,
+        ) from None
 
 
 def atomic_write(path: str | Path, data: str | bytes) -> None:

@@ -136,7 +136,7 @@ class DriveCycle:
             z = _as_array("elevation_m", self.elevation_m, n)
             object.__setattr__(self, "elevation_m", z)
             validate_trace(self.name, t, v, np.zeros(n), w)
-            _validate_elevation(self.name, z, self._interval_sin(), t)
+            validate_elevation(self.name, z, self.distance_m)
             ig = self.interval_grade
             g = np.concatenate([ig[:1], ig]) if ig.size else np.zeros(n)
             g.setflags(write=False)
@@ -167,15 +167,6 @@ class DriveCycle:
         """Mean speed of each interval, ``(v_{k-1}+v_k)/2``, length ``N-1`` [m/s]."""
         return 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])
 
-    def _interval_sin(self) -> np.ndarray:
-        """``sin θ = Δz/Δs`` per interval from the elevation (0 where ``Δs = 0``)."""
-        ds = self.interval_speed_mps * self.dt_s
-        dz = np.diff(self.elevation_m)
-        out = np.zeros(ds.size)
-        moving = ds > 0
-        out[moving] = dz[moving] / ds[moving]
-        return out
-
     @property
     def interval_grade(self) -> np.ndarray:
         """The grade (rise over run, ``tan θ``) of each interval, length ``N-1`` [-].
@@ -185,7 +176,8 @@ class DriveCycle:
         interval's two samples.
         """
         if self.elevation_m is not None:
-            s = np.clip(self._interval_sin(), -MAX_ABS_SIN_SLOPE, MAX_ABS_SIN_SLOPE)
+            s = slope_sin(self.distance_m, self.elevation_m)
+            s = np.clip(s, -MAX_ABS_SIN_SLOPE, MAX_ABS_SIN_SLOPE)
             return s / np.sqrt(1 - s**2)
         return 0.5 * (self.grade[1:] + self.grade[:-1])
 
@@ -495,8 +487,29 @@ def validate_trace(name: str, t, v, g, w, *, source: str | None = None, rows=Non
         )
 
 
-def _validate_elevation(name, z, sin_slope, t, *, source=None, rows=None, column="elevation_m"):
-    """Reject elevation profiles that no road has: non-finite, absurd, or too steep."""
+def slope_sin(distance_m: np.ndarray, elevation_m: np.ndarray) -> np.ndarray:
+    """``sin θ = Δz/Δs`` of each interval along the road (0 where ``Δs = 0``) [-]."""
+    ds, dz = np.diff(distance_m), np.diff(elevation_m)
+    return np.divide(dz, ds, out=np.zeros(ds.size), where=ds > 0)
+
+
+def validate_elevation(
+    name: str, z, distance_m=None, *, source=None, rows=None, column="elevation_m"
+) -> None:
+    """Reject elevation profiles that no road has: non-finite, absurd, or too steep.
+
+    Parameters
+    ----------
+    name : str
+        Cycle name used in messages when ``source`` is not given.
+    z : numpy.ndarray
+        Elevation at each sample [m].
+    distance_m : numpy.ndarray, optional
+        Distance at each sample [m]; with it, slopes steeper than
+        :data:`MAX_ABS_SIN_SLOPE` are refused too.
+    source, rows, column
+        File, file line of each sample, and column name for the messages.
+    """
     src = source or f"cycle {name!r}"
     bad = np.flatnonzero(~np.isfinite(z) | (np.abs(z) > 12000))
     if bad.size:
@@ -507,12 +520,15 @@ def _validate_elevation(name, z, sin_slope, t, *, source=None, rows=None, column
             source=src,
             row=int(rows[k]) if rows is not None else None,
         )
+    if distance_m is None:
+        return
+    sin_slope = slope_sin(distance_m, z)
     bad = np.flatnonzero(np.abs(sin_slope) > MAX_ABS_SIN_SLOPE)
     if bad.size:
         k = bad[0] + 1
         raise InputError(
             f"column {column!r}: the elevation changes by {z[k] - z[k - 1]:+.2f} m while the "
-            f"vehicle moves {(z[k] - z[k - 1]) / sin_slope[k - 1]:.2f} m, a slope of "
+            f"vehicle moves {distance_m[k] - distance_m[k - 1]:.2f} m, a slope of "
             f"{np.degrees(np.arcsin(np.clip(sin_slope[k - 1], -1, 1))):.0f}°; no road is that "
             "steep: check the elevation unit and the speed column (or smooth over a longer "
             "window)",

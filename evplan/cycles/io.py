@@ -14,9 +14,10 @@ from pathlib import Path
 
 import numpy as np
 
-from evplan.cycles.cycle import DriveCycle, _validate_elevation, validate_trace
+from evplan.cycles.cycle import DriveCycle, validate_elevation, validate_trace
 from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
 from evplan.errors import EvplanWarning, InputError
+from evplan.io import read_text_file
 from evplan.units import FT_TO_M, kmh_to_mps, mph_to_mps
 
 _DATA = resources.files("evplan.cycles") / "data"
@@ -185,14 +186,7 @@ def read_csv(
     """
     path = Path(path)
     src = str(path)
-    if not path.is_file():
-        raise InputError("no such file", source=src)
-    try:
-        text = path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise InputError(f"cannot read the file ({exc.strerror or exc})", source=src) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"not UTF-8 text ({exc.reason} at byte {exc.start})", source=src) from None
+    text = read_text_file(path)
     try:
         rows = [
             (i + 1, r)
@@ -280,26 +274,14 @@ def read_csv(
     validate_trace(cname, t, v, np.zeros(n), wind, source=src, rows=line_no)
     column = roles["elevation"][2]
     raw = values["elevation"]
-    _validate_elevation(cname, raw, np.zeros(n - 1), t, source=src, rows=line_no, column=column)
-    d = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))])
+    validate_elevation(cname, raw, source=src, rows=line_no, column=column)
     window = DEFAULT_ELEVATION_WINDOW_M if elevation_window_m is None else elevation_window_m
-    try:
-        window = float(window)
-        if not (window >= 0 and np.isfinite(window)):
-            raise ValueError
-    except (TypeError, ValueError):
-        raise InputError(
-            f"elevation_window_m must be a number ≥ 0, got {elevation_window_m!r}",
-            source="elevation_window_m",
-        ) from None
-    z, info = clean_elevation(d, raw, window)
-    ds = np.diff(d)
-    sin_slope = np.divide(np.diff(z), ds, out=np.zeros(n - 1), where=ds > 0)
-    _validate_elevation(cname, z, sin_slope, t, source=src, rows=line_no, column=column)
+    flat = DriveCycle(name=cname, time_s=t, speed_mps=v, wind_speed_mps=wind)
+    z, info = clean_elevation(flat.distance_m, raw, window)
+    validate_elevation(cname, z, flat.distance_m, source=src, rows=line_no, column=column)
     notes = info.notes()
     if info.removed_at_rest_m > 0.5 or info.max_smoothing_change_m > 1.0:
         warnings.warn(f"{src}: " + "; ".join(notes), EvplanWarning, stacklevel=2)
-    return DriveCycle(
-        name=cname, time_s=t, speed_mps=v, elevation_m=z, wind_speed_mps=wind,
-        provenance=f"read from {path}", notes=tuple(notes),
-    )  # fmt: skip
+    return flat._replace(
+        grade=None, elevation_m=z, provenance=f"read from {path}", notes=tuple(notes)
+    )

@@ -18,6 +18,7 @@ that no road has. :func:`clean_elevation` makes a road profile of it in two step
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -77,7 +78,11 @@ def clean_elevation(
     """
     d = np.asarray(distance_m, float)
     z = np.asarray(elevation_m, float)
-    if window_m < 0 or not np.isfinite(window_m):
+    try:
+        window_m = float(window_m)
+    except (TypeError, ValueError):
+        window_m = math.nan
+    if not (window_m >= 0 and math.isfinite(window_m)):
         raise InputError(f"must be a number ≥ 0, got {window_m}", source="elevation_window_m")
     dz = np.diff(z)
     rest = np.diff(d) <= 0

@@ -239,6 +239,17 @@ def _motor_loss_lookup(vehicle: Vehicle) -> ca.Function:
     )
 
 
+def pack(soc, P: Params, ocv):
+    """Pack open-circuit voltage [V], internal resistance [Ω] and capacity [Ah] at ``soc``.
+
+    ``Voc = n_s·ocv_cell(SOC)`` (SOC clamped to [0, 1] for the table), ``R = n_s R_cell /
+    n_p``, ``C = n_p C_cell``.
+    """
+    ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
+    voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
+    return voc, ns / npar * P["battery.cell_resistance_ohm"], npar * P["battery.cell_capacity_ah"]
+
+
 def charge_limited_torque(omega, acceptance_w, P: Params, sw: Switches = EXACT):
     """Regenerative motor torque at which the battery takes exactly ``acceptance_w`` [N·m].
 
@@ -276,10 +287,7 @@ def charge_acceptance(soc, dt, ocv, P: Params, sw: Switches = EXACT):
     never lets the SOC pass its upper limit: what the battery refuses goes to the
     friction brakes.
     """
-    ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
-    voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
-    res = ns / npar * P["battery.cell_resistance_ohm"]
-    cap_ah = npar * P["battery.cell_capacity_ah"]
+    voc, res, cap_ah = pack(soc, P, ocv)
     headroom = ca.fmax(P["battery.max_soc"] - soc, 0)
     i_acc = headroom * 3600 * cap_ah / (P["battery.charge_efficiency"] * ca.fmax(dt, 1e-9))
     return sw.min(P["battery.max_charge_power_w"], voc * i_acc + res * i_acc**2, 100.0)
@@ -322,7 +330,7 @@ class ModelFunctions:
         sw = self.sw = Switches(smooth, smoothing_scale)
         p = ca.SX.sym("p", n_params())
         P = Params(p)
-        ocv = self._ocv = _ocv_lookup(vehicle, sw)
+        ocv = _ocv_lookup(vehicle, sw)
 
         tq, om = ca.SX.sym("torque_nm"), ca.SX.sym("speed_radps")
         if vehicle.motor.map_method == "analytic":
@@ -462,10 +470,7 @@ class ModelFunctions:
 
     @staticmethod
     def _battery(soc, pb, P: Params, ocv, sw: Switches):
-        ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
-        voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
-        res = ns / npar * P["battery.cell_resistance_ohm"]
-        cap_ah = npar * P["battery.cell_capacity_ah"]
+        voc, res, cap_ah = pack(soc, P, ocv)
         disc = voc**2 - 4 * res * pb
         # (smooth variant: the root stays differentiable where the power is infeasible)
         current = 2 * pb / (voc + ca.sqrt(sw.max(disc, 0, 100.0)))

@@ -31,7 +31,7 @@ from evplan.errors import InputError
 from evplan.model.driver import DriverDesign, DriverGains, design_driver
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, _check_inputs, evaluate, simulate
+from evplan.model.simulate import SimulationResult, check_inputs, evaluate, simulate
 from evplan.units import MPH_TO_MPS
 
 #: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
@@ -170,6 +170,9 @@ def simulate_forward(
         Never fails because the vehicle cannot keep up: ``misses`` says where and by how
         much it falls behind.
     """
+    check_inputs(vehicle, cycle)
+    if not isinstance(substeps, int) or substeps < 1:
+        raise InputError(f"substeps must be an integer ≥ 1, got {substeps!r}", source="substeps")
     design = None
     if driver is None:
         design = design_driver(vehicle)
@@ -178,9 +181,6 @@ def simulate_forward(
         design, gains = driver, driver.gains
     else:
         gains = driver
-    _check_inputs(vehicle, cycle)
-    if not isinstance(substeps, int) or substeps < 1:
-        raise InputError(f"substeps must be an integer ≥ 1, got {substeps!r}", source="substeps")
     backward = simulate(vehicle, cycle)
     n = cycle.n_samples - 1
     p = vehicle.parameter_vector()

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from evplan.errors import InputError
+from evplan.io import read_text_file
 from evplan.units import rpm_to_radps
 
 _VEHICLES = resources.files("evplan.model") / "data" / "vehicles"
@@ -103,7 +104,7 @@ class Motor:
         metadata=_p(0, 1e-4, doc="k_w: windage loss per speed cubed [W/(rad/s)³]")
     )
     loss_scale: float = field(
-        default=1.0, metadata=_p(0, 5, doc="multiplier on the tabulated losses [-]")
+        default=1.0, metadata=_p(0, 5, doc="multiplier on the motor losses [-]")
     )
     map_method: str = field(
         default="analytic", metadata={"choices": ("analytic", "bspline", "linear")}
@@ -423,23 +424,6 @@ def load_vehicle(name_or_path: str | Path) -> Vehicle:
         )
     text = (_VEHICLES / f"{s}.toml").read_text(encoding="utf-8")
     return vehicle_from_toml(text, source=f"{s}.toml")
-
-
-def read_text_file(path: str | Path) -> str:
-    """A UTF-8 text file's content (BOM ignored); located :class:`InputError` otherwise."""
-    path = Path(path)
-    src = str(path)
-    if not path.is_file():
-        raise InputError("no such file", source=src)
-    try:
-        return path.read_bytes().decode("utf-8-sig")
-    except OSError as exc:
-        raise InputError(f"cannot read the file ({exc.strerror or exc})", source=src) from None
-    except UnicodeDecodeError as exc:
-        raise InputError(
-            f"not UTF-8 text ({exc.reason} at byte {exc.start}); save the file as UTF-8",
-            source=src,
-        ) from None
 
 
 def vehicle_from_toml(text: str, source: str = "<string>") -> Vehicle:

@@ -19,7 +19,8 @@ from evplan.cycles import DriveCycle
 from evplan.errors import InfeasibleError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, _check_inputs, _start_soc, simulate
+from evplan.model.simulate import SimulationResult, check_inputs, simulate, start_soc
+from evplan.units import J_PER_WH
 
 #: Longest repeated trace :func:`estimate_range` simulates [intervals].
 MAX_INTERVALS = 20_000_000
@@ -107,8 +108,8 @@ def estimate_range(
         The battery does not discharge over the cycle (e.g. downhill), or the range is so
         long that the repeated trace would exceed :data:`MAX_INTERVALS` intervals.
     """
-    _check_inputs(vehicle, cycle)
-    soc0 = _start_soc(vehicle, initial_soc)
+    check_inputs(vehicle, cycle)
+    soc0 = start_soc(vehicle, initial_soc)
     min_soc = vehicle.battery.min_soc
     first = simulate(vehicle, cycle, initial_soc=soc0)
     if first.summary["depleted"]:
@@ -138,7 +139,7 @@ def _result(run: SimulationResult, cycle: DriveCycle, n: int) -> RangeResult:
     idx = np.arange(len(ts))
     which = np.maximum(idx - 1, 0) // per  # row k >= 1 belongs to cycle (k-1)//per
     ts = ts.assign(_cycle=which)
-    e = ts["battery_power_w"] * np.concatenate([[0.0], np.diff(ts["time_s"])]) / 3600
+    e = ts["battery_power_w"] * np.concatenate([[0.0], np.diff(ts["time_s"])]) / J_PER_WH
     ts = ts.assign(_e=e)
     rows = []
     d_prev = 0.0

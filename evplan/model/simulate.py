@@ -257,7 +257,8 @@ def interval_inputs(cycle: DriveCycle):
     )
 
 
-def _check_inputs(vehicle, cycle) -> None:
+def check_inputs(vehicle, cycle) -> None:
+    """Raise :class:`InputError` unless ``vehicle`` is a Vehicle and ``cycle`` a DriveCycle."""
     if not isinstance(vehicle, Vehicle):
         raise InputError(
             f"vehicle must be an evplan Vehicle (see evplan.load_vehicle), got "
@@ -272,7 +273,8 @@ def _check_inputs(vehicle, cycle) -> None:
         )
 
 
-def _start_soc(vehicle: Vehicle, initial_soc) -> float:
+def start_soc(vehicle: Vehicle, initial_soc) -> float:
+    """The start SOC: ``initial_soc``, or the vehicle's; within ``[min_soc, max_soc]``."""
     b = vehicle.battery
     if initial_soc is None:
         return b.initial_soc
@@ -363,8 +365,8 @@ def simulate(
     ``trace_misses`` and counted in ``summary["trace_miss_steps"]``. The SOC never
     leaves ``[min_soc, max_soc]``: see the module docstring.
     """
-    _check_inputs(vehicle, cycle)
-    soc0 = _start_soc(vehicle, initial_soc)
+    check_inputs(vehicle, cycle)
+    soc0 = start_soc(vehicle, initial_soc)
     ev = cycle_evaluator(vehicle)
     n, n_chunks, v, a, g, w, dt = interval_inputs(cycle)
     out = evaluate(ev.function(n_chunks), soc0, v, a, g, w, dt, vehicle.parameter_vector())
@@ -612,10 +614,10 @@ def simulate_batch(
         cannot deliver the demanded power (``Voc²/4R``) has ``feasible = False``, the
         reason, and NaN figures.
     """
-    _check_inputs(vehicle, cycle)
+    check_inputs(vehicle, cycle)
     arrays, cars = _variant_vehicles(vehicle, variants)
     n_sims = len(cars)
-    soc0 = np.array([_start_soc(c, initial_soc) for c in cars])
+    soc0 = np.array([start_soc(c, initial_soc) for c in cars])
     min_soc = np.array([c.battery.min_soc for c in cars])
     P = np.column_stack([c.parameter_vector() for c in cars])
     ev = cycle_evaluator(vehicle, _BATCH_OUTPUTS)

@@ -608,20 +608,22 @@ def default_pareto_times(
     return [float(t) for t in np.linspace(lo, 1.3 * cycle.duration_s, points)], t_min
 
 
+def _nan(x) -> float:
+    return math.nan if x is None else float(x)
+
+
 def pareto_table(results: list[OcpResult]) -> pd.DataFrame:
     """One row per Pareto point: limit, time, status, SOC drops, mismatch, bounds, solver."""
     rows = []
     for r in results:
         b = r.bounds or {}
+        s = r.summary()  # a failed point has no SOC figures there
         rows.append({
             "trip_time_limit_s": r.extra.get("trip_time_limit_s"),
             "trip_time_s": r.trip_time_s,
             "success": r.success,
             "status": r.status,
-            # a failed point has no SOC figures: the solver's last iterate is no result
-            "soc_drop": r.predicted_soc_drop if r.success else math.nan,
-            "resimulated_soc_drop": r.resimulated_soc_drop if r.success else math.nan,
-            "mismatch_percent": r.mismatch_percent if r.success else math.nan,
+            **{k: _nan(s[k]) for k in ("soc_drop", "resimulated_soc_drop", "mismatch_percent")},
             "same_stops_bound_soc_drop": b.get("same_stops_soc_drop"),
             "no_stop_bound_soc_drop": b.get("no_stop_soc_drop"),
             "iterations": r.iterations,

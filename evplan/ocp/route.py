@@ -38,7 +38,7 @@ import casadi as ca
 import numpy as np
 
 from evplan.errors import InputError
-from evplan.model.params import read_text_file
+from evplan.io import read_text_file
 from evplan.ocp.problem import Phase, Trip
 from evplan.units import kmh_to_mps
 
