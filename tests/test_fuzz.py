@@ -100,8 +100,8 @@ def test_vehicle_from_mutated_dict_is_valid_or_an_input_error(changes):
 @FUZZ
 @given(st.binary(max_size=300))
 def test_vehicle_toml_from_any_bytes(data):
-    text = data.decode("utf-8", "replace")
-    assert _accepts(vehicle_from_toml, text) is None or True
+    veh = _accepts(vehicle_from_toml, data.decode("utf-8", "replace"))
+    assert veh is None or isinstance(veh, Vehicle)
 
 
 _ROUTE = (resources.files("evplan.ocp") / "data" / "routes" / "hilly_commute.toml").read_text()
@@ -153,9 +153,6 @@ def _cases(draw):
     return mass, cap, soc0, min_soc, max_soc, v, z
 
 
-_REACHED: list = []
-
-
 @settings(max_examples=40, deadline=None)
 @given(_cases())
 def test_model_invariants_on_random_vehicles_and_roads(case):
@@ -172,15 +169,10 @@ def test_model_invariants_on_random_vehicles_and_roads(case):
         )
     )
     t = np.arange(v.size, dtype=float) * 2.0
-    try:
-        cyc = DriveCycle(name="fuzz", time_s=t, speed_mps=v, elevation_m=z)
-    except InputError:
-        return  # too steep for a road: refused, which is right
-    try:
-        res = evplan.simulate(veh, cyc)
-    except evplan.BatteryPowerError:
-        return
-    _REACHED.append(1)
+    # slopes of at most 15 % are valid roads and this battery can always deliver the power:
+    # every generated case reaches the assertions
+    cyc = DriveCycle(name="fuzz", time_s=t, speed_mps=v, elevation_m=z)
+    res = evplan.simulate(veh, cyc)
     soc = res.timeseries["soc"]
     assert soc.min() >= min_soc - 1e-12
     assert soc.max() <= max_soc + 1e-12
@@ -206,9 +198,3 @@ def test_model_invariants_on_random_vehicles_and_roads(case):
     batch = evplan.simulate_batch(veh, cyc, {"body.mass_kg": [mass]})
     assert batch["final_soc"].iloc[0] == pytest.approx(res.summary["final_soc"], rel=1e-12)
     assert bool(batch["depleted"].iloc[0]) == res.summary["depleted"]
-
-
-def test_invariant_cases_were_checked():
-    """The invariant test above must have reached its assertions on most cases."""
-    if _REACHED:  # (only meaningful when it ran in this session)
-        assert len(_REACHED) >= 20
