@@ -369,13 +369,14 @@ def simulate(
     soc0 = start_soc(vehicle, initial_soc)
     ev = cycle_evaluator(vehicle)
     n, n_chunks, v, a, g, w, dt = interval_inputs(cycle)
-    out = evaluate(ev.function(n_chunks), soc0, v, a, g, w, dt, vehicle.parameter_vector())
+    p = vehicle.parameter_vector()
+    out = evaluate(ev.function(n_chunks), soc0, v, a, g, w, dt, p)
     soc = out[1].ravel()[:n]
     vals = {name: x.ravel()[:n] for name, x in zip(STEP_OUTPUTS, out[2:], strict=True)}
-    return _assemble(vehicle, cycle, soc0, vals, soc)
+    return _assemble(vehicle, cycle, soc0, vals, soc, p)
 
 
-def _assemble(vehicle, cycle, soc0, vals, soc) -> SimulationResult:
+def _assemble(vehicle, cycle, soc0, vals, soc, p) -> SimulationResult:
     b = vehicle.battery
     dep = depletion_point(cycle, soc0, soc, b.min_soc)
     n = soc.size if dep is None else dep[0]
@@ -410,7 +411,7 @@ def _assemble(vehicle, cycle, soc0, vals, soc) -> SimulationResult:
         data[name] = col(vals[name])
     data["soc"] = col(soc, soc0)
     # row 0 is the initial state: at rest, the battery at open circuit
-    first = model_functions(vehicle).battery(soc0, 0.0, vehicle.parameter_vector())
+    first = model_functions(vehicle).battery(soc0, 0.0, p)
     for name in ("ocv_v", "terminal_voltage_v", "battery_max_power_w"):
         data[name][0] = float(first[BATTERY_OUTPUTS.index(name)])
     miss = (
@@ -418,7 +419,7 @@ def _assemble(vehicle, cycle, soc0, vals, soc) -> SimulationResult:
         | (data["speed_excess_radps"] > 1e-9)
         | (data["power_shortfall_w"] > 1e-9)
     )
-    ts = pd.DataFrame(data)
+    ts = pd.DataFrame(np.column_stack(list(data.values())), columns=list(data))  # one block
     ts["trace_miss"] = miss
     ts["at_max_soc"] = col(vals["soc_limit_brake_power_w"] > 1e-9, False)
 
@@ -486,10 +487,11 @@ def _assemble(vehicle, cycle, soc0, vals, soc) -> SimulationResult:
         "soc_limit_friction_wh": audit["soc_limit_friction_wh"],
         "trace_miss_steps": int(miss.sum()),
     }
-    misses = ts.loc[
-        miss,
-        ["time_s", "speed_mps", "torque_shortfall_nm", "speed_excess_radps", "power_shortfall_w"],
-    ].reset_index(drop=True)
+    misses = pd.DataFrame({
+        k: data[k][miss]
+        for k in ("time_s", "speed_mps", "torque_shortfall_nm", "speed_excess_radps",
+                  "power_shortfall_w")
+    })  # fmt: skip
     summary["warnings"] = _warnings(summary, misses, cycle)
     return SimulationResult(vehicle, cycle, ts, summary, audit, misses)
 
