@@ -343,9 +343,11 @@ def solve_trip(
     warm: Solution | None = None,
     trip_time_s: float | None = None,
     progress: Callable[[str], None] | None = None,
+    windows: list[tuple[float, float]] | None = None,
 ) -> tuple[OcpResult, TripNLP, Solution]:
     """Solve a built trip (see :func:`solve_with_starts`); re-simulate the optimum;
-    explain a failure."""
+    explain a failure. ``windows``: passing-time windows of the trip's crossings
+    (see :meth:`TripNLP.solve`)."""
     nlp = nlp or TripNLP(vehicle, trip, comfort, solver=solver)
     if guesses is not None and warm is None:
         nlp.set_initial_speeds(
@@ -357,7 +359,7 @@ def solve_trip(
             soc=None,
         )
     limit = trip_time_s if trip_time_s is not None else trip.trip_time_limit_s
-    sol, start = solve_with_starts(nlp, limit, warm=warm, progress=progress)
+    sol, start = solve_with_starts(nlp, limit, warm=warm, progress=progress, windows=windows)
     message, failure, t_min = "", None, None
     profile = sim = None
     scale = 1.0
@@ -367,7 +369,7 @@ def solve_trip(
         if abs(_mismatch(sol, sim)) > POLISH_MISMATCH_PERCENT:  # closer to the exact model
             polished = nlp.refined(POLISH_SCALE).solve(
                 limit if nlp.free_timing else None, warm=sol, max_iter=FIRST_ATTEMPT_MAX_ITER,
-                progress=progress,
+                progress=progress, windows=windows,
             )  # fmt: skip
             if polished.success:
                 p_profile = _profile_cycle(polished, trip, vehicle.name, grade_fn)
@@ -426,6 +428,7 @@ def solve_with_starts(
     *,
     warm: Solution | None = None,
     progress: Callable[[str], None] | None = None,
+    windows: list[tuple[float, float]] | None = None,
 ) -> tuple[Solution, str]:
     """Solve ``nlp`` with the start strategy that converges, and say which start it was.
 
@@ -442,7 +445,9 @@ def solve_with_starts(
     attempts: list[Solution] = []
 
     def run(**kw) -> Solution:
-        sol = nlp.solve(trip_time_limit_s=trip_time_limit_s, progress=progress, **kw)
+        sol = nlp.solve(
+            trip_time_limit_s=trip_time_limit_s, progress=progress, windows=windows, **kw
+        )
         attempts.append(sol)
         return sol
 
@@ -480,13 +485,11 @@ def minimum_time(
 
     ``guesses``: speed samples per phase to start from (e.g. the reference cycle's).
     """
-    free = Trip(
-        phases=[Phase(**{**ph.__dict__, "duration_s": None}) for ph in trip.phases],
-        name=trip.name, trip_time_limit_s=None, initial_dwell_s=trip.initial_dwell_s,
-        initial_dwell_intervals=trip.initial_dwell_intervals,
-        position_dependent=trip.position_dependent,
-        net_elevation_change_m=trip.net_elevation_change_m, max_abs_grade=trip.max_abs_grade,
-    )  # fmt: skip
+    free = dataclasses.replace(
+        trip,
+        phases=[dataclasses.replace(ph, duration_s=None) for ph in trip.phases],
+        trip_time_limit_s=None,
+    )
     nlp = TripNLP(vehicle, free, comfort, objective="time")
     if guesses is not None:
         nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])

@@ -78,11 +78,14 @@ class Comfort:
 
 @dataclass(frozen=True)
 class Phase:
-    """Drive ``distance_m`` from rest to rest in ``n_intervals`` steps, then dwell.
+    """Drive ``distance_m`` in ``n_intervals`` steps, then dwell.
 
-    ``duration_s`` fixed (same-schedule) or None (free). ``speed_limit_mps`` and
-    ``grade`` are callables of position within the whole trip [m] (``np``/``ca`` generic),
-    or constants. ``start_m`` is the phase's start position along the trip.
+    A phase starts where the previous one ended (at rest for the first) and ends at rest,
+    or, with ``end_at_rest=False``, at speed (a traffic light passed on green: the next
+    phase continues from the speed reached; no dwell). ``duration_s`` fixed
+    (same-schedule) or None (free). ``speed_limit_mps`` and ``grade`` are callables of
+    position within the whole trip [m] (``np``/``ca`` generic), or constants.
+    ``start_m`` is the phase's start position along the trip.
     """
 
     distance_m: float
@@ -93,6 +96,7 @@ class Phase:
     speed_limit_mps: float | Callable = 40.0
     grade: float | Callable = 0.0
     dwell_intervals: int = 1
+    end_at_rest: bool = True
 
 
 @dataclass
@@ -109,6 +113,9 @@ class Trip:
     net_elevation_change_m: float = 0.0
     #: steepest |grade| of the trip (rise over run) [-]
     max_abs_grade: float = 0.0
+    #: names of the crossings (traffic lights), one per phase that ends at speed, in
+    #: order; their passing times get a row each (see :meth:`TripNLP.solve`)
+    crossings: tuple[str, ...] = ()
 
     @property
     def distance_m(self) -> float:
@@ -241,14 +248,17 @@ class TripNLP:
 
         if trip.initial_dwell_s > 0:
             dwell(trip.initial_dwell_s, trip.initial_dwell_intervals, 0.0)
+        at_rest = True  # the trip starts at rest
         for ph in trip.phases:
             n = ph.n_intervals
             first = len(H_i)
             t_guess = ph.duration_s or ph.distance_m / max(4.0, 0.5 * _mean_limit(ph))
-            guess = _trapezoid_guess(n, ph.distance_m, t_guess)
-            v_off = var(n - 1, 0.0, _max_limit(ph), guess[1:-1])
-            entry = {"v": (v_off, n - 1)}
-            V_i.extend([*range(v_off, v_off + n - 1), -1])
+            guess = _trapezoid_guess(n, ph.distance_m, t_guess, at_rest, ph.end_at_rest)
+            n_v = n - 1 if ph.end_at_rest else n  # a passing phase: its end speed is free
+            v_off = var(n_v, 0.0, _max_limit(ph), guess[1 : 1 + n_v])
+            entry = {"v": (v_off, n_v), "starts_at_rest": at_rest}
+            at_rest = ph.end_at_rest
+            V_i.extend([*range(v_off, v_off + n_v), *([-1] if ph.end_at_rest else [])])
             V_c.extend([0.0] * n)
             if ph.duration_s is not None:
                 h_off = None
@@ -318,7 +328,7 @@ class TripNLP:
             row += ks.size
 
         rows(k, "soc_residual", 0.0, 0.0)
-        for first, n, h_off, ph in phases:
+        for (first, n, h_off, ph), entry in zip(phases, self._layout, strict=True):
             ks = np.arange(first, first + n)
             if h_off is not None:  # one step length per phase, chained equal
                 hs = np.arange(h_off, h_off + n)
@@ -327,8 +337,10 @@ class TripNLP:
             rows(ks, "motor_speed", -np.inf, 1.0)
             rows(ks, "battery_power", -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
             rows(ks, "acceleration", -comfort.max_deceleration_mps2, comfort.max_acceleration_mps2)
-            if comfort.max_jerk_mps3 is not None and n > 1:
-                rows(ks[1:], "jerk", -comfort.max_jerk_mps3, comfort.max_jerk_mps3)
+            if comfort.max_jerk_mps3 is not None:  # across a crossing too (no stop there)
+                jk = ks[1:] if entry["starts_at_rest"] else ks
+                if jk.size:
+                    rows(jk, "jerk", -comfort.max_jerk_mps3, comfort.max_jerk_mps3)
             if positional:  # s_{k+1} - s_k = distance of interval k; v within the limit
                 qn, qp = Q_i[ks + 1], Q_i[ks]
                 b_pos = np.where(qn < 0, Q_c[ks + 1], 0.0) - np.where(qp < 0, Q_c[ks], 0.0)
@@ -342,6 +354,24 @@ class TripNLP:
                 ubg.append(np.zeros(1))
                 row += 1
         self.free_timing = any(h is not None for _, _, h, _ in phases)
+        # the passing time of each crossing (a phase ending at speed): one row each, its
+        # bounds the green window chosen for it (unbounded until given to solve())
+        self.crossing_rows = []
+        for first, n, _, ph in phases:
+            if not ph.end_at_rest:
+                end = first + n
+                hv = H_i[:end][H_i[:end] >= 0]
+                ax.append(Linear.of(np.full(hv.size, row), hv, 1.0))
+                bb.append(np.array([float(H_c[:end][H_i[:end] < 0].sum())]))
+                lbg.append(np.array([-np.inf]))
+                ubg.append(np.array([np.inf]))
+                self.crossing_rows.append(row)
+                row += 1
+        if len(self.crossing_rows) != len(trip.crossings):
+            raise InputError(
+                f"trip {trip.name}: {len(self.crossing_rows)} phases end at speed but "
+                f"{len(trip.crossings)} crossings are named"
+            )
         h_vars = H_i[H_i >= 0]
         fixed_time = float(H_c[H_i < 0].sum())
         if self.free_timing:  # last row: the trip-time limit
@@ -390,7 +420,7 @@ class TripNLP:
         for i, (ph, entry) in enumerate(zip(self.trip.phases, self._layout, strict=True)):
             n = ph.n_intervals
             off, cnt = entry["v"]
-            x0[off : off + cnt] = speeds[i][1:-1]
+            x0[off : off + cnt] = speeds[i][1 : 1 + cnt]
             if "h" in entry:
                 off, cnt = entry["h"]
                 x0[off : off + cnt] = (durations[i] if durations else n) / n
@@ -479,6 +509,7 @@ class TripNLP:
         max_iter: int | None = None,
         mu: str = "monotone",
         progress: Callable[[str], None] | None = None,
+        windows: list[tuple[float, float]] | None = None,
     ) -> Solution:
         """Solve once.
 
@@ -496,8 +527,18 @@ class TripNLP:
             IPOPT's barrier strategy.
         progress : callable, optional
             Called with a short line (iteration, objective) about every second.
+        windows : list of (earliest, latest), optional
+            One time window per crossing (``trip.crossings``): the passing time must lie
+            within it [s]. Default: unbounded (the crossings are ignored).
         """
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        if windows is not None:
+            if len(windows) != len(self.crossing_rows):
+                raise InputError(
+                    f"{len(windows)} windows given for {len(self.crossing_rows)} crossings"
+                )
+            for r, (lo, hi) in zip(self.crossing_rows, windows, strict=True):
+                lbg[r], ubg[r] = lo, hi
         if trip_time_limit_s is not None:
             if not self.free_timing:
                 raise InputError("this problem has a fixed schedule; the trip time cannot change")
@@ -669,10 +710,15 @@ def _max_limit(ph: Phase) -> float:
     return float(np.max(_limit_samples(ph)))
 
 
-def _trapezoid_guess(n: int, distance_m: float, duration_s: float) -> np.ndarray:
-    """Trapezoidal speed guess with the right distance (accelerate, cruise, brake)."""
+def _trapezoid_guess(
+    n: int, distance_m: float, duration_s: float, from_rest: bool = True, to_rest: bool = True
+) -> np.ndarray:
+    """Trapezoidal speed guess with the right distance (accelerate, cruise, brake); the
+    ramps only at the ends that are at rest."""
     x = np.linspace(0, 1, n + 1)
-    shape = np.minimum(1.0, np.minimum(x, 1 - x) / 0.2)
+    up = x / 0.2 if from_rest else np.full_like(x, np.inf)
+    down = (1 - x) / 0.2 if to_rest else np.full_like(x, np.inf)
+    shape = np.minimum(1.0, np.minimum(up, down))
     area = np.sum(0.5 * (shape[1:] + shape[:-1])) * duration_s / n
     return shape * distance_m / max(area, 1e-9)
 

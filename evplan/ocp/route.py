@@ -17,6 +17,14 @@ Format (all keys optional except ``[route] length_m``)::
     position_m = 2200.0
     dwell_s = 10.0
 
+    [[light]]                        # fixed-time traffic light, sorted by position
+    position_m = 1200.0
+    green_s = 30.0                   # green, then amber, then red, repeating
+    amber_s = 3.0                    # (amber counts as red: no plan passes on amber)
+    red_s = 27.0
+    offset_s = 10.0                  # the light turns green at offset_s + k·cycle [s]
+    cycle_s = 60.0                   # optional: must equal green + amber + red
+
     [elevation]                      # piecewise-linear profile
     distance_m = [0.0, 1500.0, 3000.0]
     elevation_m = [120.0, 160.0, 135.0]
@@ -52,8 +60,64 @@ _KEYS = {
     },
     "speed_limit": {"start_m", "end_m", "limit_kmh"},
     "stop": {"position_m", "dwell_s"},
+    "light": {"position_m", "green_s", "amber_s", "red_s", "offset_s", "cycle_s", "name"},
     "elevation": {"distance_m", "elevation_m"},
 }
+
+
+@dataclass(frozen=True)
+class TrafficLight:
+    """A fixed-time traffic light: green, amber, red, repeating from ``offset_s``.
+
+    The light turns green at ``offset_s + k·cycle_s`` (k any integer), stays green for
+    ``green_s``, amber for ``amber_s``, red for ``red_s``. Amber counts as red: a plan
+    passes only while green (with a margin, see :meth:`green_windows`).
+    """
+
+    position_m: float
+    green_s: float
+    amber_s: float
+    red_s: float
+    offset_s: float = 0.0
+    name: str = ""
+
+    @property
+    def cycle_s(self) -> float:
+        """Length of one signal cycle [s]."""
+        return self.green_s + self.amber_s + self.red_s
+
+    def is_green(self, t_s: ArrayLike) -> np.ndarray:
+        """True where the light is green at times ``t_s`` [s]."""
+        tau = np.mod(np.asarray(t_s, dtype=float) - self.offset_s, self.cycle_s)
+        return tau < self.green_s
+
+    def next_green_s(self, t_s: float) -> float:
+        """The earliest time ≥ ``t_s`` at which the light is green [s]."""
+        if self.is_green(t_s):
+            return float(t_s)
+        k = np.floor((t_s - self.offset_s) / self.cycle_s) + 1
+        return float(self.offset_s + k * self.cycle_s)
+
+    def green_windows(
+        self, t_from_s: float, t_to_s: float, margin_s: float = 0.0
+    ) -> list[tuple[float, float]]:
+        """Green windows ``(opens + margin, closes − margin)`` that overlap
+        ``[t_from_s, t_to_s]``, clipped to it, in order [s]."""
+        c = self.cycle_s
+        k0 = int(np.floor((t_from_s - self.offset_s) / c)) - 1
+        out = []
+        k = k0
+        while self.offset_s + k * c <= t_to_s:
+            lo = self.offset_s + k * c + margin_s
+            hi = self.offset_s + k * c + self.green_s - margin_s
+            lo, hi = max(lo, t_from_s), min(hi, t_to_s)
+            if hi > lo:
+                out.append((float(lo), float(hi)))
+            k += 1
+        return out
+
+    def label(self) -> str:
+        return self.name or f"light at {self.position_m:.0f} m"
 
 
 @dataclass(frozen=True)
@@ -72,6 +136,8 @@ class Route:
     description: str = ""
     #: an invented route (examples, tests), not a surveyed road; reports say so
     synthetic: bool = False
+    #: fixed-time traffic lights, sorted by position
+    lights: tuple[TrafficLight, ...] = ()
 
     def limit_at(self, s: ArrayLike) -> np.ndarray:
         """Posted speed limit at positions ``s`` [m/s] (piecewise constant, numpy)."""
@@ -110,6 +176,12 @@ class Route:
             lines.append(f"  speed limit {v * 3.6:.0f} km/h from {a:.0f} m to {b:.0f} m")
         for x, dw in self.stops:
             lines.append(f"  stop at {x:.0f} m for {dw:g} s")
+        for lt in self.lights:
+            lines.append(
+                f"  {lt.label()}: at {lt.position_m:.0f} m, green {lt.green_s:g} s, amber "
+                f"{lt.amber_s:g} s, red {lt.red_s:g} s (cycle {lt.cycle_s:g} s), green from "
+                f"{lt.offset_s:g} s"
+            )
         if len(self.elevation_m) > 1:
             lines.append(
                 f"  elevation {min(self.elevation_m):.0f}-{max(self.elevation_m):.0f} m, net "
@@ -269,6 +341,49 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         prev = x
         stops.append((x, dwell))
 
+    lights = []
+    prev = 0.0
+    for i, lt in enumerate(entries("light")):
+        where = f"[[light]] #{i + 1}"
+        check_keys("light", lt, where)
+        x = num(lt, "position_m", where, positive=True)
+        green = num(lt, "green_s", where, positive=True)
+        amber = num(lt, "amber_s", where, nonneg=True) if "amber_s" in lt else 3.0
+        red = num(lt, "red_s", where, nonneg=True)
+        offset = num(lt, "offset_s", where) if "offset_s" in lt else 0.0
+        if "cycle_s" in lt:
+            c = num(lt, "cycle_s", where, positive=True)
+            if abs(c - (green + amber + red)) > 1e-6 * c:
+                raise InputError(
+                    f"{where}: cycle_s ({c:g}) must equal green_s + amber_s + red_s "
+                    f"({green + amber + red:g}); fix one of them or drop cycle_s",
+                    source=source,
+                )
+        if not 1.0 < x < length - 1.0:
+            raise InputError(
+                f"{where}: position_m ({x:g}) must lie inside the route, more than 1 m from "
+                f"its ends (0 and {length:g} m)",
+                source=source,
+            )
+        if x <= prev + 1.0:
+            raise InputError(
+                f"{where}: position_m ({x:g}) must be more than 1 m after the previous "
+                f"light ({prev:g} m); lights must be sorted",
+                source=source,
+            )
+        near = [p for p, _ in stops if abs(p - x) <= 1.0]
+        if near:
+            raise InputError(
+                f"{where}: position_m ({x:g}) is within 1 m of the stop sign at {near[0]:g} m; "
+                "a light and a stop sign cannot share a position",
+                source=source,
+            )
+        prev = x
+        name = lt.get("name", "")
+        if not isinstance(name, str):
+            raise InputError(f"{where}: name must be a string, got {name!r}", source=source)
+        lights.append(TrafficLight(x, green, amber, red, offset, name))
+
     elev = data.get("elevation", {})
     if not isinstance(elev, dict):
         raise InputError(
@@ -316,7 +431,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         name=str(head.get("name", Path(source).stem)), length_m=length, limits=tuple(limits),
         default_limit_mps=default, stops=tuple(stops), elevation_distance_m=d, elevation_m=e,
         smoothing_m=smoothing, source=source, description=str(head.get("description", "")),
-        synthetic=bool(head.get("synthetic", False)),
+        synthetic=bool(head.get("synthetic", False)), lights=tuple(lights),
     )  # fmt: skip
 
 
@@ -390,20 +505,31 @@ def reference_drive(
 def trip_from_route(
     route: Route, trip_time_s: float, *, spacing_m: float = 15.0
 ) -> tuple[Trip, ca.Function]:
-    """Phases of a route (one per stop-to-stop leg) and the numeric grade function."""
+    """Phases of a route and the numeric grade function.
+
+    One phase per leg between stop signs and lights: a leg ends at rest at a stop sign
+    (then dwells) and at speed at a light (its passing time is one of ``Trip.crossings``,
+    windowed by :func:`evplan.ocp.lights.optimize_lights`). Without windows the lights are
+    ignored.
+    """
     if not trip_time_s > 0:
         raise InputError(f"trip_time_s must be positive, got {trip_time_s}", source="trip_time_s")
-    marks = [0.0, *[x for x, _ in route.stops], route.length_m]
-    dwells = [dw for _, dw in route.stops] + [0.0]
-    phases = []
-    for i in range(len(marks) - 1):
-        dist = marks[i + 1] - marks[i]
+    # phase ends: stop signs (at rest, then dwell), lights (passed at speed), the end
+    ends = sorted(
+        [(x, True, dw, "") for x, dw in route.stops]
+        + [(lt.position_m, False, 0.0, lt.label()) for lt in route.lights]
+        + [(route.length_m, True, 0.0, "")]
+    )
+    phases, start = [], 0.0
+    for x, at_rest, dwell, _ in ends:
+        dist = x - start
         n = int(np.clip(round(dist / spacing_m), 20, 400))
         phases.append(Phase(
-            distance_m=dist, n_intervals=n, duration_s=None, dwell_s=dwells[i],
-            dwell_intervals=1 if dwells[i] > 0 else 0, start_m=marks[i],
-            speed_limit_mps=route.smooth_limit, grade=route.smooth_grade,
+            distance_m=dist, n_intervals=n, duration_s=None, dwell_s=dwell,
+            dwell_intervals=1 if dwell > 0 else 0, start_m=start,
+            speed_limit_mps=route.smooth_limit, grade=route.smooth_grade, end_at_rest=at_rest,
         ))  # fmt: skip
+        start = x
     trip = Trip(
         phases=phases,
         name=route.name,
@@ -411,6 +537,7 @@ def trip_from_route(
         position_dependent=True,
         net_elevation_change_m=route.net_elevation_change_m,
         max_abs_grade=route.max_abs_grade,
+        crossings=tuple(label for _, at_rest, _, label in ends if not at_rest),
     )
     s = ca.SX.sym("s")
     grade_fn = ca.Function("route_grade", [s], [route.smooth_grade(s)])

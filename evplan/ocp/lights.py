@@ -1,0 +1,537 @@
+"""Eco-driving through fixed-time traffic lights.
+
+A route's lights split its legs: a leg ends *at speed* at a light, and the passing time
+there is one linear row of the NLP (:attr:`evplan.ocp.problem.TripNLP.crossing_rows`).
+Which green window to pass each light in is the combinatorial part. It is solved by
+enumeration with the NLP inside:
+
+1. The reachable passing times of each light are bounded with a kinematic pass at the
+   comfort accelerations (earliest) and the trip-time limit minus the fastest rest of
+   the trip (latest); the green windows (shrunk by ``margin_s`` at both ends; amber
+   counts as red) that overlap this range are the candidates.
+2. Window sequences are the combinations of candidates in which each light can still be
+   reached after the previous one (the fastest travel between them fits).
+3. Every sequence, or, beyond ``max_sequences``, the ``max_sequences`` whose windows lie
+   nearest the lights-blind optimum's passing times, is solved as the same NLP with the
+   windows as bounds on the passing-time rows (warm-started from the lights-blind
+   optimum), re-simulated, and the lowest re-simulated SOC drop wins.
+
+Stopping at red is inside this formulation: the NLP's speeds may reach zero, so a plan
+can stand before a light and pass when its window opens.
+
+Two baselines on the same route and trip time: a rule driver who drives at the limit
+and stops at every light it meets on amber or red (:func:`stop_at_red_drive`), and the
+lights-blind optimum forced to stop wherever it meets red (:func:`lights_blind_drive`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.errors import InputError
+from evplan.io import OutputSet, to_json
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, solve_trip
+from evplan.ocp.problem import Comfort, TripNLP
+from evplan.ocp.route import Route, TrafficLight, reference_drive, trip_from_route
+
+#: Margin kept from both ends of a green window [s] (arrive after green onset, leave
+#: before amber: the SUMO GLOSA lesson, see docs/ocp_formulation.md).
+DEFAULT_MARGIN_S = 1.0
+#: Window sequences solved exhaustively up to this count; beyond it the nearest ones.
+DEFAULT_MAX_SEQUENCES = 12
+#: Below this speed at a light's position a drive counts as stopped there [m/s].
+STOPPED_MPS = 0.5
+
+
+def _times_at(cycle: DriveCycle, positions_m) -> np.ndarray:
+    """When ``cycle`` first reaches each position [s] (NaN where it never does)."""
+    d, t = cycle.distance_m, cycle.time_s
+    out = []
+    for x in np.atleast_1d(positions_m):
+        k = int(np.searchsorted(d, x - 1e-6))
+        if k >= d.size:
+            out.append(math.nan)
+        elif k == 0 or d[k] == d[k - 1]:
+            out.append(float(t[k]))
+        else:
+            out.append(float(t[k - 1] + (x - d[k - 1]) / (d[k] - d[k - 1]) * (t[k] - t[k - 1])))
+    return np.asarray(out)
+
+
+def _speed_at(cycle: DriveCycle, x: float) -> float:
+    """Speed of ``cycle`` when it reaches position ``x`` [m/s] (the lowest, if it stands)."""
+    d, v = cycle.distance_m, cycle.speed_mps
+    near = np.abs(d - x) < 0.05
+    if near.any():
+        return float(v[near].min())
+    return float(np.interp(x, d, v))
+
+
+def crossings(cycle: DriveCycle, lights: tuple[TrafficLight, ...]) -> pd.DataFrame:
+    """Each light as ``cycle`` passes it: time, speed, green or not, stopped or not.
+
+    The passing time is the *last* time the drive is at the light (it leaves then), so a
+    drive that stands at a red light and leaves on green passes on green.
+    """
+    d, t = cycle.distance_m, cycle.time_s
+    rows = []
+    for lt in lights:
+        at = np.flatnonzero(np.abs(d - lt.position_m) < 0.05)
+        if at.size:
+            t_pass = float(t[at[-1]])
+        else:
+            t_pass = float(_times_at(cycle, lt.position_m)[0])
+        v = _speed_at(cycle, lt.position_m)
+        rows.append({
+            "light": lt.label(), "position_m": lt.position_m, "passing_time_s": t_pass,
+            "speed_mps": v, "green": _green(lt, t_pass),
+            "stopped": v < STOPPED_MPS,
+        })  # fmt: skip
+    return pd.DataFrame(rows, columns=CROSSING_COLUMNS)
+
+
+#: Columns of :func:`crossings`.
+CROSSING_COLUMNS = ("light", "position_m", "passing_time_s", "speed_mps", "green", "stopped")
+
+
+#: A passing time this close after a green onset counts as green (round-off of the
+#: solver and of the stop-and-wait drives, which leave exactly at the onset) [s].
+GREEN_TOLERANCE_S = 1e-4
+
+
+def _green(lt: TrafficLight, t: float) -> bool:
+    return bool(math.isfinite(t) and lt.is_green(t + GREEN_TOLERANCE_S))
+
+
+def _red_stops(cycle: DriveCycle, lights) -> int:
+    c = crossings(cycle, lights)
+    return int(c["stopped"].sum()) if len(c) else 0
+
+
+# ---------------------------------------------------------------- baselines
+def stop_at_red_drive(
+    route: Route,
+    *,
+    acceleration_mps2: float | None = None,
+    deceleration_mps2: float | None = None,
+    grade_fn: ca.Function | None = None,
+) -> tuple[DriveCycle, int]:
+    """The rule driver: at the limit, stopping at each light it would meet on amber/red.
+
+    The driver of :func:`evplan.ocp.route.reference_drive` (the posted limit, a typical
+    driver's accelerations), who looks at each light in turn: when the light is not green
+    at the moment it would arrive at the limit, it brakes to a stop there and leaves
+    when the light turns green. Returns the drive and the number of red-light stops.
+    """
+    kw = {}
+    if acceleration_mps2 is not None:
+        kw["acceleration_mps2"] = acceleration_mps2
+    if deceleration_mps2 is not None:
+        kw["deceleration_mps2"] = deceleration_mps2
+    extra: list[tuple[float, float]] = []
+    for lt in route.lights:
+        trial = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
+        t_arrive = _times_at(reference_drive(trial, **kw), lt.position_m)[0]
+        if lt.is_green(t_arrive):
+            continue
+        # it stops: the arrival at rest is later than the arrival at speed
+        stop_trial = dataclasses.replace(
+            route, stops=tuple(sorted([*route.stops, *extra, (lt.position_m, 0.0)]))
+        )
+        t_rest = _times_at(reference_drive(stop_trial, **kw), lt.position_m)[0]
+        extra.append((lt.position_m, lt.next_green_s(t_rest) - t_rest))
+    final = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
+    cycle = reference_drive(final, grade_fn=grade_fn, **kw)
+    cycle = cycle.replace(
+        name=f"{route.name}_stop_at_red",
+        provenance=cycle.provenance + "; stops at each light met on amber or red until green",
+    )
+    return cycle, len(extra)
+
+
+def lights_blind_drive(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[OcpResult, int]:
+    """The eco-optimum that ignores the lights, and so must stop where it meets red.
+
+    Plan the route as if every light were green; find the first light the plan passes
+    on amber or red, make it a stop whose dwell is the wait until green (the trip time
+    grows by that wait: the driver keeps the plan's pace), re-plan, and repeat until no
+    light is met on red. Returns the last plan and the number of red-light stops.
+    """
+    extra: dict[float, float] = {}
+    by_pos = {lt.position_m: lt for lt in route.lights}
+    for _ in range(3 * len(route.lights) + 1):
+        stops = tuple(sorted([*route.stops, *extra.items()]))
+        lights = tuple(lt for lt in route.lights if lt.position_m not in extra)
+        trial = dataclasses.replace(route, stops=stops, lights=())
+        res = _route_optimum(vehicle, trial, trip_time_s + sum(extra.values()), comfort, progress)
+        if not res.success:
+            return res, len(extra)
+        cyc = res.as_cycle()
+        changed = False
+        for x, dwell in list(extra.items()):  # the wait from the arrival at rest
+            t_rest = _times_at(cyc, x)[0]
+            need = by_pos[x].next_green_s(t_rest) - t_rest
+            if abs(need - dwell) > 0.5:
+                extra[x], changed = need, True
+        if changed:
+            continue
+        c = crossings(cyc, lights)
+        red = c[~c["green"]]
+        if red.empty:
+            return res, len(extra)
+        x = float(red["position_m"].iloc[0])
+        t_x = float(red["passing_time_s"].iloc[0])
+        extra[x] = by_pos[x].next_green_s(t_x) - t_x
+    return res, len(extra)
+
+
+def _route_optimum(vehicle, route, trip_time_s, comfort, progress) -> OcpResult:
+    trip, grade_fn = trip_from_route(route, trip_time_s)
+    res, _, _ = solve_trip(
+        vehicle, trip, mode="route", comfort=comfort, grade_fn=grade_fn, progress=progress
+    )
+    return res
+
+
+# ---------------------------------------------------------------- the window choice
+def candidate_windows(
+    route: Route,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+) -> tuple[list[list[tuple[float, float]]], np.ndarray]:
+    """The green windows each light can be passed in, and the fastest arrival times.
+
+    Earliest: the drive at the limit with the comfort bounds' acceleration and
+    deceleration, stopping only at stop signs (optimistic: it ignores the motor's power,
+    so no reachable window is left out). Latest: ``trip_time_s`` minus the fastest rest
+    of the trip from that light.
+    """
+    fast = reference_drive(
+        dataclasses.replace(route, lights=()),
+        acceleration_mps2=comfort.max_acceleration_mps2,
+        deceleration_mps2=comfort.max_deceleration_mps2,
+    )
+    t_fast = _times_at(fast, [lt.position_m for lt in route.lights])
+    out = []
+    for lt, t_early in zip(route.lights, t_fast, strict=True):
+        t_late = trip_time_s - (fast.duration_s - t_early)
+        out.append(lt.green_windows(t_early, t_late, margin_s))
+    return out, t_fast
+
+
+def window_sequences(
+    windows: list[list[tuple[float, float]]], t_fast: np.ndarray
+) -> list[tuple[int, ...]]:
+    """Combinations of window indices (one per light) in which every light can still be
+    reached after the previous one, in lexicographic order."""
+    travel = np.diff(t_fast)
+    seqs = []
+    for combo in itertools.product(*[range(len(w)) for w in windows]):
+        lo_prev = -math.inf
+        ok = True
+        for i, k in enumerate(combo):
+            lo, hi = windows[i][k]
+            earliest = max(lo, lo_prev + (travel[i - 1] if i else 0.0))
+            if earliest > hi:
+                ok = False
+                break
+            lo_prev = earliest
+        if ok:
+            seqs.append(tuple(combo))
+    return seqs
+
+
+def _distance_to(window: tuple[float, float], t: float) -> float:
+    lo, hi = window
+    return max(lo - t, 0.0, t - hi)
+
+
+@dataclass(frozen=True, eq=False)
+class LightsResult:
+    """Eco-driving through traffic lights: the optimum, the windows tried, baselines.
+
+    Attributes
+    ----------
+    optimum : OcpResult
+        The best plan that passes every light on green (``success`` False when no
+        window sequence could be solved).
+    windows : tuple of (float, float)
+        The chosen green window of each light (margins applied) [s].
+    candidates : pandas.DataFrame
+        One row per window sequence solved: the window of each light, success,
+        predicted and re-simulated SOC drop, iterations, solve time.
+    method : str
+        How the sequence was chosen (exhaustive, or the nearest ``max_sequences``).
+    n_sequences : int
+        Feasible window sequences in all (before any cut to ``max_sequences``).
+    rule : SimulationResult
+        The stop-at-red rule driver (:func:`stop_at_red_drive`), and ``rule_stops``.
+    blind : OcpResult or None
+        The lights-blind optimum forced to stop at red (:func:`lights_blind_drive`), and
+        ``blind_stops``.
+    """
+
+    route: Route
+    vehicle: Vehicle
+    trip_time_limit_s: float
+    optimum: OcpResult
+    windows: tuple[tuple[float, float], ...]
+    candidates: pd.DataFrame
+    method: str
+    n_sequences: int
+    margin_s: float
+    rule: SimulationResult
+    rule_stops: int
+    blind: OcpResult | None
+    blind_stops: int
+
+    @property
+    def success(self) -> bool:
+        return self.optimum.success
+
+    def crossings(self) -> pd.DataFrame:
+        """Every light as each drive passes it (``drive`` column: optimal, rule, blind)."""
+        parts = []
+        drives = [("optimal", self.optimum.simulation), ("stop_at_red", self.rule)]
+        if self.blind is not None and self.blind.success:
+            drives.append(("lights_blind", self.blind.simulation))
+        for name, sim in drives:
+            if sim is None:
+                continue
+            c = crossings(sim.cycle, self.route.lights)
+            c.insert(0, "drive", name)
+            parts.append(c)
+        return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
+
+    def comparison(self) -> pd.DataFrame:
+        """SOC drop, energy, trip time and red-light stops of the three drives, and the
+        optimum's saving against each baseline [%]."""
+        rows = {}
+        opt_drop = self.optimum.resimulated_soc_drop if self.success else math.nan
+        drives = [("optimal", self.optimum.simulation, 0), ("stop_at_red", self.rule,
+                  self.rule_stops)]  # fmt: skip
+        if self.blind is not None and self.blind.success:
+            drives.append(("lights_blind", self.blind.simulation, self.blind_stops))
+        for name, sim, stops in drives:
+            if sim is None:
+                continue
+            s = sim.summary
+            if name == "optimal":
+                stops = _red_stops(sim.cycle, self.route.lights)
+            rows[name] = {
+                "trip_time_s": s["duration_s"],
+                "soc_drop": s["soc_drop"],
+                "energy_wh_per_km": s["energy_wh_per_km"],
+                "red_light_stops": stops,
+                "saving_of_optimal_percent": 100 * (s["soc_drop"] - opt_drop) / s["soc_drop"],
+            }
+        return pd.DataFrame(rows).T
+
+    def summary(self) -> dict:
+        """The JSON summary: the optimum's, plus windows, method, baselines, savings."""
+        s = self.optimum.summary()
+        comp = self.comparison()
+
+        def fig(row, col):
+            return float(comp.loc[row, col]) if row in comp.index else None
+
+        s.update({
+            "mode": "route with traffic lights",
+            "lights": [lt.label() for lt in self.route.lights],
+            "margin_s": self.margin_s,
+            "windows_s": [list(w) for w in self.windows],
+            "window_choice": self.method,
+            "window_sequences_feasible": self.n_sequences,
+            "window_sequences_solved": int(len(self.candidates)),
+            "stop_at_red_soc_drop": fig("stop_at_red", "soc_drop"),
+            "stop_at_red_trip_time_s": fig("stop_at_red", "trip_time_s"),
+            "stop_at_red_stops": self.rule_stops,
+            "saving_vs_stop_at_red_percent": fig("stop_at_red", "saving_of_optimal_percent"),
+            "lights_blind_soc_drop": fig("lights_blind", "soc_drop"),
+            "lights_blind_trip_time_s": fig("lights_blind", "trip_time_s"),
+            "lights_blind_stops": self.blind_stops if self.blind is not None else None,
+            "saving_vs_lights_blind_percent": fig("lights_blind", "saving_of_optimal_percent"),
+            "optimal_red_light_stops": fig("optimal", "red_light_stops"),
+        })  # fmt: skip
+        if not self.success:
+            for k in [k for k in s if k.startswith("saving_vs")]:
+                s[k] = None
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+
+    def files(self) -> dict[str, str]:
+        """``summary.json``, ``windows.csv``; on success also the optimum's profile and
+        time series, ``crossings.csv`` and ``comparison.csv``."""
+        out = {}
+        if self.success:
+            out.update(self.optimum.files())
+            out["comparison.csv"] = self.comparison().to_csv()
+            out["crossings.csv"] = self.crossings().to_csv(index=False)
+        out["windows.csv"] = self.candidates.to_csv(index=False)
+        out["summary.json"] = to_json(self.summary())
+        return out
+
+    def write(self, out_dir: str | Path) -> Path:
+        """Write :meth:`files` as one :class:`evplan.io.OutputSet`."""
+        with OutputSet(out_dir, LIGHTS_FILES) as out:
+            for name, text in self.files().items():
+                out.write(name, text)
+        return Path(out_dir)
+
+
+#: Files :meth:`LightsResult.write` may write.
+LIGHTS_FILES: tuple[str, ...] = (
+    "profile.csv", "timeseries.csv", "comparison.csv", "crossings.csv", "windows.csv",
+    "summary.json",
+)  # fmt: skip
+
+
+def optimize_lights(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+    max_sequences: int = DEFAULT_MAX_SEQUENCES,
+    baselines: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> LightsResult:
+    """The eco-optimal drive of a route that passes every traffic light on green.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    route : Route
+        With ``lights`` (a route without lights is solved as a plain route).
+    trip_time_s : float
+        Trip-time limit [s].
+    comfort : Comfort
+    margin_s : float
+        Kept from both ends of every green window [s].
+    max_sequences : int
+        Solve every feasible window sequence up to this count, else the nearest ones
+        to the lights-blind optimum's passing times (see the module docstring).
+    baselines : bool
+        Also compute the two baselines (the lights-blind one costs a few NLP solves).
+    progress : callable, optional
+        Called with a short line per sequence and while IPOPT iterates.
+    """
+    if not (isinstance(trip_time_s, int | float) and 0 < trip_time_s < math.inf):
+        raise InputError(f"must be a positive number, got {trip_time_s!r}", source="trip_time_s")
+    if not (isinstance(margin_s, int | float) and 0 <= margin_s < 60):
+        raise InputError(f"must be a number in [0, 60), got {margin_s!r}", source="margin_s")
+    if not (isinstance(max_sequences, int) and max_sequences >= 1):
+        raise InputError(f"must be a positive integer, got {max_sequences!r}", source="max_sequences")
+    say = progress or (lambda _m: None)
+    trip, grade_fn = trip_from_route(route, trip_time_s)
+    nlp = TripNLP(vehicle, trip, comfort)
+    say(f"lights-blind optimum ({len(route.lights)} lights ignored)")
+    blind_plan, _, blind_sol = solve_trip(
+        vehicle, trip, mode="route", comfort=comfort, nlp=nlp, grade_fn=grade_fn,
+        progress=progress,
+    )  # fmt: skip
+    rule_cycle, rule_stops = stop_at_red_drive(route, grade_fn=grade_fn)
+    rule = simulate(vehicle, rule_cycle)
+
+    windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    seqs = window_sequences(windows, t_fast)
+    n_all = len(seqs)
+    if blind_plan.success:
+        t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
+    else:  # rank by the drive at the limit instead
+        t_star = t_fast
+    if n_all > max_sequences:
+        seqs.sort(
+            key=lambda q: sum(_distance_to(windows[i][k], t_star[i]) ** 2 for i, k in enumerate(q))
+        )
+        seqs = seqs[:max_sequences]
+        method = (
+            f"the {max_sequences} of {n_all} feasible window sequences nearest the "
+            "lights-blind optimum's passing times, each solved"
+        )
+    else:
+        method = f"all {n_all} feasible window sequences solved (exhaustive)"
+
+    rows, best, best_w = [], None, None
+    for j, q in enumerate(seqs):
+        w = [windows[i][k] for i, k in enumerate(q)]
+        say(f"window sequence {j + 1}/{len(seqs)}: " + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w))
+        res, _, _ = solve_trip(
+            vehicle, trip, mode="route", comfort=comfort, nlp=nlp, grade_fn=grade_fn,
+            warm=blind_sol if blind_plan.success else None, windows=w, progress=progress,
+            baseline=rule,
+        )  # fmt: skip
+        ok = res.success and _passes_on_green(res, route.lights)
+        row = {f"window_{i + 1}_s": f"{a:.2f}-{b:.2f}" for i, (a, b) in enumerate(w)}
+        row.update({
+            "success": ok, "status": res.status if res.success else res.message or res.status,
+            "predicted_soc_drop": res.predicted_soc_drop if res.success else math.nan,
+            "soc_drop": res.resimulated_soc_drop if res.success else math.nan,
+            "iterations": res.iterations, "solve_time_s": res.solve_time_s,
+        })  # fmt: skip
+        rows.append(row)
+        if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
+            best, best_w = res, tuple(w)
+    table = pd.DataFrame(rows)
+    if best is None:
+        why = (
+            "no green window sequence fits the trip-time limit"
+            if not seqs
+            else f"none of the {len(seqs)} window sequences tried could be solved"
+        )
+        best = dataclasses.replace(
+            blind_plan, success=False, message=f"infeasible: {why}", failure="infeasible",
+            profile=None, simulation=None,
+        )  # fmt: skip
+        best_w = ()
+    blind, blind_stops = None, 0
+    if baselines:
+        say("baseline: the lights-blind optimum, stopping where it meets red")
+        blind, blind_stops = lights_blind_drive(vehicle, route, trip_time_s, comfort=comfort)
+    best = dataclasses.replace(
+        best, baseline=rule, initial_guess=best.initial_guess + "; " + method,
+        name=route.name,
+    )  # fmt: skip
+    return LightsResult(
+        route=route, vehicle=vehicle, trip_time_limit_s=float(trip_time_s), optimum=best,
+        windows=best_w, candidates=table, method=method, n_sequences=n_all, margin_s=margin_s,
+        rule=rule, rule_stops=rule_stops, blind=blind, blind_stops=blind_stops,
+    )  # fmt: skip
+
+
+def _passes_on_green(res: OcpResult, lights) -> bool:
+    """The re-simulated drive passes every light while it is green (the check)."""
+    c = crossings(res.as_cycle(), lights)
+    return bool(c["green"].all()) if len(c) else True
+
+
+__all__ = [
+    "LightsResult",
+    "candidate_windows",
+    "crossings",
+    "lights_blind_drive",
+    "optimize_lights",
+    "stop_at_red_drive",
+    "window_sequences",
+]
