@@ -89,10 +89,7 @@ def crossings(cycle: DriveCycle, lights: tuple[TrafficLight, ...]) -> pd.DataFra
     rows = []
     for lt in lights:
         at = np.flatnonzero(np.abs(d - lt.position_m) < 0.05)
-        if at.size:
-            t_pass = float(t[at[-1]])
-        else:
-            t_pass = float(_times_at(cycle, lt.position_m)[0])
+        t_pass = float(t[at[-1]]) if at.size else float(_times_at(cycle, lt.position_m)[0])
         v = _speed_at(cycle, lt.position_m)
         rows.append({
             "light": lt.label(), "position_m": lt.position_m, "passing_time_s": t_pass,
@@ -363,7 +360,7 @@ class LightsResult:
             "windows_s": [list(w) for w in self.windows],
             "window_choice": self.method,
             "window_sequences_feasible": self.n_sequences,
-            "window_sequences_solved": int(len(self.candidates)),
+            "window_sequences_solved": len(self.candidates),
             "stop_at_red_soc_drop": fig("stop_at_red", "soc_drop"),
             "stop_at_red_trip_time_s": fig("stop_at_red", "trip_time_s"),
             "stop_at_red_stops": self.rule_stops,
@@ -442,7 +439,9 @@ def optimize_lights(
     if not (isinstance(margin_s, int | float) and 0 <= margin_s < 60):
         raise InputError(f"must be a number in [0, 60), got {margin_s!r}", source="margin_s")
     if not (isinstance(max_sequences, int) and max_sequences >= 1):
-        raise InputError(f"must be a positive integer, got {max_sequences!r}", source="max_sequences")
+        raise InputError(
+            f"must be a positive integer, got {max_sequences!r}", source="max_sequences"
+        )
     say = progress or (lambda _m: None)
     trip, grade_fn = trip_from_route(route, trip_time_s)
     nlp = TripNLP(vehicle, trip, comfort)
@@ -476,7 +475,8 @@ def optimize_lights(
     rows, best, best_w = [], None, None
     for j, q in enumerate(seqs):
         w = [windows[i][k] for i, k in enumerate(q)]
-        say(f"window sequence {j + 1}/{len(seqs)}: " + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w))
+        spans = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
+        say(f"window sequence {j + 1}/{len(seqs)}: {spans}")
         res, _, _ = solve_trip(
             vehicle, trip, mode="route", comfort=comfort, nlp=nlp, grade_fn=grade_fn,
             warm=blind_sol if blind_plan.success else None, windows=w, progress=progress,
