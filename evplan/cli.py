@@ -435,6 +435,8 @@ def _cmd_optimize(args) -> int:
         cycle = load_cycle(args.cycle)
     if args.trip_time_s is not None and not 0 < args.trip_time_s < float("inf"):
         raise InputError(f"--trip-time-s must be positive, got {args.trip_time_s:g}")
+    if route is not None and route.lights:
+        return _optimize_lights(args, vehicle, route, comfort)
     out = _outputs(args, [*OCP_FILES, "eco_driving.pdf"])
     if route is not None:
         _say(args)(f"optimising {route.name} for {vehicle.name} within {args.trip_time_s:g} s")
@@ -459,6 +461,53 @@ def _cmd_optimize(args) -> int:
     _commit(out, res.files(), pdf=report if res.success else None)
     if not res.success:
         print(f"evplan: error: {res.message or res.status}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def _optimize_lights(args, vehicle, route, comfort) -> int:
+    """``optimize --route`` for a route with traffic lights (see evplan.ocp.lights)."""
+    from evplan.ocp.lights import LIGHTS_FILES, optimize_lights
+    from evplan.reports.lights import write_lights_report
+
+    out = _outputs(args, [*LIGHTS_FILES, "traffic_lights.pdf"])
+    _say(args)(
+        f"optimising {route.name} ({len(route.lights)} traffic lights) for {vehicle.name} "
+        f"within {args.trip_time_s:g} s"
+    )
+    res = optimize_lights(
+        vehicle, route, args.trip_time_s, comfort=comfort, margin_s=args.margin_s,
+        max_sequences=args.max_sequences, progress=_say(args),
+    )  # fmt: skip
+    s = res.summary()
+    print(f"{route.name}: {len(route.lights)} lights, {res.method}")
+    if res.success:
+        passing = res.crossings().query("drive == 'optimal'")["passing_time_s"]
+        for lt, t in zip(route.lights, passing, strict=True):
+            lo, hi = lt.green_at(t)
+            print(f"  {lt.label()}: passed at {t:.1f} s, green {lo:.0f}-{hi:.0f} s")
+        print(
+            f"  SOC drop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s "
+            f"(predicted {s['predicted_soc_drop'] * 100:.4f})"
+        )
+    print(
+        f"  rule driver (stops at red): {s['stop_at_red_soc_drop'] * 100:.4f} %-pt in "
+        f"{s['stop_at_red_trip_time_s']:.0f} s, {s['stop_at_red_stops']} red-light stops"
+        + (f"; the optimum saves {s['saving_vs_stop_at_red_percent']:.1f} %" if res.success else "")
+    )
+    if s["lights_blind_soc_drop"] is not None:
+        print(
+            f"  lights-blind optimum: {s['lights_blind_soc_drop'] * 100:.4f} %-pt in "
+            f"{s['lights_blind_trip_time_s']:.0f} s, {s['lights_blind_stops']} red-light stops"
+            + (
+                f"; the optimum saves {s['saving_vs_lights_blind_percent']:.1f} %"
+                if res.success
+                else ""
+            )
+        )
+    _commit(out, res.files(), pdf=("traffic_lights.pdf", lambda p: write_lights_report(res, p)))
+    if not res.success:
+        print(f"evplan: error: {res.optimum.message}", file=sys.stderr)
         return EXIT_FAILED
     return 0
 
@@ -567,7 +616,7 @@ def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command (defaults read from the library)."""
     from evplan import __version__
     from evplan.driving.driver import design_driver
-    from evplan.ocp import default_pareto_times
+    from evplan.ocp import default_pareto_times, optimize_lights
     from evplan.studies import urazel_keskin as paper
 
     parser = argparse.ArgumentParser(
@@ -638,6 +687,21 @@ def build_parser() -> argparse.ArgumentParser:
         "--trip-time-s",
         type=float,
         help="trip-time limit [s] (same-stops default: the cycle's duration; needed for --route)",
+    )
+    lights = _defaults(optimize_lights)
+    opt.add_argument(
+        "--margin-s",
+        type=float,
+        default=lights["margin_s"],
+        help="routes with traffic lights: pass this far inside every green window [s] "
+        "(default: %(default)s)",
+    )
+    opt.add_argument(
+        "--max-sequences",
+        type=int,
+        default=lights["max_sequences"],
+        help="routes with traffic lights: solve every green-window sequence up to this "
+        "count, else the nearest ones (default: %(default)s)",
     )
     _add_ocp_options(opt)
     opt.set_defaults(func=_cmd_optimize)

@@ -14,11 +14,13 @@ from evplan.ocp.eco import (
     pareto_table,
     trip_from_cycle,
 )
+from evplan.ocp.lights import LightsResult, optimize_lights
 from evplan.ocp.problem import Comfort, Phase, Trip, TripNLP
 
 __all__ = [
     "MODES",
     "Comfort",
+    "LightsResult",
     "OcpResult",
     "Phase",
     "Trip",
@@ -26,6 +28,7 @@ __all__ = [
     "default_pareto_times",
     "minimum_time",
     "optimize",
+    "optimize_lights",
     "pareto",
     "pareto_table",
     "trip_from_cycle",

@@ -357,7 +357,7 @@ class LightsResult:
             "mode": "route with traffic lights",
             "lights": [lt.label() for lt in self.route.lights],
             "margin_s": self.margin_s,
-            "windows_s": [list(w) for w in self.windows],
+            "passing_time_bounds_s": [list(w) for w in self.windows],
             "window_choice": self.method,
             "window_sequences_feasible": self.n_sequences,
             "window_sequences_solved": len(self.candidates),

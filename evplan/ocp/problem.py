@@ -538,7 +538,9 @@ class TripNLP:
                     f"{len(windows)} windows given for {len(self.crossing_rows)} crossings"
                 )
             for r, (lo, hi) in zip(self.crossing_rows, windows, strict=True):
-                lbg[r], ubg[r] = lo, hi
+                # IPOPT relaxes bounds by ~1e-8 relative: tighten so the result holds them
+                lbg[r] = lo + 1e-7 * max(1.0, abs(lo))
+                ubg[r] = hi - 1e-7 * max(1.0, abs(hi))
         if trip_time_limit_s is not None:
             if not self.free_timing:
                 raise InputError("this problem has a fixed schedule; the trip time cannot change")

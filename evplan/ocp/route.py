@@ -98,6 +98,12 @@ class TrafficLight:
         k = np.floor((t_s - self.offset_s) / self.cycle_s) + 1
         return float(self.offset_s + k * self.cycle_s)
 
+    def green_at(self, t_s: float) -> tuple[float, float]:
+        """The green phase (onset, end) of the signal cycle that contains ``t_s`` [s]."""
+        k = np.floor((t_s - self.offset_s) / self.cycle_s)
+        start = float(self.offset_s + k * self.cycle_s)
+        return start, start + self.green_s
+
     def green_windows(
         self, t_from_s: float, t_to_s: float, margin_s: float = 0.0
     ) -> list[tuple[float, float]]:

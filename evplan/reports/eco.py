@@ -374,7 +374,7 @@ def write_eco_report(res: OcpResult, path: str | Path, *, route: Route | None = 
             yield audit_page(res)
 
     return write_pdf(
-        path, pages(), title=f"evplan eco-driving {res.name}", footer=_footer(res, route)
+        path, pages(), title=f"evplan eco-driving {res.name}", footer=eco_footer(res, route)
     )
 
 
@@ -409,11 +409,11 @@ def write_pareto_report(
             yield distance_page(r)
             yield overlay_page(r)
 
-    footer = _footer(results[0], None) if results else ""
+    footer = eco_footer(results[0], None) if results else ""
     return write_pdf(path, pages(), title="evplan Pareto front", footer=footer)
 
 
-def _footer(res: OcpResult, route: Route | None) -> str:
+def eco_footer(res: OcpResult, route: Route | None) -> str:
     """What a page of an eco-driving report is about (vehicle, trip, flags)."""
     trip = res.name
     if route is not None:

@@ -1,0 +1,210 @@
+"""PDF pages for eco-driving through traffic lights (and for receding-horizon replanning)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from evplan.reports import figures as F
+from evplan.reports.eco import audit_page, eco_footer, summary_page
+from evplan.reports.pdf import now_text, software_versions
+
+if TYPE_CHECKING:
+    from evplan.ocp.lights import LightsResult
+    from evplan.ocp.route import Route
+
+#: Signal colours of the distance-time bands.
+SIGNAL = {"green": "#2ca02c", "amber": "#ffbf00", "red": "#d62728"}
+#: Drive name -> short name for tables.
+SHORT = {
+    "optimal": "eco optimum",
+    "stop_at_red": "rule driver",
+    "lights_blind": "lights-blind optimum",
+}
+#: Drive name -> (label, colour).
+DRIVES = {
+    "optimal": ("eco optimum through the lights", F.COLORS["optimal"]),
+    "stop_at_red": ("rule driver: at the limit, stops at red", F.COLORS["baseline"]),
+    "lights_blind": ("lights-blind optimum, stopping at red", "#9467bd"),
+    "closed_loop": ("receding-horizon closed loop", "#e377c2"),
+    "plan": ("full-horizon plan", F.COLORS["optimal"]),
+}
+
+
+def signal_bands(ax, route: Route, t_max_s: float, *, km: bool = False) -> None:
+    """Each light's phases as a coloured bar at its position on a time (x) - distance (y)
+    plane; green windows a thick green bar, amber and red thinner."""
+    scale = 1e-3 if km else 1.0
+    for lt in route.lights:
+        y = lt.position_m * scale
+        k0 = math.floor(-lt.offset_s / lt.cycle_s) - 1
+        k = k0
+        while lt.offset_s + k * lt.cycle_s < t_max_s:
+            t0 = lt.offset_s + k * lt.cycle_s
+            for name, dur, lw in (("green", lt.green_s, 5), ("amber", lt.amber_s, 3),
+                                  ("red", lt.red_s, 3)):  # fmt: skip
+                a, b = max(t0, 0.0), min(t0 + dur, t_max_s)
+                if b > a:
+                    ax.plot([a, b], [y, y], color=SIGNAL[name], lw=lw, solid_capstyle="butt")
+                t0 += dur
+            k += 1
+        ax.annotate(lt.label(), (t_max_s, y), xytext=(3, 0), textcoords="offset points",
+                    fontsize=7, va="center")  # fmt: skip
+
+
+def _drives(res: LightsResult) -> list[tuple[str, object]]:
+    out = [("stop_at_red", res.rule)]
+    if res.blind is not None and res.blind.success:
+        out.append(("lights_blind", res.blind.simulation))
+    if res.success:
+        out.append(("optimal", res.optimum.simulation))
+    return out
+
+
+def distance_time_page(res: LightsResult) -> Figure:
+    """The drives on the distance-time plane through the signal phases."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    ax = fig.subplots()
+    drives = _drives(res)
+    t_max = max([s.summary["duration_s"] for _, s in drives] + [res.trip_time_limit_s]) * 1.03
+    signal_bands(ax, res.route, t_max)
+    for name, sim in drives:
+        label, color = DRIVES[name]
+        ax.plot(sim.timeseries["time_s"], sim.timeseries["distance_m"], color=color, lw=1.2,
+                label=f"{label} ({sim.summary['duration_s']:.0f} s)")  # fmt: skip
+    for lo, hi in res.windows:  # the chosen windows, margins applied
+        ax.axvspan(lo, hi, color=SIGNAL["green"], alpha=0.06, lw=0)
+    ax.axvline(res.trip_time_limit_s, color="k", ls="--", lw=0.8)
+    ax.annotate(f"trip-time limit {res.trip_time_limit_s:.0f} s", (res.trip_time_limit_s, 0),
+                xytext=(3, 3), textcoords="offset points", fontsize=8)  # fmt: skip
+    ax.set_xlim(0, t_max)
+    ax.set_ylim(0, res.route.length_m * 1.02)
+    ax.set_xlabel("Time [s]")
+    ax.set_ylabel("Distance [m]")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="upper left", fontsize=8)
+    ax.set_title(
+        f"{res.route.name}: drives through the signal phases (bars at each light: green, "
+        f"amber, red; pale columns: the chosen green windows, {res.margin_s:g} s margins)",
+        loc="left", fontsize=10,
+    )  # fmt: skip
+    return fig
+
+
+def speed_distance_page(res: LightsResult) -> Figure:
+    """Speed against distance for the three drives, lights and limits marked."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
+    route = res.route
+    s = np.linspace(0, route.length_m, 2000)
+    ax1.plot(s, route.limit_at(s) * 3.6, color="k", ls="--", lw=0.8, label="speed limit")
+    for name, sim in _drives(res):
+        label, color = DRIVES[name]
+        ts = sim.timeseries
+        ax1.plot(ts["distance_m"], ts["speed_mps"] * 3.6, color=color, lw=1, label=label)
+        ax2.plot(ts["distance_m"], ts["battery_power_w"] / 1e3, color=color, lw=0.8)
+    for ax in (ax1, ax2):
+        for lt in route.lights:
+            ax.axvline(lt.position_m, color=SIGNAL["red"], lw=0.6, ls=":")
+        for x, _ in route.stops:
+            ax.axvline(x, color="k", lw=0.6, ls=":")
+        ax.grid(True, lw=0.3)
+    ax1.set_ylabel("Speed [km/h]")
+    ax2.set_ylabel("Battery power [kW]")
+    ax2.set_xlabel("Distance [m]  (red dotted: lights; black dotted: stop signs)")
+    ax1.legend(loc="lower right", fontsize=8)
+    ax1.set_title(f"{route.name}: speed and battery power along the route", loc="left")
+    return fig
+
+
+def lights_summary_page(res: LightsResult) -> Figure:
+    """What was compared: the three drives, the window choice and the sequences tried."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    gs = fig.add_gridspec(3, 1, height_ratios=[1.1, 0.8, 1.3])
+    s = res.summary()
+    vers = software_versions()
+    head = [
+        f"Eco-driving through traffic lights: {res.route.name}, {res.vehicle.name}, "
+        f"trip-time limit {res.trip_time_limit_s:.0f} s",
+        "",
+        f"Window choice: {res.method}.",
+        f"Each light is passed only while green, {res.margin_s:g} s from either end of the "
+        "window (amber counts as red); the re-simulated drive is checked at every light.",
+    ]
+    if res.success:
+        head.append(
+            f"Saving of the optimum: {s['saving_vs_stop_at_red_percent']:.1f} % against the "
+            f"rule driver ({res.rule_stops} red-light stops)"
+            + (
+                f", {s['saving_vs_lights_blind_percent']:.1f} % against the lights-blind "
+                f"optimum ({res.blind_stops} red-light stops)"
+                if s["saving_vs_lights_blind_percent"] is not None
+                else ""
+            )
+            + f"; the optimum stops at {int(s['optimal_red_light_stops'])} lights."
+        )
+    else:
+        head.append(f"FAILED: {res.optimum.message}")
+    head += ["", f"Run {now_text()}; evplan {vers['evplan']}, casadi {vers['casadi']}"]
+    F.text_block(fig.add_subplot(gs[0]), head, fontsize=9)
+    comp = res.comparison()
+    rows = []
+    for name in comp.index:
+        r = comp.loc[name]
+        rows.append([
+            SHORT[name], f"{r['trip_time_s']:.0f}", f"{r['soc_drop'] * 100:.4f}",
+            f"{r['energy_wh_per_km']:.1f}", f"{int(r['red_light_stops'])}",
+            f"{r['saving_of_optimal_percent']:.1f}",
+        ])  # fmt: skip
+    F.draw_table(
+        fig.add_subplot(gs[1]), rows,
+        ["drive", "trip time [s]", "SOC drop [%-pt]", "energy [Wh/km]", "red-light stops",
+         "optimum saves [%]"],
+        fontsize=8, title="The three drives (SOC drops re-simulated)",
+    )  # fmt: skip
+    cand = res.candidates
+    wcols = [c for c in cand.columns if c.startswith("window_")]
+    best = None
+    if res.success and len(cand):
+        best = int(cand["soc_drop"].idxmin())
+    rows = []
+    for i, r in cand.head(16).iterrows():
+        mark = " ◀ chosen" if i == best else ""
+        rows.append([
+            *[str(r[c]) for c in wcols],
+            f"{r['soc_drop'] * 100:.4f}{mark}" if r["success"] else f"failed: {r['status']}",
+            f"{int(r['iterations'])}", f"{r['solve_time_s']:.2f}",
+        ])  # fmt: skip
+    if rows:
+        names = [lt.label() for lt in res.route.lights]
+        F.draw_table(
+            fig.add_subplot(gs[2]), rows,
+            [f"{n}: pass in [s]" for n in names] + ["SOC drop [%-pt]", "iterations", "solve [s]"],
+            fontsize=7,
+            title=f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
+            + (", first 16 shown)" if len(cand) > 16 else ")"),
+        )  # fmt: skip
+    return fig
+
+
+def write_lights_report(res: LightsResult, path: str | Path) -> int:
+    """PDF of a traffic-light solve: comparison, distance-time plane, speed against
+    distance, then the optimum's summary and energy audit."""
+    from evplan.reports.pdf import write_pdf
+
+    def pages():
+        yield lights_summary_page(res)
+        yield distance_time_page(res)
+        yield speed_distance_page(res)
+        if res.success:
+            yield summary_page(res.optimum, f"The optimum in detail: {res.route.name}")
+            yield audit_page(res.optimum)
+
+    return write_pdf(
+        path, pages(), title=f"evplan traffic lights {res.route.name}",
+        footer=eco_footer(res.optimum, res.route) + " · traffic lights",
+    )  # fmt: skip

@@ -1,0 +1,203 @@
+"""Traffic lights: the route format, the signal arithmetic, the window choice, baselines."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+import evplan
+from evplan.cli import main
+from evplan.errors import InputError
+from evplan.ocp.lights import (
+    candidate_windows,
+    crossings,
+    optimize_lights,
+    stop_at_red_drive,
+    window_sequences,
+)
+from evplan.ocp.route import TrafficLight, load_route, read_route_text, reference_drive
+
+LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
+HEAD = """
+[route]
+name = "t"
+length_m = 2000.0
+[[stop]]
+position_m = 1000.0
+dwell_s = 5.0
+"""
+
+
+def _light(**kw) -> str:
+    entry = {"position_m": 500.0, "green_s": 20.0, "amber_s": 3.0, "red_s": 17.0} | kw
+    return HEAD + "[[light]]\n" + "\n".join(f"{k} = {v!r}" for k, v in entry.items())
+
+
+# ------------------------------------------------------------------ format
+def test_three_light_example_is_packaged():
+    r = load_route("three_lights")
+    assert len(r.lights) == 3 and r.synthetic
+    assert [lt.position_m for lt in r.lights] == sorted(lt.position_m for lt in r.lights)
+    assert "green 30 s" in r.describe()
+
+
+@pytest.mark.parametrize(
+    ("kw", "message"),
+    [
+        ({"cycle_s": 45.0}, "cycle_s (45) must equal green_s + amber_s + red_s (40)"),
+        ({"position_m": 1000.5}, "within 1 m of the stop sign at 1000 m"),
+        ({"position_m": 2000.0}, "must lie inside the route"),
+        ({"green_s": 0.0}, "green_s must be positive"),
+        ({"red_s": -1.0}, "red_s must not be negative"),
+        ({"grene_s": 3.0}, "Did you mean 'green_s'"),
+    ],
+)
+def test_bad_lights_are_located(kw, message):
+    with pytest.raises(InputError) as err:
+        read_route_text(_light(**kw), "r.toml")
+    assert message in str(err.value) and "[[light]] #1" in str(err.value)
+    assert "r.toml" in str(err.value)
+
+
+def test_unsorted_lights_are_refused():
+    text = _light() + "\n[[light]]\nposition_m = 300.0\ngreen_s = 10.0\nred_s = 10.0\n"
+    with pytest.raises(InputError, match=r"\[\[light\]\] #2.*must be sorted"):
+        read_route_text(text, "r.toml")
+
+
+# ------------------------------------------------------------------ signal arithmetic
+def test_signal_phases_windows_and_next_green():
+    lt = TrafficLight(position_m=100.0, green_s=20.0, amber_s=3.0, red_s=17.0, offset_s=7.0)
+    assert lt.cycle_s == 40.0
+    assert list(lt.is_green([6.9, 7.0, 26.9, 27.0, 46.9, 47.0])) == [
+        False, True, True, False, False, True,
+    ]  # fmt: skip
+    assert lt.next_green_s(30.0) == 47.0 and lt.next_green_s(10.0) == 10.0
+    assert lt.green_at(50.0) == (47.0, 67.0)
+    # windows with a 1-s margin that overlap [0, 100], clipped
+    assert lt.green_windows(0.0, 100.0, 1.0) == [(8.0, 26.0), (48.0, 66.0), (88.0, 100.0)]
+    assert lt.green_windows(27.0, 47.5, 1.0) == []
+
+
+def test_window_sequences_drop_unreachable_combinations():
+    windows = [[(10.0, 20.0), (50.0, 60.0)], [(15.0, 25.0), (40.0, 45.0), (70.0, 80.0)]]
+    # 30 s at least from light 1 to light 2
+    seqs = window_sequences(windows, np.array([5.0, 35.0]))
+    assert seqs == [(0, 1), (0, 2), (1, 2)]
+
+
+def test_candidate_windows_cover_the_drive_at_the_limit():
+    r = load_route("three_lights")
+    windows, t_fast = candidate_windows(r, 300.0)
+    limit_drive = reference_drive(r)
+    t_ref = crossings(limit_drive, r.lights)["passing_time_s"].to_numpy()
+    assert np.all(t_fast <= t_ref + 1e-9)  # comfort accelerations are above the driver's
+    for w, t0 in zip(windows, t_fast, strict=True):
+        assert all(lo >= t0 - 1e-9 and hi <= 300.0 for lo, hi in w)
+
+
+def test_always_green_light_is_never_a_stop():
+    r = read_route_text(
+        HEAD + "[[light]]\nposition_m = 500.0\ngreen_s = 60.0\namber_s = 0.0\nred_s = 0.0\n",
+        "r.toml",
+    )
+    cyc, stops = stop_at_red_drive(r)
+    assert stops == 0
+    np.testing.assert_allclose(cyc.speed_mps, reference_drive(r).speed_mps)
+
+
+def test_stop_at_red_driver_waits_for_green():
+    r = load_route("three_lights")
+    cyc, stops = stop_at_red_drive(r)
+    c = crossings(cyc, r.lights)
+    assert stops == int(c["stopped"].sum()) >= 1
+    assert c["green"].all()  # it leaves each light on green
+    for lt, t in zip(r.lights, c["passing_time_s"], strict=True):
+        if c.set_index("light").loc[lt.label(), "stopped"]:
+            assert t == pytest.approx(lt.green_at(t)[0], abs=1e-6)  # left at the onset
+
+
+# ------------------------------------------------------------------ the optimum
+@pytest.fixture(scope="module")
+def three_lights_300():
+    return optimize_lights(LEAF, load_route("three_lights"), 300.0)
+
+
+def test_optimum_passes_every_light_on_green_within_the_margins(three_lights_300):
+    res = three_lights_300
+    assert res.success
+    sim = res.optimum.simulation
+    assert sim.summary["duration_s"] <= 300.0 + 1e-6
+    c = crossings(sim.cycle, res.route.lights)
+    assert c["green"].all() and not c["stopped"].any()
+    for lt, t in zip(res.route.lights, c["passing_time_s"], strict=True):
+        lo, hi = lt.green_at(t)
+        assert lo + res.margin_s - 1e-6 <= t <= hi - res.margin_s + 1e-6
+    assert abs(res.optimum.mismatch_percent) < 0.5
+    assert 0 <= sim.summary["min_soc"] <= sim.summary["max_soc"] <= 1
+
+
+def test_optimum_beats_both_baselines_which_must_stop(three_lights_300):
+    s = three_lights_300.summary()
+    assert s["stop_at_red_stops"] >= 1 and s["lights_blind_stops"] >= 1
+    assert s["optimal_red_light_stops"] == 0
+    assert s["saving_vs_stop_at_red_percent"] > 5
+    assert s["saving_vs_lights_blind_percent"] > 1
+    # the lights-blind drive is the eco optimum of a route with stops, so its stops are
+    # at lights and it leaves each on green
+    blind = three_lights_300.blind.as_cycle()
+    c = crossings(blind, three_lights_300.route.lights)
+    assert int(c["stopped"].sum()) == s["lights_blind_stops"]
+
+
+def test_lights_blind_and_lights_optima_agree_where_the_blind_plan_meets_green():
+    """Two independent computations: at 400 s the lights-blind optimum happens to pass
+    every light on green, so the windowed NLP must find the same drop."""
+    r = load_route("three_lights")
+    res = optimize_lights(LEAF, r, 400.0)
+    assert res.blind_stops == 0
+    assert res.optimum.resimulated_soc_drop == pytest.approx(
+        res.blind.resimulated_soc_drop, rel=1e-3
+    )
+
+
+def test_impossible_trip_time_is_reported_infeasible(tmp_path, capsys):
+    out = tmp_path / "lights"
+    code = main([
+        "optimize", "--vehicle", "nissan_leaf_30kwh", "--route", "three_lights",
+        "--trip-time-s", "250", "--out", str(out), "--quiet",
+    ])  # fmt: skip
+    assert code == 1
+    assert "no green window sequence fits" in capsys.readouterr().err
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["success"] is False and doc["soc_drop"] is None
+    assert not (out / "profile.csv").exists()
+
+
+def test_cli_writes_the_lights_report(tmp_path, capsys):
+    out = tmp_path / "lights"
+    assert main([
+        "optimize", "--vehicle", "nissan_leaf_30kwh", "--route", "three_lights",
+        "--trip-time-s", "300", "--out", str(out), "--quiet",
+    ]) == 0  # fmt: skip
+    text = capsys.readouterr().out
+    assert "passed at" in text and "saves" in text
+    assert (out / "traffic_lights.pdf").stat().st_size > 10_000
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["window_sequences_solved"] == doc["window_sequences_feasible"] >= 1
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("trip_time_s", [400.0, 520.0])
+def test_nearest_windows_choice_equals_full_enumeration(trip_time_s):
+    """The cut to the sequences nearest the lights-blind optimum loses nothing here: the
+    best of the nearest 3 is the best of all (11 and 32 feasible sequences)."""
+    r = load_route("three_lights")
+    few = optimize_lights(LEAF, r, trip_time_s, max_sequences=3, baselines=False)
+    every = optimize_lights(LEAF, r, trip_time_s, max_sequences=1000, baselines=False)
+    assert len(every.candidates) == every.n_sequences > 3
+    assert few.windows == every.windows
+    drops = every.candidates["soc_drop"].dropna()
+    assert few.optimum.resimulated_soc_drop == pytest.approx(drops.min(), rel=1e-9)
