@@ -392,7 +392,7 @@ class TripNLP:
         else:
             c_x[h_vars] = 0.01
             f0 = fixed_time / 100.0
-        stage = _stage_function(vehicle, trip, smoothing_scale)
+        stage = stage_function(vehicle, trip, smoothing_scale)
         self.blocks = StageBlockNLP(
             stage, index, const, Linear.cat(ay), Linear.cat(ax), np.concatenate(bb), c_y, c_x,
             f0, n_x, self.p.size,
@@ -664,7 +664,7 @@ STAGE_OUTPUTS: tuple[str, ...] = (
 )
 
 
-def _stage_function(vehicle: Vehicle, trip: Trip, smoothing_scale: float = 1.0) -> ca.Function:
+def stage_function(vehicle: Vehicle, trip: Trip, smoothing_scale: float = 1.0) -> ca.Function:
     """One interval of the OCP: the model's ``step`` and the quantities constrained."""
     fns = model_functions(vehicle, smooth=True, smoothing_scale=smoothing_scale)
     z = ca.SX.sym("z", 9)

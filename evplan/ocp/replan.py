@@ -1,0 +1,638 @@
+"""Receding-horizon replanning: re-solve a short horizon every step, apply its start.
+
+The loop (:func:`replan`) first solves the whole trip (the *full-horizon plan*: the
+traffic-light optimum when the route has lights). Then, every ``step_s``, from the
+measured position, speed, acceleration, SOC and time, it solves a horizon of
+``horizon_s`` on a fixed grid of ``step_s`` intervals (:class:`HorizonNLP`), applies the
+first interval to the plant, and repeats.
+
+The horizon NLP is the trip NLP's stage (the same model ``step`` with the same
+constraints: torque curve, motor speed, battery power, comfort and jerk, the speed limit
+at the position) on a fixed time grid, with
+
+* the objective: the SOC drop over the horizon;
+* a **terminal constraint on the full-horizon plan**: the position at the horizon end is
+  at least the plan's position at that time and the speed is the plan's speed there,
+  both softened by L1 slacks with weights far above any energy figure (an exact penalty:
+  zero whenever the plan can be rejoined). The plan's tail from its state at the horizon
+  end is a feasible continuation that meets the trip time and every green window, so the
+  loop can always finish as planned when undisturbed (the base-policy argument of the
+  rollout / Ohio State hierarchical MPC; see docs/ocp_formulation.md); where a
+  disturbance puts the vehicle behind, the slack lets it rejoin as soon as it can;
+* traffic lights inside the horizon as bounds on the sample positions: before the chosen
+  green window opens (one step of slack) the position stays before the light, after it
+  closes it is past the light. The window is the plan's, re-read from the signal plan
+  known at that time (a light that changes timing moves it).
+
+The plant is the model's exact (not smoothed) ``step`` on the applied interval, with the
+disturbances the planner does not know: a head-wind gust, a slower vehicle ahead (a cap
+on the speed the vehicle can drive), a light whose timing shifts (the planner learns it
+when it happens). The closed-loop trace is finally re-simulated with
+:func:`evplan.simulate` as a check.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.errors import InputError
+from evplan.io import OutputSet, to_json
+from evplan.model.equations import model_functions
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.blocks import Linear, StageBlockNLP
+from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, optimize
+from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, crossings, optimize_lights
+from evplan.ocp.problem import STAGE_OUTPUTS, Comfort, stage_function
+from evplan.ocp.route import Route, TrafficLight, trip_from_route
+
+#: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
+TERMINAL_WEIGHT_PER_M = 0.05
+TERMINAL_WEIGHT_PER_MPS = 0.05
+
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Something the planner does not know in advance.
+
+    ``kind``:
+
+    * ``"gust"``: a head wind of ``value`` [m/s] from ``start_s`` to ``end_s``;
+    * ``"lead"``: a slower vehicle ahead caps the speed at ``value`` [m/s] from
+      ``start_s`` to ``end_s``;
+    * ``"light"``: at ``start_s`` light number ``light`` (1-based) shifts its timing by
+      ``value`` [s] (``end_s`` unused).
+    """
+
+    kind: str
+    start_s: float
+    end_s: float
+    value: float
+    light: int = 0
+
+    def __post_init__(self) -> None:
+        if self.kind not in ("gust", "lead", "light"):
+            raise InputError(
+                f"disturbance kind must be gust, lead or light, got {self.kind!r}",
+                source="disturbance",
+            )
+        for name in ("start_s", "end_s", "value"):
+            x = getattr(self, name)
+            if not (isinstance(x, int | float) and math.isfinite(x)):
+                raise InputError(f"{name} must be a number, got {x!r}", source="disturbance")
+        if self.kind != "light" and self.end_s <= self.start_s:
+            raise InputError(
+                f"{self.kind}: end ({self.end_s:g} s) must be after start ({self.start_s:g} s)",
+                source="disturbance",
+            )
+        if self.kind == "lead" and self.value < 0:
+            raise InputError(
+                f"lead: speed must not be negative, got {self.value:g}", source="disturbance"
+            )
+        if self.kind == "gust" and abs(self.value) > 40:
+            raise InputError(
+                f"gust: |wind| must be at most 40 m/s, got {self.value:g}", source="disturbance"
+            )
+
+    def active(self, t_s: float) -> bool:
+        return self.start_s <= t_s < self.end_s
+
+    def describe(self) -> str:
+        if self.kind == "gust":
+            return f"head-wind gust {self.value:g} m/s from {self.start_s:g} to {self.end_s:g} s"
+        if self.kind == "lead":
+            return (
+                f"slower vehicle ahead: at most {self.value * 3.6:.0f} km/h from "
+                f"{self.start_s:g} to {self.end_s:g} s"
+            )
+        return f"light #{self.light} shifts its timing by {self.value:+g} s at {self.start_s:g} s"
+
+
+def parse_disturbance(kind: str, text: str) -> Disturbance:
+    """``gust``/``lead``: ``"START,END,VALUE"``; ``light``: ``"LIGHT,AT_S,SHIFT_S"``."""
+    parts = text.split(",")
+    what = "LIGHT,AT_S,SHIFT_S" if kind == "light" else "START_S,END_S,VALUE"
+    try:
+        nums = [float(p) for p in parts]
+    except ValueError:
+        nums = []
+    if len(nums) != 3:
+        raise InputError(f"--{kind} must be {what} (three numbers), got {text!r}", source=kind)
+    if kind == "light":
+        if nums[0] != int(nums[0]) or nums[0] < 1:
+            raise InputError(f"--light: LIGHT must be 1, 2, ..., got {parts[0]!r}", source=kind)
+        return Disturbance("light", nums[1], nums[1], nums[2], light=int(nums[0]))
+    value = nums[2] / 3.6 if kind == "lead" else nums[2]  # lead speed given in km/h
+    return Disturbance(kind, nums[0], nums[1], value)
+
+
+def _known_lights(route: Route, disturbances, t_s: float) -> tuple[TrafficLight, ...]:
+    """The signal plans as known at ``t_s`` (shifts that happened by then applied)."""
+    lights = list(route.lights)
+    for d in disturbances:
+        if d.kind == "light" and d.start_s <= t_s:
+            lt = lights[d.light - 1]
+            lights[d.light - 1] = dataclasses.replace(lt, offset_s=lt.offset_s + d.value)
+    return tuple(lights)
+
+
+def _wind_at(disturbances, t_s: float) -> float:
+    """Head wind of the gusts active at ``t_s`` [m/s]."""
+    return float(sum(d.value for d in disturbances if d.kind == "gust" and d.active(t_s)))
+
+
+def _earliest_arrival_s(distance_m: float, v: float, v_top: float, comfort: Comfort) -> float:
+    """Time to cover ``distance_m`` from speed ``v`` accelerating at the comfort bound
+    up to ``v_top`` (optimistic: no power limit) [s]."""
+    a = comfort.max_acceleration_mps2
+    v = min(max(v, 0.0), v_top)
+    d_acc = (v_top**2 - v**2) / (2 * a)
+    if distance_m <= d_acc:
+        return (-v + math.sqrt(v**2 + 2 * a * distance_m)) / a
+    return (v_top - v) / a + (distance_m - d_acc) / v_top
+
+
+class HorizonNLP:
+    """The receding-horizon NLP of a route: ``n_intervals`` fixed steps of ``step_s``.
+
+    Variables: speeds ``v_{-1} … v_N`` (``v_{-1}``, ``v_0`` fixed by bounds to the
+    measured state: ``v_{-1} = v_0 − a_0·h`` carries the measured acceleration into the
+    jerk bound), positions ``s_0 … s_N`` (``s_0`` fixed), SOC ``soc_0 … soc_N``
+    (``soc_0`` fixed), and the two terminal slacks. Built once; each :meth:`solve` only
+    changes bounds, so IPOPT is warm-started from the previous plan shifted by one step.
+    """
+
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        route: Route,
+        *,
+        n_intervals: int = 30,
+        step_s: float = 1.0,
+        comfort: Comfort = DEFAULT_COMFORT,
+    ):
+        if not (isinstance(n_intervals, int) and 2 <= n_intervals <= 2000):
+            raise InputError(f"must be an integer in [2, 2000], got {n_intervals!r}",
+                             source="horizon")  # fmt: skip
+        if not (isinstance(step_s, int | float) and 0.05 <= step_s <= 10):
+            raise InputError(f"must be in [0.05, 10] s, got {step_s!r}", source="step_s")
+        t0 = time.perf_counter()
+        self.vehicle, self.route, self.comfort = vehicle, route, comfort
+        self.n, self.h = N, h = n_intervals, float(step_s)
+        trip, self.grade_fn = trip_from_route(route, 1.0)  # the route's smooth road
+        b = vehicle.battery
+        self.p = vehicle.parameter_vector()
+        # layout: v_{-1..N} | s_0..N | soc_0..N | e_s, e_v
+        self.iv, self.is_, self.isoc = 0, N + 2, 2 * N + 3
+        self.ie = 3 * N + 4
+        n_x = self.ie + 2
+        V = lambda k: self.iv + 1 + k  # noqa: E731  (k = -1 … N)
+        S = lambda k: self.is_ + k  # noqa: E731
+        Q = lambda k: self.isoc + k  # noqa: E731
+        k = np.arange(N)
+        index = np.column_stack([V(k - 1), V(k), V(k + 1), -np.ones(N), -np.ones(N), Q(k),
+                                 Q(k + 1), S(k), S(k + 1)])  # fmt: skip
+        const = np.zeros((N, 9))
+        const[:, 3] = const[:, 4] = h
+        ny = len(STAGE_OUTPUTS)
+        Y = {name: i for i, name in enumerate(STAGE_OUTPUTS)}
+        ay, ax, bb, lbg, ubg = [], [], [], [], []
+        row = 0
+
+        def group(out, lo, hi, x_terms=()):
+            nonlocal row
+            r = row + k
+            if out is not None:
+                ay.append(Linear.of(r, k * ny + Y[out], 1.0))
+            for coef, cols in x_terms:
+                ax.append(Linear.of(r, cols, coef))
+            bb.append(np.zeros(N))
+            lbg.append(np.full(N, lo, dtype=float))
+            ubg.append(np.full(N, hi, dtype=float))
+            row += N
+
+        c = comfort
+        group("soc_residual", 0.0, 0.0)
+        group("torque_margin", -np.inf, 0.0)
+        group("motor_speed", -np.inf, 1.0)
+        group("battery_power", -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
+        group("acceleration", -c.max_deceleration_mps2, c.max_acceleration_mps2)
+        jerk = c.max_jerk_mps3 if c.max_jerk_mps3 is not None else np.inf
+        group("jerk", -jerk, jerk)
+        # s_{k+1} − s_k − distance_k = 0
+        ay.append(Linear.of(row + k, k * ny + Y["distance"], -1.0))
+        group(None, 0.0, 0.0, ((1.0, S(k + 1)), (-1.0, S(k))))
+        group("limit_excess", -np.inf, 0.0)
+        # terminal, one row triple per sample, only one active per solve (the horizon end,
+        # or the plan's arrival when that is earlier):
+        # s_k + e_s >= s_ref ; v_k - e_v <= v_ref ; v_k + e_v >= v_ref
+        kk = np.arange(N + 1)
+        r = row + 3 * kk
+        ax.append(Linear.of(np.r_[r, r], np.r_[S(kk), np.full(N + 1, self.ie)], 1.0))
+        ax.append(Linear.of(np.r_[r + 1, r + 1], np.r_[V(kk), np.full(N + 1, self.ie + 1)],
+                            np.r_[np.ones(N + 1), -np.ones(N + 1)]))  # fmt: skip
+        ax.append(Linear.of(np.r_[r + 2, r + 2], np.r_[V(kk), np.full(N + 1, self.ie + 1)], 1.0))
+        bb.append(np.zeros(3 * (N + 1)))
+        lbg.append(np.full(3 * (N + 1), -np.inf))
+        ubg.append(np.full(3 * (N + 1), np.inf))
+        self.terminal_row0 = row
+        row += 3 * (N + 1)
+        c_x = np.zeros(n_x)
+        c_x[Q(0)], c_x[Q(N)] = 100.0, -100.0  # SOC drop [%-pt]
+        c_x[self.ie], c_x[self.ie + 1] = TERMINAL_WEIGHT_PER_M, TERMINAL_WEIGHT_PER_MPS
+        self.blocks = StageBlockNLP(
+            stage_function(vehicle, trip), index, const, Linear.cat(ay), Linear.cat(ax),
+            np.concatenate(bb), np.zeros((N, ny)), c_x, 0.0, n_x, self.p.size,
+        )  # fmt: skip
+        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+        v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+        self.lbx = np.r_[np.zeros(N + 2), np.zeros(N + 1), np.full(N + 1, b.min_soc), 0, 0]
+        self.ubx = np.r_[np.full(N + 2, v_max), np.full(N + 1, route.length_m),
+                         np.full(N + 1, b.max_soc), np.inf, np.inf]  # fmt: skip
+        self.solver = self.blocks.solver("horizon", {
+            "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
+            "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 200,
+            "ipopt.linear_solver": "mumps", "ipopt.mumps_pivot_order": 0,
+            "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
+            "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
+            "ipopt.mu_init": 1e-4,
+        })  # fmt: skip
+        self.build_time_s = time.perf_counter() - t0
+        self._last = None
+
+    def solve(
+        self,
+        *,
+        t_s: float,
+        position_m: float,
+        speed_mps: float,
+        acceleration_mps2: float,
+        soc: float,
+        reference: Callable[[float], tuple[float, float]],
+        windows: list[tuple[TrafficLight, float, float]],
+        arrival_s: float = math.inf,
+    ) -> dict:
+        """One replan from the measured state.
+
+        ``reference(t) -> (position_m, speed_mps)`` of the full-horizon plan, whose
+        arrival time is ``arrival_s``: the terminal condition applies at the horizon end or
+        at the first sample after the arrival, whichever is earlier (so the closed loop
+        cannot put the arrival off as its horizon slides past it);
+        ``windows``: ``(light, green_onset_s, green_end_s)`` of every light not yet
+        passed: the green phase to pass it in. The positions are bounded at the samples
+        (before the light up to the first sample at or after ``onset + step``, past it
+        from the last sample before ``end − step``), so the crossing, somewhere between
+        two samples, is inside the green phase.
+        """
+        N, h = self.n, self.h
+        lbx, ubx = self.lbx.copy(), self.ubx.copy()
+        v0 = max(speed_mps, 0.0)
+        fix = {self.iv: v0 - acceleration_mps2 * h, self.iv + 1: v0, self.is_: position_m,
+               self.isoc: soc}  # fmt: skip
+        for i, val in fix.items():
+            lbx[i] = ubx[i] = val
+        lbx[self.iv] = min(lbx[self.iv], ubx[self.iv])
+        t_k = t_s + h * np.arange(N + 1)
+        lo_s, hi_s = lbx[self.is_ : self.is_ + N + 1], ubx[self.is_ : self.is_ + N + 1]
+        for lt, onset, end in windows:
+            x = lt.position_m
+            if position_m >= x:
+                continue
+            before = (t_k < onset + h) & (np.arange(N + 1) > 0)  # not yet: stay before it
+            after = t_k > end - h  # too late: be past it
+            hi_s[before] = np.minimum(hi_s[before], x)
+            lo_s[after] = np.maximum(lo_s[after], x)
+        lo_s[0] = hi_s[0] = position_m
+        lo_s[:] = np.minimum(lo_s, hi_s)  # an infeasible pair is left to the slack/solver
+        k_end = N if t_k[-1] <= arrival_s else int(np.argmax(t_k >= arrival_s - 1e-9))
+        k_end = max(k_end, 1)
+        s_ref, v_ref = reference(t_k[k_end])
+        lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        r = self.terminal_row0 + 3 * k_end
+        lbg[r], ubg[r + 1], lbg[r + 2] = s_ref, v_ref, v_ref
+        x0 = self._shifted_start(lbx, ubx, v0, position_m, soc)
+        args = {"x0": x0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg, "p": self.p}
+        if self._last is not None:
+            args["lam_g0"] = self._last["lam_g"]
+            args["lam_x0"] = self._last["lam_x"]
+        t0 = time.perf_counter()
+        sol = self.solver(**args)
+        dt = time.perf_counter() - t0
+        st = self.solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        out = {
+            "success": bool(st.get("success", False)),
+            "status": str(st.get("return_status", "")),
+            "iterations": int(st.get("iter_count", 0)),
+            "solve_time_s": dt,
+            "speed_mps": x[self.iv + 1 : self.iv + N + 2].copy(),
+            "position_m": x[self.is_ : self.is_ + N + 1].copy(),
+            "terminal_slack_m": float(x[self.ie]),
+            "terminal_slack_mps": float(x[self.ie + 1]),
+            "x": x,
+            "lam_g": np.asarray(sol["lam_g"]).ravel(),
+            "lam_x": np.asarray(sol["lam_x"]).ravel(),
+        }
+        if out["success"]:
+            self._last = out
+        return out
+
+    def _shifted_start(self, lbx, ubx, v0, s0, soc0) -> np.ndarray:
+        """The previous plan one step on (the last interval repeated), else a standstill
+        guess; clipped to the bounds."""
+        N = self.n
+        if self._last is None:
+            x = np.r_[np.full(N + 2, v0), s0 + v0 * self.h * np.arange(N + 1),
+                      np.full(N + 1, soc0), 0.0, 0.0]  # fmt: skip
+        else:
+            prev = self._last["x"]
+
+            def shift(a):
+                return np.r_[a[1:], a[-1]]
+
+            v = shift(prev[self.iv : self.iv + N + 2])
+            s = shift(prev[self.is_ : self.is_ + N + 1])
+            q = shift(prev[self.isoc : self.isoc + N + 1])
+            x = np.r_[v, s, q, prev[self.ie :]]
+        return np.clip(x, lbx, ubx)
+
+
+@dataclass(frozen=True, eq=False)
+class ReplanResult:
+    """A closed-loop receding-horizon run.
+
+    Attributes
+    ----------
+    trace : pandas.DataFrame
+        One row per step: ``time_s, position_m, speed_mps, acceleration_mps2, soc``
+        (the plant's state at the step start), the plan's position there, the applied
+        speed command, and the replan's ``solve_time_s, iterations, success, status,
+        terminal_slack_m``.
+    plan : OcpResult
+        The full-horizon plan (the undisturbed optimum) the loop tracks at its horizon end.
+    simulation : SimulationResult
+        :func:`evplan.simulate` of the closed-loop trace (with the gusts as wind).
+    """
+
+    route: Route
+    vehicle: Vehicle
+    trip_time_limit_s: float
+    horizon_s: float
+    step_s: float
+    disturbances: tuple[Disturbance, ...]
+    plan: OcpResult
+    trace: pd.DataFrame
+    simulation: SimulationResult | None
+    plant_soc_drop: float
+    arrived: bool
+    build_time_s: float
+
+    @property
+    def success(self) -> bool:
+        return bool(self.arrived and self.simulation is not None)
+
+    @property
+    def energy_gap_percent(self) -> float:
+        """(closed-loop − plan) SOC drop / plan SOC drop [%] (both re-simulated)."""
+        if not self.success:
+            return math.nan
+        ref = self.plan.resimulated_soc_drop
+        return 100 * (self.simulation.summary["soc_drop"] - ref) / ref
+
+    def summary(self) -> dict:
+        tr = self.trace
+        t = tr["solve_time_s"].to_numpy()
+        lights = self.route.lights
+        cross = (
+            crossings(self.simulation.cycle, _known_lights(self.route, self.disturbances, 1e9))
+            if self.success and lights
+            else None
+        )
+        s = {
+            "success": self.success,
+            "arrived": self.arrived,
+            "route": self.route.name,
+            "vehicle": self.vehicle.name,
+            "trip_time_limit_s": self.trip_time_limit_s,
+            "horizon_s": self.horizon_s,
+            "step_s": self.step_s,
+            "disturbances": [d.describe() for d in self.disturbances],
+            "duration_s": self.simulation.summary["duration_s"] if self.success else None,
+            "plan_soc_drop": self.plan.resimulated_soc_drop,
+            "plan_duration_s": self.plan.duration_s,
+            "soc_drop": self.simulation.summary["soc_drop"] if self.success else None,
+            "plant_soc_drop": self.plant_soc_drop,
+            "energy_gap_percent": self.energy_gap_percent,
+            "replans": len(tr),
+            "replans_failed": int((~tr["success"]).sum()),
+            "solve_time_median_s": float(np.median(t)) if t.size else None,
+            "solve_time_max_s": float(np.max(t)) if t.size else None,
+            "solve_time_p95_s": float(np.percentile(t, 95)) if t.size else None,
+            "iterations_median": float(np.median(tr["iterations"])) if t.size else None,
+            "build_time_s": self.build_time_s,
+            "lights_passed_on_green": bool(cross["green"].all()) if cross is not None else None,
+            "max_terminal_slack_m": float(tr["terminal_slack_m"].max()) if t.size else None,
+        }
+        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+
+    def files(self) -> dict[str, str]:
+        out = {"closed_loop.csv": self.trace.to_csv(index=False)}
+        if self.success:
+            out["timeseries.csv"] = self.simulation.timeseries.to_csv(index=False)
+        out["summary.json"] = to_json(self.summary())
+        return out
+
+    def write(self, out_dir: str | Path) -> Path:
+        with OutputSet(out_dir, REPLAN_FILES) as out:
+            for name, text in self.files().items():
+                out.write(name, text)
+        return Path(out_dir)
+
+
+#: Files :meth:`ReplanResult.write` may write.
+REPLAN_FILES: tuple[str, ...] = ("closed_loop.csv", "timeseries.csv", "summary.json")
+
+
+def full_plan(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[OcpResult, LightsResult | None]:
+    """The full-horizon optimum of a route (through its lights, when it has any)."""
+    if route.lights:
+        lights = optimize_lights(vehicle, route, trip_time_s, comfort=comfort,
+                                 margin_s=margin_s, baselines=False, progress=progress)  # fmt: skip
+        return lights.optimum, lights
+    return optimize(vehicle, route=route, trip_time_s=trip_time_s, comfort=comfort,
+                    progress=progress), None  # fmt: skip
+
+
+def replan(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    *,
+    horizon_s: float = 30.0,
+    step_s: float = 1.0,
+    disturbances: tuple[Disturbance, ...] | list[Disturbance] = (),
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+    plan: OcpResult | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> ReplanResult:
+    """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
+
+    Parameters
+    ----------
+    vehicle, route, trip_time_s
+        As for :func:`evplan.ocp.optimize` (``route=``) [s].
+    horizon_s : float
+        Length of the moving horizon [s] (a multiple of ``step_s``).
+    step_s : float
+        Replanning period and the horizon's interval [s].
+    disturbances : sequence of Disturbance
+        What the planner does not know in advance (see :class:`Disturbance`).
+    plan : OcpResult, optional
+        The full-horizon plan to track (default: solved here, see :func:`full_plan`).
+    progress : callable, optional
+        Called with a line about every 30 steps.
+
+    Returns
+    -------
+    ReplanResult
+        ``success`` False when the vehicle did not reach the end within the plan's trip
+        time plus five minutes.
+    """
+    if not (isinstance(horizon_s, int | float) and isinstance(step_s, int | float)):
+        raise InputError("horizon_s and step_s must be numbers", source="horizon_s")
+    n = round(horizon_s / step_s)
+    if n < 2 or abs(n * step_s - horizon_s) > 1e-6 * horizon_s:
+        raise InputError(
+            f"horizon_s ({horizon_s:g}) must be a multiple (≥ 2) of step_s ({step_s:g})",
+            source="horizon_s",
+        )
+    disturbances = tuple(disturbances)
+    for d in disturbances:
+        if d.kind == "light" and not 1 <= d.light <= len(route.lights):
+            raise InputError(
+                f"light #{d.light} does not exist: route {route.name} has "
+                f"{len(route.lights)} lights",
+                source="disturbance",
+            )
+    say = progress or (lambda _m: None)
+    if plan is None:
+        say("full-horizon plan")
+        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    if not plan.success:
+        raise InputError(f"no full-horizon plan to track: {plan.message or plan.status}")
+    nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
+    prof = plan.as_cycle()
+    pt, pd_, pv = prof.time_s, prof.distance_m, prof.speed_mps
+
+    def reference(t):
+        if t >= pt[-1]:
+            return route.length_m, 0.0
+        return float(np.interp(t, pt, pd_)), float(np.interp(t, pt, pv))
+
+    passing = crossings(prof, route.lights)["passing_time_s"].to_numpy() if route.lights else []
+    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+    fns = model_functions(vehicle)
+    p = vehicle.parameter_vector()
+    t, s, v, a, soc = 0.0, 0.0, 0.0, 0.0, vehicle.battery.initial_soc
+    t_end = plan.duration_s + 300.0
+    rows, speeds, times = [], [0.0], [0.0]
+    winds = [_wind_at(disturbances, 0.0)]  # at the samples
+    held, since = None, 0
+    arrived = False
+    while t < t_end:
+        known = _known_lights(route, disturbances, t)
+        windows = []
+        for lt, t_plan in zip(known, passing, strict=True):
+            if s >= lt.position_m:
+                continue
+            lo, hi = lt.green_at(t_plan)
+            if not lo + margin_s <= t_plan <= hi - margin_s:  # the timing moved: next green
+                lo = lt.next_green_s(t_plan)
+                hi = lo + lt.green_s
+            # the plan's window out of reach (the vehicle was held up): the next reachable
+            t_e = t + _earliest_arrival_s(lt.position_m - s, v, v_top, comfort)
+            while t_e > hi - step_s:
+                lo = lt.next_green_s(hi + 1e-6)
+                hi = lo + lt.green_s
+            windows.append((lt, lo, hi))
+        sol = nlp.solve(t_s=t, position_m=s, speed_mps=v, acceleration_mps2=a, soc=soc,
+                        reference=reference, windows=windows, arrival_s=pt[-1])  # fmt: skip
+        if sol["success"]:
+            held, since = sol["speed_mps"], 1
+        else:  # fall back on the last successful plan, one step further on
+            since += 1
+        if held is not None and since < held.size:
+            v_cmd = float(held[since])
+        else:  # no plan left: brake gently
+            v_cmd = max(v - comfort.max_deceleration_mps2 * step_s, 0.0)
+        v_cmd = max(v_cmd, 0.0)
+        for d in disturbances:
+            if d.kind == "lead" and d.active(t):
+                v_cmd = min(v_cmd, max(d.value, v - comfort.max_deceleration_mps2 * step_s))
+        # never past the end of the route
+        v_cmd = min(v_cmd, max(2 * (route.length_m - s) / step_s - v, 0.0))
+        # the wind at the samples, its interval mean on the interval (as evplan.simulate)
+        wind = 0.5 * (_wind_at(disturbances, t) + _wind_at(disturbances, t + step_s))
+        s_next = s + 0.5 * (v + v_cmd) * step_s
+        grade = 0.5 * (float(nlp.grade_fn(s)) + float(nlp.grade_fn(s_next)))
+        a_new = (v_cmd - v) / step_s
+        soc_next = float(fns.step(soc, 0.5 * (v + v_cmd), a_new, grade, wind, step_s, p)[0])
+        rows.append({
+            "time_s": t, "position_m": s, "speed_mps": v, "acceleration_mps2": a, "soc": soc,
+            "plan_position_m": reference(t)[0], "command_mps": v_cmd,
+            "wind_speed_mps": _wind_at(disturbances, t),
+            "solve_time_s": sol["solve_time_s"], "iterations": sol["iterations"],
+            "success": sol["success"], "status": sol["status"],
+            "terminal_slack_m": sol["terminal_slack_m"],
+        })  # fmt: skip
+        s = s_next
+        v, a, soc, t = v_cmd, a_new, soc_next, t + step_s
+        times.append(t)
+        speeds.append(v)
+        winds.append(_wind_at(disturbances, t))
+        if len(rows) % 30 == 0:
+            say(
+                f"t = {t:.0f} s, {s:.0f} of {route.length_m:.0f} m, {sol['solve_time_s'] * 1e3:.0f} ms"
+            )
+        if s >= route.length_m - 0.05 and v < 0.05:
+            arrived = True
+            break
+    trace = pd.DataFrame(rows)
+    sim = None
+    if arrived:
+        cyc = DriveCycle(
+            name=f"{route.name}_closed_loop", time_s=np.asarray(times),
+            speed_mps=np.where(np.asarray(speeds) < 1e-9, 0.0, speeds),
+            provenance=f"evplan receding-horizon closed loop on {route.name}",
+        )  # fmt: skip
+        d = cyc.distance_m
+        grade = np.asarray(nlp.grade_fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
+        cyc = cyc.replace(grade=grade, wind_speed_mps=np.asarray(winds))
+        sim = simulate(vehicle, cyc)
+    return ReplanResult(
+        route=route, vehicle=vehicle, trip_time_limit_s=float(trip_time_s),
+        horizon_s=float(horizon_s), step_s=float(step_s), disturbances=disturbances, plan=plan,
+        trace=trace, simulation=sim, plant_soc_drop=vehicle.battery.initial_soc - soc,
+        arrived=arrived, build_time_s=nlp.build_time_s,
+    )  # fmt: skip
+
+
+__all__ = ["Disturbance", "HorizonNLP", "ReplanResult", "full_plan", "parse_disturbance", "replan"]
