@@ -609,9 +609,8 @@ def replan(
         speeds.append(v)
         winds.append(_wind_at(disturbances, t))
         if len(rows) % 30 == 0:
-            say(
-                f"t = {t:.0f} s, {s:.0f} of {route.length_m:.0f} m, {sol['solve_time_s'] * 1e3:.0f} ms"
-            )
+            ms = sol["solve_time_s"] * 1e3
+            say(f"t = {t:.0f} s, {s:.0f} of {route.length_m:.0f} m, last replan {ms:.0f} ms")
         if s >= route.length_m - 0.05 and v < 0.05:
             arrived = True
             break
