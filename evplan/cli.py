@@ -512,6 +512,52 @@ def _optimize_lights(args, vehicle, route, comfort) -> int:
     return 0
 
 
+def _cmd_replan(args) -> int:
+    from evplan.model import load_vehicle
+    from evplan.ocp.replan import REPLAN_FILES, parse_disturbance, replan
+    from evplan.ocp.route import load_route
+    from evplan.reports.lights import write_replan_report
+
+    vehicle = load_vehicle(args.vehicle)
+    route = load_route(args.route)
+    if not 0 < args.trip_time_s < float("inf"):
+        raise EvplanError(f"--trip-time-s must be positive, got {args.trip_time_s:g}")
+    disturbances = [
+        parse_disturbance(kind, text)
+        for kind in ("gust", "lead", "light")
+        for text in getattr(args, kind) or []
+    ]
+    out = _outputs(args, [*REPLAN_FILES, "replan.pdf"])
+    _say(args)(
+        f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "
+        f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s"
+    )
+    res = replan(
+        vehicle, route, args.trip_time_s, horizon_s=args.horizon_s, step_s=args.step_s,
+        disturbances=disturbances, comfort=_comfort(args), margin_s=args.margin_s,
+        progress=_say(args),
+    )  # fmt: skip
+    s = res.summary()
+    print(f"{route.name}: {s['replans']} replans of {args.horizon_s:g} s")
+    if res.success:
+        print(
+            f"  closed loop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s; plan "
+            f"{s['plan_soc_drop'] * 100:.4f} %-pt in {s['plan_duration_s']:.0f} s; energy gap "
+            f"{s['energy_gap_percent']:+.2f} %"
+        )
+    print(
+        f"  solve time per replan: median {s['solve_time_median_s'] * 1e3:.1f} ms, max "
+        f"{s['solve_time_max_s'] * 1e3:.1f} ms; {s['replans_failed']} failed replans"
+    )
+    if s["lights_passed_on_green"] is False:
+        print("  WARNING: a light was passed on amber or red", file=sys.stderr)
+    _commit(out, res.files(), pdf=("replan.pdf", lambda p: write_replan_report(res, p)))
+    if not res.success:
+        print("evplan: error: the vehicle did not reach the end of the route", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
 def _cmd_pareto(args) -> int:
     from evplan.cycles import load_cycle
     from evplan.model import load_vehicle
@@ -617,6 +663,7 @@ def build_parser() -> argparse.ArgumentParser:
     from evplan import __version__
     from evplan.driving.driver import design_driver
     from evplan.ocp import default_pareto_times, optimize_lights
+    from evplan.ocp.replan import replan
     from evplan.studies import urazel_keskin as paper
 
     parser = argparse.ArgumentParser(
@@ -705,6 +752,51 @@ def build_parser() -> argparse.ArgumentParser:
     )
     _add_ocp_options(opt)
     opt.set_defaults(func=_cmd_optimize)
+
+    rp = sub.add_parser(
+        "replan",
+        help="receding-horizon replanning along a route, with optional disturbances",
+        description="Plan the whole route (through its traffic lights), then drive it in "
+        "closed loop: every --step-s re-solve a --horizon-s horizon from the measured state "
+        "(terminal condition on the full plan), apply its first step to the plant, repeat. "
+        "Writes closed_loop.csv (state, command and solve time per step), timeseries.csv, "
+        "summary.json and replan.pdf.",
+    )
+    rp.add_argument(
+        "--vehicle",
+        default="nissan_leaf_30kwh",
+        help="packaged vehicle name or TOML path (default: %(default)s)",
+    )
+    rp.add_argument("--route", required=True, help="packaged route name or route TOML path")
+    rp.add_argument("--trip-time-s", type=float, required=True, help="trip-time limit [s]")
+    rdef = _defaults(replan)
+    rp.add_argument(
+        "--horizon-s",
+        type=float,
+        default=rdef["horizon_s"],
+        help="length of the moving horizon [s] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--step-s",
+        type=float,
+        default=rdef["step_s"],
+        help="replanning period and horizon interval [s] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--margin-s",
+        type=float,
+        default=rdef["margin_s"],
+        help="the plan passes this far inside every green window [s] (default: %(default)s)",
+    )
+    rp.add_argument("--gust", action="append", metavar="START_S,END_S,WIND_MPS",
+                    help="head-wind gust unknown to the planner (repeatable)")  # fmt: skip
+    rp.add_argument("--lead", action="append", metavar="START_S,END_S,SPEED_KMH",
+                    help="a slower vehicle ahead caps the speed (repeatable)")  # fmt: skip
+    rp.add_argument("--light", action="append", metavar="LIGHT,AT_S,SHIFT_S",
+                    help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at "
+                    "AT_S (repeatable)")  # fmt: skip
+    _add_ocp_options(rp)
+    rp.set_defaults(func=_cmd_replan)
 
     par = sub.add_parser(
         "pareto",

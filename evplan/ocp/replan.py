@@ -401,6 +401,13 @@ class ReplanResult:
         return bool(self.arrived and self.simulation is not None)
 
     @property
+    def final_route(self) -> Route:
+        """The route with the signal plans as known at the end (timing shifts applied)."""
+        return dataclasses.replace(
+            self.route, lights=_known_lights(self.route, self.disturbances, math.inf)
+        )
+
+    @property
     def energy_gap_percent(self) -> float:
         """(closed-loop − plan) SOC drop / plan SOC drop [%] (both re-simulated)."""
         if not self.success:
@@ -413,7 +420,7 @@ class ReplanResult:
         t = tr["solve_time_s"].to_numpy()
         lights = self.route.lights
         cross = (
-            crossings(self.simulation.cycle, _known_lights(self.route, self.disturbances, 1e9))
+            crossings(self.simulation.cycle, self.final_route.lights)
             if self.success and lights
             else None
         )
@@ -524,6 +531,11 @@ def replan(
             f"horizon_s ({horizon_s:g}) must be a multiple (≥ 2) of step_s ({step_s:g})",
             source="horizon_s",
         )
+    if comfort.weight:
+        raise InputError(
+            "the horizon NLP minimises the SOC drop only; use a comfort weight of 0",
+            source="comfort_weight",
+        )
     disturbances = tuple(disturbances)
     for d in disturbances:
         if d.kind == "light" and not 1 <= d.light <= len(route.lights):
@@ -569,7 +581,7 @@ def replan(
                 hi = lo + lt.green_s
             # the plan's window out of reach (the vehicle was held up): the next reachable
             t_e = t + _earliest_arrival_s(lt.position_m - s, v, v_top, comfort)
-            while t_e > hi - step_s:
+            while t_e > hi:
                 lo = lt.next_green_s(hi + 1e-6)
                 hi = lo + lt.green_s
             windows.append((lt, lo, hi))

@@ -208,3 +208,110 @@ def write_lights_report(res: LightsResult, path: str | Path) -> int:
         path, pages(), title=f"evplan traffic lights {res.route.name}",
         footer=eco_footer(res.optimum, res.route) + " · traffic lights",
     )  # fmt: skip
+
+
+# ---------------------------------------------------------------- replanning
+def replan_summary_page(res) -> Figure:
+    """The closed loop against the full-horizon plan, and the per-replan solve times."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    gs = fig.add_gridspec(2, 2, height_ratios=[1, 1.2])
+    s = res.summary()
+    vers = software_versions()
+    dist = s["disturbances"] or ["none"]
+    lines = [
+        f"Receding-horizon replanning: {res.route.name}, {res.vehicle.name}, trip-time limit "
+        f"{res.trip_time_limit_s:.0f} s",
+        "",
+        f"Horizon {res.horizon_s:g} s at {res.step_s:g} s steps, re-solved every step from "
+        "the measured state, warm-started from the previous plan shifted by one step.",
+        "Terminal condition: on the full-horizon plan (position at least, speed equal; "
+        "L1-softened), at the horizon end or the plan's arrival.",
+        "Disturbances (unknown to the planner): " + "; ".join(dist),
+        "",
+    ]
+    if res.success:
+        lines += [
+            f"Closed loop: SOC drop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s; "
+            f"full-horizon plan {s['plan_soc_drop'] * 100:.4f} %-pt in "
+            f"{s['plan_duration_s']:.0f} s: energy gap {s['energy_gap_percent']:+.2f} %",
+            f"Replans: {s['replans']} ({s['replans_failed']} failed, each then drove on the "
+            f"previous plan); solve time median {s['solve_time_median_s'] * 1e3:.1f} ms, 95th "
+            f"percentile {s['solve_time_p95_s'] * 1e3:.1f} ms, max "
+            f"{s['solve_time_max_s'] * 1e3:.1f} ms; {s['iterations_median']:.0f} IPOPT "
+            "iterations (median)",
+        ]
+        if s["lights_passed_on_green"] is not None:
+            lines.append(
+                "Every light passed on green."
+                if s["lights_passed_on_green"]
+                else "A LIGHT WAS PASSED ON RED OR AMBER (see crossings)."
+            )
+    else:
+        lines.append("FAILED: the vehicle did not reach the end of the route.")
+    lines += ["", f"Run {now_text()}; evplan {vers['evplan']}, casadi {vers['casadi']}"]
+    F.text_block(fig.add_subplot(gs[0, :]), lines, fontsize=9)
+    tr = res.trace
+    ax = fig.add_subplot(gs[1, 0])
+    ax.plot(tr["time_s"], tr["solve_time_s"] * 1e3, color=F.COLORS["speed"], lw=0.8)
+    bad = tr[~tr["success"]]
+    ax.plot(bad["time_s"], bad["solve_time_s"] * 1e3, "x", color=F.COLORS["power"],
+            label="failed replan")  # fmt: skip
+    ax.axhline(100, color="k", ls="--", lw=0.8)
+    ax.annotate("100 ms goal", (0, 100), xytext=(3, 3), textcoords="offset points", fontsize=8)
+    ax.set_xlabel("Time [s]")
+    ax.set_ylabel("Solve time per replan [ms]")
+    ax.grid(True, lw=0.3)
+    if len(bad):
+        ax.legend(fontsize=8)
+    ax2 = fig.add_subplot(gs[1, 1])
+    ax2.hist(tr["solve_time_s"] * 1e3, bins=40, color=F.COLORS["speed"])
+    ax2.set_xlabel("Solve time per replan [ms]")
+    ax2.set_ylabel("Replans")
+    ax2.grid(True, lw=0.3)
+    return fig
+
+
+def replan_drive_page(res) -> Figure:
+    """Distance-time plane (signal bands) and speed: closed loop against the plan."""
+    fig = F.new_figure(F.A4_LANDSCAPE)
+    ax1, ax2 = fig.subplots(1, 2)
+    plan = res.plan.simulation.timeseries
+    runs = [("plan", plan)]
+    if res.simulation is not None:
+        runs.append(("closed_loop", res.simulation.timeseries))
+    t_max = max(float(r["time_s"].iloc[-1]) for _, r in runs) * 1.03
+    if res.route.lights:  # as known at the end: timing shifts applied
+        signal_bands(ax1, res.final_route, t_max)
+    for name, ts in runs:
+        label, color = DRIVES[name]
+        ax1.plot(ts["time_s"], ts["distance_m"], color=color, lw=1.1, label=label)
+        ax2.plot(ts["time_s"], ts["speed_mps"] * 3.6, color=color, lw=1, label=label)
+    for d in res.disturbances:
+        if d.kind != "light":
+            for ax in (ax1, ax2):
+                ax.axvspan(d.start_s, d.end_s, color="0.5", alpha=0.15, lw=0)
+        else:
+            ax1.axvline(d.start_s, color="0.4", ls=":", lw=0.8)
+    ax1.set_xlim(0, t_max)
+    ax1.set_xlabel("Time [s]")
+    ax1.set_ylabel("Distance [m]")
+    ax1.set_title("Distance-time plane (grey: disturbances)", loc="left", fontsize=10)
+    ax2.set_xlabel("Time [s]")
+    ax2.set_ylabel("Speed [km/h]")
+    ax2.set_title("Speed", loc="left", fontsize=10)
+    for ax in (ax1, ax2):
+        ax.grid(True, lw=0.3)
+        ax.legend(loc="upper left", fontsize=8)
+    return fig
+
+
+def write_replan_report(res, path: str | Path) -> int:
+    """PDF of a receding-horizon run: summary with solve times, then the drive."""
+    from evplan.reports.pdf import write_pdf
+
+    def pages():
+        yield replan_summary_page(res)
+        yield replan_drive_page(res)
+
+    footer = eco_footer(res.plan, res.route) + " · receding horizon"
+    return write_pdf(path, pages(), title=f"evplan replanning {res.route.name}", footer=footer)
