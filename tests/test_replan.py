@@ -91,3 +91,8 @@ def test_cli_replan_writes_trace_times_and_report(tmp_path, capsys):
     tr = pd.read_csv(out / "closed_loop.csv")
     assert {"time_s", "position_m", "speed_mps", "soc", "solve_time_s", "iterations"} <= set(tr)
     assert (out / "replan.pdf").stat().st_size > 10_000
+
+
+def test_route_with_stop_signs_is_refused_with_the_reason():
+    with pytest.raises(InputError, match="stop signs"):
+        replan(LEAF, load_route("flat_town"), 500.0)

@@ -120,7 +120,9 @@ class Disturbance:
 def parse_disturbance(kind: str, text: str) -> Disturbance:
     """``gust``/``lead``: ``"START,END,VALUE"``; ``light``: ``"LIGHT,AT_S,SHIFT_S"``."""
     parts = text.split(",")
-    what = "LIGHT,AT_S,SHIFT_S" if kind == "light" else "START_S,END_S,VALUE"
+    what = {"light": "LIGHT,AT_S,SHIFT_S", "lead": "START_S,END_S,SPEED_KMH"}.get(
+        kind, "START_S,END_S,WIND_MPS"
+    )
     try:
         nums = [float(p) for p in parts]
     except ValueError:
@@ -530,6 +532,13 @@ def replan(
         raise InputError(
             f"horizon_s ({horizon_s:g}) must be a multiple (≥ 2) of step_s ({step_s:g})",
             source="horizon_s",
+        )
+    if route.stops:
+        raise InputError(
+            f"route {route.name} has {len(route.stops)} stop signs; the replanning horizon "
+            "models traffic lights and speed limits but not stop signs yet (a vehicle held "
+            "before one stalled in testing); use a route without [[stop]] entries",
+            source="route",
         )
     if comfort.weight:
         raise InputError(
