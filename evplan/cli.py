@@ -553,7 +553,8 @@ def _cmd_replan(args) -> int:
         print("  WARNING: a light was passed on amber or red", file=sys.stderr)
     _commit(out, res.files(), pdf=("replan.pdf", lambda p: write_replan_report(res, p)))
     if not res.success:
-        print("evplan: error: the vehicle did not reach the end of the route", file=sys.stderr)
+        why = "the battery was depleted" if s["depleted"] else "it did not reach the end"
+        print(f"evplan: error: the closed loop failed: {why}", file=sys.stderr)
         return EXIT_FAILED
     return 0
 

@@ -186,6 +186,16 @@ def to_json(doc: Any) -> str:
     return json.dumps(_finite(doc), indent=2, default=json_default) + "\n"
 
 
+def write_files(out_dir: str | Path, names: Iterable[str], files: dict[str, str]) -> Path:
+    """Write ``files`` (``{name: text}``) into ``out_dir`` as one :class:`OutputSet` that
+    may hold ``names`` (so a file of an earlier run that this one does not write is
+    removed, never a foreign file); returns ``out_dir``."""
+    with OutputSet(out_dir, names) as out:
+        for name, text in files.items():
+            out.write(name, text)
+    return Path(out_dir)
+
+
 class OutputSet:
     """The files one run writes into one folder, written together or not at all.
 

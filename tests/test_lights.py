@@ -84,8 +84,19 @@ def test_signal_phases_windows_and_next_green():
 def test_window_sequences_drop_unreachable_combinations():
     windows = [[(10.0, 20.0), (50.0, 60.0)], [(15.0, 25.0), (40.0, 45.0), (70.0, 80.0)]]
     # 30 s at least from light 1 to light 2
-    seqs = window_sequences(windows, np.array([5.0, 35.0]))
-    assert seqs == [(0, 1), (0, 2), (1, 2)]
+    seqs, cut = window_sequences(windows, np.array([5.0, 35.0]))
+    assert seqs == [(0, 1), (0, 2), (1, 2)] and not cut
+    # carrying only the 1 partial sequence nearest t* = (55, 72) per light: window 2 at
+    # light 1, then of its reachable windows the one holding 72 s
+    seqs, cut = window_sequences(windows, np.array([5.0, 35.0]), np.array([55.0, 72.0]), keep=1)
+    assert seqs == [(1, 2)] and cut
+
+
+def test_many_lights_do_not_blow_up_the_window_search():
+    windows = [[(60.0 * j + 1, 60.0 * j + 29) for j in range(40)] for _ in range(12)]
+    t_fast = np.arange(12) * 20.0
+    seqs, cut = window_sequences(windows, t_fast, t_fast + 100.0, keep=50)
+    assert cut and 0 < len(seqs) <= 50  # 40**12 combinations without the cut
 
 
 def test_candidate_windows_cover_the_drive_at_the_limit():

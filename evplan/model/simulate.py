@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike
 
 from evplan.cycles import DriveCycle
 from evplan.errors import BatteryPowerError, InputError
-from evplan.io import OutputSet, to_json
+from evplan.io import to_json, write_files
 from evplan.model.equations import (
     BATTERY_OUTPUTS,
     CHUNK,
@@ -154,10 +154,7 @@ class SimulationResult:
         Both files are written together or not at all (see :class:`evplan.io.OutputSet`);
         a file of those names that evplan did not write is never overwritten.
         """
-        with OutputSet(out_dir, SIMULATION_FILES) as out:
-            for name, text in self.files().items():
-                out.write(name, text)
-        return Path(out_dir)
+        return write_files(out_dir, SIMULATION_FILES, self.files())
 
 
 def _miss_digest(misses: pd.DataFrame) -> dict:

@@ -15,7 +15,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
-from evplan.io import OutputSet, to_json
+from evplan.io import to_json, write_files
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.bounds import lower_bounds
@@ -206,10 +206,7 @@ class OcpResult:
         ``timeseries.csv`` (the re-simulation), ``comparison.csv`` and ``summary.json``
         as one set (see :class:`evplan.io.OutputSet`); a failed solve writes only
         ``summary.json`` and removes the profile files of an earlier run."""
-        with OutputSet(out_dir, OCP_FILES) as out:
-            for name, text in self.files().items():
-                out.write(name, text)
-        return Path(out_dir)
+        return write_files(out_dir, OCP_FILES, self.files())
 
 
 #: Files :meth:`OcpResult.write` may write.

@@ -27,7 +27,6 @@ lights-blind optimum forced to stop wherever it meets red (:func:`lights_blind_d
 from __future__ import annotations
 
 import dataclasses
-import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -39,7 +38,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
-from evplan.io import OutputSet, to_json
+from evplan.io import to_json, write_files
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, solve_trip
@@ -51,6 +50,9 @@ from evplan.ocp.route import Route, TrafficLight, reference_drive, trip_from_rou
 DEFAULT_MARGIN_S = 1.0
 #: Window sequences solved exhaustively up to this count; beyond it the nearest ones.
 DEFAULT_MAX_SEQUENCES = 12
+#: At most this many partial window sequences are carried from one light to the next
+#: (the nearest to the lights-blind optimum; see :func:`window_sequences`).
+MAX_PARTIAL_SEQUENCES = 2000
 #: Below this speed at a light's position a drive counts as stopped there [m/s].
 STOPPED_MPS = 0.5
 
@@ -238,25 +240,47 @@ def candidate_windows(
 
 
 def window_sequences(
-    windows: list[list[tuple[float, float]]], t_fast: np.ndarray
-) -> list[tuple[int, ...]]:
+    windows: list[list[tuple[float, float]]],
+    t_fast: np.ndarray,
+    t_star: np.ndarray | None = None,
+    *,
+    keep: int | None = None,
+) -> tuple[list[tuple[int, ...]], bool]:
     """Combinations of window indices (one per light) in which every light can still be
-    reached after the previous one, in lexicographic order."""
+    reached after the previous one.
+
+    Built light by light, pruned for reachability, in lexicographic order. With ``keep``
+    (and the reference passing times ``t_star``), each light keeps its ``√keep`` (at least
+    8) windows nearest ``t_star`` (``windows`` is trimmed in place, so the indices refer
+    to the kept windows), and at most ``keep`` partial sequences survive each light, those
+    nearest ``t_star`` (sum of squared distances): many lights or a long trip cannot blow
+    the count up. Returns the sequences and whether anything was cut.
+    """
     travel = np.diff(t_fast)
-    seqs = []
-    for combo in itertools.product(*[range(len(w)) for w in windows]):
-        lo_prev = -math.inf
-        ok = True
-        for i, k in enumerate(combo):
-            lo, hi = windows[i][k]
-            earliest = max(lo, lo_prev + (travel[i - 1] if i else 0.0))
-            if earliest > hi:
-                ok = False
-                break
-            lo_prev = earliest
-        if ok:
-            seqs.append(tuple(combo))
-    return seqs
+    cut = False
+    if keep is not None and t_star is not None:  # per light, the windows nearest t*
+        per_light = max(8, int(math.sqrt(keep)))
+        for i, w in enumerate(windows):
+            if len(w) > per_light:
+                near = sorted(range(len(w)), key=lambda k: _distance_to(w[k], t_star[i]))
+                windows[i] = [w[k] for k in sorted(near[:per_light])]
+                cut = True
+    # (sequence, earliest passing time at its last light, score)
+    partial: list[tuple[tuple[int, ...], float, float]] = [((), -math.inf, 0.0)]
+    for i, w in enumerate(windows):
+        grown = []
+        for seq, t_prev, score in partial:
+            for k, (lo, hi) in enumerate(w):
+                earliest = max(lo, t_prev + (travel[i - 1] if i else 0.0))
+                if earliest <= hi:
+                    d = _distance_to((lo, hi), t_star[i]) if t_star is not None else 0.0
+                    grown.append(((*seq, k), earliest, score + d**2))
+        if keep is not None and len(grown) > keep:
+            grown = sorted(grown, key=lambda g: g[2])[:keep]
+            grown.sort(key=lambda g: g[0])
+            cut = True
+        partial = grown
+    return [seq for seq, _, _ in partial], cut
 
 
 def _distance_to(window: tuple[float, float], t: float) -> float:
@@ -390,10 +414,7 @@ class LightsResult:
 
     def write(self, out_dir: str | Path) -> Path:
         """Write :meth:`files` as one :class:`evplan.io.OutputSet`."""
-        with OutputSet(out_dir, LIGHTS_FILES) as out:
-            for name, text in self.files().items():
-                out.write(name, text)
-        return Path(out_dir)
+        return write_files(out_dir, LIGHTS_FILES, self.files())
 
 
 #: Files :meth:`LightsResult.write` may write.
@@ -454,19 +475,20 @@ def optimize_lights(
     rule = simulate(vehicle, rule_cycle)
 
     windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
-    seqs = window_sequences(windows, t_fast)
-    n_all = len(seqs)
     if blind_plan.success:
         t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
     else:  # rank by the drive at the limit instead
         t_star = t_fast
-    if n_all > max_sequences:
-        seqs.sort(
-            key=lambda q: sum(_distance_to(windows[i][k], t_star[i]) ** 2 for i, k in enumerate(q))
-        )
-        seqs = seqs[:max_sequences]
+    seqs, cut = window_sequences(windows, t_fast, t_star, keep=MAX_PARTIAL_SEQUENCES)
+    n_all = len(seqs)
+    if n_all > max_sequences or cut:
+        seqs = sorted(
+            seqs,
+            key=lambda q: sum(_distance_to(windows[i][k], t_star[i]) ** 2 for i, k in enumerate(q)),
+        )[:max_sequences]
+        of = f"more than {MAX_PARTIAL_SEQUENCES}" if cut else f"{n_all}"
         method = (
-            f"the {max_sequences} of {n_all} feasible window sequences nearest the "
+            f"the {len(seqs)} of {of} feasible window sequences nearest the "
             "lights-blind optimum's passing times, each solved"
         )
     else:
@@ -500,8 +522,9 @@ def optimize_lights(
             if not seqs
             else f"none of the {len(seqs)} window sequences tried could be solved"
         )
+        kind = "infeasible" if not seqs else "stalled"
         best = dataclasses.replace(
-            blind_plan, success=False, message=f"infeasible: {why}", failure="infeasible",
+            blind_plan, success=False, message=f"{kind}: {why}", failure=kind,
             profile=None, simulation=None,
         )  # fmt: skip
         best_w = ()

@@ -45,7 +45,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
-from evplan.io import OutputSet, to_json
+from evplan.io import to_json, write_files
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
@@ -400,7 +400,10 @@ class ReplanResult:
 
     @property
     def success(self) -> bool:
-        return bool(self.arrived and self.simulation is not None)
+        """Arrived, and the re-simulated closed loop did not deplete the battery."""
+        return bool(
+            self.arrived and self.simulation is not None and not self.simulation.summary["depleted"]
+        )
 
     @property
     def final_route(self) -> Route:
@@ -450,6 +453,10 @@ class ReplanResult:
             "build_time_s": self.build_time_s,
             "lights_passed_on_green": bool(cross["green"].all()) if cross is not None else None,
             "max_terminal_slack_m": float(tr["terminal_slack_m"].max()) if t.size else None,
+            "depleted": self.simulation.summary["depleted"] if self.simulation else None,
+            "trace_miss_steps": (
+                self.simulation.summary["trace_miss_steps"] if self.simulation else None
+            ),
         }
         return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
 
@@ -461,10 +468,8 @@ class ReplanResult:
         return out
 
     def write(self, out_dir: str | Path) -> Path:
-        with OutputSet(out_dir, REPLAN_FILES) as out:
-            for name, text in self.files().items():
-                out.write(name, text)
-        return Path(out_dir)
+        """Write :meth:`files` as one :class:`evplan.io.OutputSet`."""
+        return write_files(out_dir, REPLAN_FILES, self.files())
 
 
 #: Files :meth:`ReplanResult.write` may write.

@@ -275,6 +275,16 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
             raise InputError(f"{where}: {key} must not be negative, got {v}", source=source)
         return float(v)
 
+    def after_previous(x, prev, where, what):
+        """``x`` if it lies more than 1 m after the previous entry's position."""
+        if x <= prev + 1.0:
+            raise InputError(
+                f"{where}: position_m ({x:g}) must be more than 1 m after the previous "
+                f"{what} ({prev:g} m); {what}s must be sorted",
+                source=source,
+            )
+        return x
+
     def entries(name):
         items = data.get(name, [])
         if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
@@ -338,13 +348,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
                 f"({length:g} m); the trip ends at rest anyway",
                 source=source,
             )
-        if x <= prev + 1.0:
-            raise InputError(
-                f"{where}: position_m ({x:g}) must be more than 1 m after the "
-                f"previous stop ({prev:g} m); stops must be sorted",
-                source=source,
-            )
-        prev = x
+        prev = after_previous(x, prev, where, "stop")
         stops.append((x, dwell))
 
     lights = []
@@ -371,12 +375,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
                 f"its ends (0 and {length:g} m)",
                 source=source,
             )
-        if x <= prev + 1.0:
-            raise InputError(
-                f"{where}: position_m ({x:g}) must be more than 1 m after the previous "
-                f"light ({prev:g} m); lights must be sorted",
-                source=source,
-            )
+        prev = after_previous(x, prev, where, "light")
         near = [p for p, _ in stops if abs(p - x) <= 1.0]
         if near:
             raise InputError(
@@ -384,7 +383,6 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
                 "a light and a stop sign cannot share a position",
                 source=source,
             )
-        prev = x
         name = lt.get("name", "")
         if not isinstance(name, str):
             raise InputError(f"{where}: name must be a string, got {name!r}", source=source)

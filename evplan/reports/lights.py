@@ -247,7 +247,8 @@ def replan_summary_page(res) -> Figure:
                 else "A LIGHT WAS PASSED ON RED OR AMBER (see crossings)."
             )
     else:
-        lines.append("FAILED: the vehicle did not reach the end of the route.")
+        why = "the battery was depleted" if s["depleted"] else "it did not reach the end"
+        lines.append(f"FAILED: {why}.")
     lines += ["", f"Run {now_text()}; evplan {vers['evplan']}, casadi {vers['casadi']}"]
     F.text_block(fig.add_subplot(gs[0, :]), lines, fontsize=9)
     tr = res.trace
