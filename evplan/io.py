@@ -19,7 +19,6 @@ Every command that writes results goes through :class:`OutputSet`:
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import json
 import math
@@ -33,6 +32,7 @@ from typing import Any
 import numpy as np
 
 from evplan.errors import InputError, OutputError
+from evplan.validate import did_you_mean
 
 #: Name of the manifest file evplan keeps in every output folder it writes.
 MANIFEST_NAME = ".evplan-manifest.json"
@@ -112,8 +112,7 @@ def resolve(
         return path, str(name_or_path)
     name = str(name_or_path)
     if name not in packaged:
-        close = difflib.get_close_matches(name, list(packaged), n=1)
-        hint = f" Did you mean {close[0]!r}?" if close else ""
+        hint = did_you_mean(name, packaged)
         raise InputError(
             f"unknown {kind} {name!r}.{hint} Packaged: {', '.join(packaged) or 'none'}; "
             f"or give the path of a {what} file",

@@ -15,6 +15,7 @@ ROOT = PKG.parent
 #: evplan's layers, lowest first: a module may import its own subpackage and lower layers.
 LAYERS = (
     ("evplan.errors", "evplan.units"),
+    ("evplan.validate",),
     ("evplan.io",),
     ("evplan.cycles",),
     ("evplan.model",),

@@ -20,9 +20,7 @@ coordinates off the globe, missing values.
 
 from __future__ import annotations
 
-import csv
 import datetime as dt
-import math
 import warnings
 from dataclasses import dataclass
 from pathlib import Path
@@ -34,6 +32,7 @@ from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
 from evplan.errors import EvplanWarning, InputError
 from evplan.io import read_text_file
 from evplan.units import kmh_to_mps
+from evplan.validate import read_table
 
 #: Mean Earth radius (IUGG) [m].
 EARTH_RADIUS_M = 6_371_008.8
@@ -188,53 +187,25 @@ def _read_gpx(text: str, src: str):
     return t, lat, lon, ele, spd, where
 
 
-_NAMES = {
-    "time": ("time_s", "timestamp"),
-    "lat": ("latitude", "lat"),
-    "lon": ("longitude", "lon", "lng"),
-    "ele": ("elevation_m", "altitude_m", "ele"),
-    "spd": ("speed_mps", "speed_kmh"),
-    "lim": ("speed_limit_kmh", "speed_limit_mps"),
+def _timestamp(cell: str) -> float:
+    """An ISO 8601 time stamp as seconds since the epoch (ValueError if it is none)."""
+    return dt.datetime.fromisoformat(cell.replace("Z", "+00:00")).timestamp()
+
+
+#: Role -> accepted headers (lower case) and the factor to SI (or a parser).
+_COLUMNS = {
+    "time": {"time_s": 1.0, "timestamp": _timestamp},
+    "lat": {"latitude": 1.0, "lat": 1.0},
+    "lon": {"longitude": 1.0, "lon": 1.0, "lng": 1.0},
+    "ele": {"elevation_m": 1.0, "altitude_m": 1.0, "ele": 1.0},
+    "spd": {"speed_mps": 1.0, "speed_kmh": kmh_to_mps(1.0)},
+    "lim": {"speed_limit_kmh": kmh_to_mps(1.0), "speed_limit_mps": 1.0},
 }
 
 
 def _read_csv(text: str, src: str):
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
-        raise InputError("empty file", source=src)
-    head = [h.strip().lower() for h in rows[0]]
-    col = {}
-    for role, names in _NAMES.items():
-        found = [n for n in names if n in head]
-        if found:
-            col[role] = (found[0], head.index(found[0]))
-    for role in ("time", "lat", "lon"):
-        if role not in col:
-            raise InputError(f"missing a {' or '.join(_NAMES[role])} column", source=src)
-    data = {role: [] for role in col}
-    where = []
-    for line, row in enumerate(rows[1:], start=2):
-        if not any(c.strip() for c in row):
-            continue
-        where.append(f"line {line}")
-        for role, (cname, i) in col.items():
-            cell = row[i].strip() if i < len(row) else ""
-            try:
-                if role == "time" and cname == "timestamp":
-                    value = dt.datetime.fromisoformat(cell.replace("Z", "+00:00")).timestamp()
-                else:
-                    value = float(cell)
-            except ValueError:
-                raise InputError(f"line {line}: {cname} {cell!r} is not a number or time",
-                                 source=src) from None  # fmt: skip
-            if not math.isfinite(value):
-                raise InputError(f"line {line}: {cname} must be finite", source=src)
-            data[role].append(value)
-    arr = {k: np.asarray(v, float) for k, v in data.items()}
-    spd = arr.get("spd")
-    if spd is not None and col["spd"][0] == "speed_kmh":
-        spd = kmh_to_mps(spd)
-    lim = arr.get("lim")
-    if lim is not None and col["lim"][0] == "speed_limit_kmh":
-        lim = kmh_to_mps(lim)
+    table = read_table(text, src, _COLUMNS, required=("time", "lat", "lon"), strict=False)
+    arr = table.values
+    where = [table.where(k) for k in range(table.lines.size)]
+    spd, lim = arr.get("spd"), arr.get("lim")
     return arr["time"], arr["lat"], arr["lon"], arr.get("ele"), spd, where, lim

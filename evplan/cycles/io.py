@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import csv
 import hashlib
-import io
 import re
 import tomllib
 import warnings
@@ -20,6 +18,7 @@ from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
 from evplan.errors import EvplanWarning, InputError
 from evplan.io import is_path, read_text_file, resolve
 from evplan.units import FT_TO_M, kmh_to_mps, mph_to_mps
+from evplan.validate import read_table
 
 _DATA = resources.files("evplan.cycles") / "data"
 
@@ -184,81 +183,17 @@ def read_csv(
     """
     path = Path(path)
     src = str(path)
-    text = read_text_file(path)
-    try:
-        rows = [
-            (i + 1, r)
-            for i, r in enumerate(csv.reader(io.StringIO(text)))
-            if any(c.strip() for c in r)
-        ]
-    except csv.Error as exc:
-        raise InputError(f"not a readable CSV file ({exc})", source=src) from None
-    if not rows:
-        raise InputError("empty file: expected a header line and data rows", source=src)
-    header_line, header = rows[0]
-    data = rows[1:]
-    if not data:
-        raise InputError("no data rows after the header", source=src, row=header_line)
-
-    roles: dict[str, tuple[int, float, str]] = {}
-    for col, raw in enumerate(header):
-        key = _norm(raw)
-        for role, table in (
-            ("time", _TIME),
-            ("speed", _SPEED),
-            ("grade", _GRADE),
-            ("elevation", _ELEV),
-            ("wind", _WIND),
-        ):
-            if key in table:
-                if role in roles:
-                    raise InputError(
-                        f"columns {header[roles[role][0]]!r} and {raw!r} both give {role}; "
-                        "keep one",
-                        source=src,
-                        row=header_line,
-                    )
-                roles[role] = (col, table[key], raw)
-                break
-        else:
-            raise InputError(
-                f"unknown column {raw!r}. Accepted: {_ACCEPTED}", source=src, row=header_line
-            )
-    for need in ("time", "speed"):
-        if need not in roles:
-            raise InputError(
-                f"missing {need} column. Accepted: {_ACCEPTED}", source=src, row=header_line
-            )
-    if "grade" in roles and "elevation" in roles:
-        raise InputError("give grade or elevation, not both", source=src, row=header_line)
-
-    n = len(data)
-    line_no = np.array([ln for ln, _ in data])
-    values = {}
-    for role, (col, factor, raw) in roles.items():
-        arr = np.empty(n)
-        for k, (ln, r) in enumerate(data):
-            if col >= len(r) or not r[col].strip():
-                raise InputError(f"missing value in column {raw!r}", source=src, row=ln)
-            try:
-                arr[k] = float(r[col])
-            except ValueError:
-                raise InputError(
-                    f"value {r[col].strip()!r} in column {raw!r} is not a number",
-                    source=src,
-                    row=ln,
-                ) from None
-            if not np.isfinite(arr[k]):
-                raise InputError(
-                    f"value {r[col].strip()!r} in column {raw!r} is not finite", source=src, row=ln
-                )
-        values[role] = arr * factor
-    for ln, r in data:
-        if len(r) > len(header):
-            raise InputError(
-                f"{len(r)} fields but the header has {len(header)}", source=src, row=ln
-            )
-
+    table = read_table(
+        read_text_file(path),
+        src,
+        {"time": _TIME, "speed": _SPEED, "grade": _GRADE, "elevation": _ELEV, "wind": _WIND},
+        required=("time", "speed"),
+        accepted=_ACCEPTED,
+        normalise=_norm,
+    )
+    if "grade" in table and "elevation" in table:
+        raise InputError("give grade or elevation, not both", source=src, row=table.header_line)
+    values, line_no, n = table.values, table.lines, table.lines.size
     t, v = values["time"], values["speed"]
     wind = values.get("wind", np.zeros(n))
     cname = name or path.stem
@@ -270,7 +205,7 @@ def read_csv(
             provenance=f"read from {path}",
         )  # fmt: skip
     validate_trace(cname, t, v, np.zeros(n), wind, source=src, rows=line_no)
-    column = roles["elevation"][2]
+    column = table.headers["elevation"]
     raw = values["elevation"]
     validate_elevation(cname, raw, source=src, rows=line_no, column=column)
     window = DEFAULT_ELEVATION_WINDOW_M if elevation_window_m is None else elevation_window_m

@@ -60,6 +60,7 @@ from evplan.model.params import (
     Vehicle,
     vehicle_to_toml,
 )
+from evplan.validate import is_finite
 
 #: FASTSim 3.1's constant air density [kg/m³] (``SimParams.f2_const_air_density``).
 FASTSIM_AIR_DENSITY_KGPM3 = 1.17284769327768
@@ -157,9 +158,7 @@ def _get(d: dict, path: str, source: str, *, kind: type | tuple = (int, float)):
         if not isinstance(node, dict) or key not in node:
             raise InputError(f"missing key {path!r} (a FASTSim 3 vehicle has it)", source=source)
         node = node[key]
-    if kind in ((int, float), float) and (
-        isinstance(node, bool) or not isinstance(node, int | float) or not math.isfinite(node)
-    ):
+    if kind in ((int, float), float) and (not is_finite(node)):
         raise InputError(f"{path} must be a finite number, got {node!r}", source=source)
     if kind is dict and not isinstance(node, dict):
         raise InputError(f"{path} must be a mapping, got {node!r}", source=source)

@@ -12,7 +12,6 @@ physical range are errors that state the range.
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import functools
 import math
 from dataclasses import dataclass, field
@@ -24,6 +23,7 @@ import numpy as np
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.units import rpm_to_radps
+from evplan.validate import is_finite, is_number, read_table, unknown
 
 
 def _p(lo=None, hi=None, *, lo_open=False, doc=""):
@@ -398,17 +398,11 @@ class Vehicle:
 def _split(name: str) -> tuple[str, str]:
     sec, _, key = name.partition(".")
     if sec not in _SECTIONS:
-        raise InputError(_unknown(sec, list(_SECTIONS), "section"), source=name)
+        raise InputError(unknown(sec, list(_SECTIONS), "section"), source=name)
     names = [f.name for f in dataclasses.fields(_SECTIONS[sec])]
     if key not in names:
-        raise InputError(_unknown(key, names, f"key in [{sec}]"), source=name)
+        raise InputError(unknown(key, names, f"key in [{sec}]"), source=name)
     return sec, key
-
-
-def _unknown(key: str, valid: list[str], what: str) -> str:
-    close = difflib.get_close_matches(key, valid, n=1, cutoff=0.5)
-    hint = f" Did you mean {close[0]!r}?" if close else ""
-    return f"unknown {what} {key!r}.{hint} Valid: {', '.join(valid)}"
 
 
 def _validate_section(sec: str, obj, source: str) -> None:
@@ -423,7 +417,7 @@ def _validate_section(sec: str, obj, source: str) -> None:
             continue
         if "range" not in f.metadata:
             continue
-        if isinstance(value, bool) or not isinstance(value, int | float):
+        if not is_number(value):
             raise InputError(f"must be a number, got {value!r}", source=where)
         if f.metadata.get("integer") and not isinstance(value, int):
             raise InputError(f"must be a whole number, got {value!r}", source=where)
@@ -490,39 +484,25 @@ def read_loss_map(path: str | Path) -> dict[str, tuple[float, ...]]:
     point, the points forming a full rectangular grid (any order). Errors name the file
     and the row.
     """
-    import csv
-
     src = str(path)
-    rows = list(csv.reader(read_text_file(path).splitlines()))
-    if not rows:
-        raise InputError("empty file", source=src)
-    head = [h.strip().lower() for h in rows[0]]
-    speed_key = "speed_rpm" if "speed_rpm" in head else "speed_radps"
-    need = ("torque_nm", speed_key, "loss_w")
-    missing = [k for k in need if k not in head]
-    if missing:
-        raise InputError(
-            f"missing column(s) {', '.join(missing)}; need torque_nm, speed_rpm (or "
-            "speed_radps) and loss_w",
-            source=src,
-        )
-    idx = [head.index(k) for k in need]
+    cols = {
+        "torque": {"torque_nm": 1.0},
+        "speed": {"speed_rpm": rpm_to_radps(1.0), "speed_radps": 1.0},
+        "loss": {"loss_w": 1.0},
+    }
+    table = read_table(
+        read_text_file(path), src, cols, required=tuple(cols),
+        accepted="torque_nm, speed_rpm (or speed_radps) and loss_w",
+    )  # fmt: skip
     pts: dict[tuple[float, float], float] = {}
-    for line, row in enumerate(rows[1:], start=2):
-        if not any(c.strip() for c in row):
-            continue
-        try:
-            t, s, loss = (float(row[i]) for i in idx)
-        except (ValueError, IndexError):
-            raise InputError(
-                f"line {line}: expected three numbers, got {row!r}", source=src
-            ) from None
-        if not all(math.isfinite(x) for x in (t, s, loss)):
-            raise InputError(f"line {line}: values must be finite", source=src)
-        s = rpm_to_radps(s) if speed_key == "speed_rpm" else s
+    for k, (t, s, loss) in enumerate(
+        zip(table["torque"], table["speed"], table["loss"], strict=True)
+    ):
         if (t, s) in pts:
-            raise InputError(f"line {line}: the point ({t:g} N·m, {s:g}) is repeated", source=src)
-        pts[(t, s)] = loss
+            raise InputError(
+                f"the point ({t:g} N·m, {s:g} rad/s) is repeated", source=src, row=table.lines[k]
+            )
+        pts[(float(t), float(s))] = float(loss)
     tq = sorted({t for t, _ in pts})
     sp = sorted({s for _, s in pts})
     if len(pts) != len(tq) * len(sp):
@@ -574,7 +554,7 @@ def _validate_rc(b: Battery, source: str) -> None:
         if not isinstance(values, tuple):
             raise InputError(f"{key} must be a number or a list of numbers", source=where)
         for i, x in enumerate(values):
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            if not is_finite(x):
                 raise InputError(f"{key}[{i}] must be a finite number, got {x!r}", source=where)
     soc = b.cell_rc_soc
     n = len(soc)
@@ -606,7 +586,7 @@ def _validate_tables(b: Battery, source: str) -> None:
         if not isinstance(values, tuple | list):
             raise InputError(f"{key} must be a list of numbers, got {values!r}", source=where)
         for i, x in enumerate(values):
-            if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+            if not is_finite(x):
                 raise InputError(f"{key}[{i}] must be a finite number, got {x!r}", source=where)
     soc, ocv = np.asarray(b.cell_ocv_soc, float), np.asarray(b.cell_ocv_v, float)
     if soc.size < 2 or soc.size != ocv.size:
@@ -671,7 +651,7 @@ def vehicle_from_dict(
     kw: dict[str, Any] = {}
     for sec, table in data.items():
         if sec not in _SECTIONS:
-            raise InputError(_unknown(sec, ["meta", *_SECTIONS], "table"), source=source)
+            raise InputError(unknown(sec, ["meta", *_SECTIONS], "table"), source=source)
         if not isinstance(table, dict):
             raise InputError(f"[{sec}] must be a table", source=source)
         cls = _SECTIONS[sec]
@@ -682,7 +662,7 @@ def vehicle_from_dict(
             table.update(read_loss_map(Path(base_dir or ".") / str(name)))
         for key in table:
             if key not in fields:
-                raise InputError(_unknown(key, list(fields), f"key in [{sec}]"), source=source)
+                raise InputError(unknown(key, list(fields), f"key in [{sec}]"), source=source)
         missing = [
             f.name
             for f in fields.values()

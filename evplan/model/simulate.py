@@ -44,6 +44,7 @@ from evplan.model.equations import (
 from evplan.model.kernels import compiled, kernel_path
 from evplan.model.params import TABLE_PARAMETERS, Vehicle
 from evplan.units import J_PER_WH
+from evplan.validate import did_you_mean
 
 #: Parts of the energy audit that add up to the battery's internal (Voc·I) energy.
 AUDIT_PARTS: tuple[str, ...] = (
@@ -667,10 +668,7 @@ def _variant_vehicles(vehicle: Vehicle, variants: dict) -> tuple[dict, list[Vehi
     arrays = {}
     for name, values in variants.items():
         if name not in allowed:
-            import difflib
-
-            close = difflib.get_close_matches(str(name), allowed, n=1, cutoff=0.6)
-            hint = f" Did you mean {close[0]!r}?" if close else ""
+            hint = did_you_mean(str(name), allowed)
             why = (
                 " (baked into this vehicle's tabulated motor map)"
                 if name in TABLE_PARAMETERS

@@ -23,7 +23,6 @@ edited and solved again.
 
 from __future__ import annotations
 
-import csv
 import dataclasses
 import itertools
 import json
@@ -38,6 +37,7 @@ from evplan.errors import InputError
 from evplan.io import read_text_file
 from evplan.ocp.route import Route, read_route_text
 from evplan.units import mps_to_kmh
+from evplan.validate import read_table
 
 #: Suffixes that make ``--route`` a position log rather than a route file.
 LOG_SUFFIXES = (".gpx", ".csv")
@@ -59,31 +59,11 @@ def read_speed_limits(path: str | Path) -> list[tuple[float, float, float]]:
     (sorted, not overlapping, inside the route) with the row number in the message.
     """
     src = str(path)
-    rows = list(csv.reader(read_text_file(path).splitlines()))
-    if not rows:
-        raise InputError("empty file", source=src)
-    head = [h.strip().lower() for h in rows[0]]
-    need = ("start_m", "end_m", "limit_kmh")
-    missing = [c for c in need if c not in head]
-    if missing:
-        raise InputError(
-            f"missing column {', '.join(missing)} (need {', '.join(need)})", source=src
-        )
-    idx = [head.index(c) for c in need]
-    out = []
-    for line, row in enumerate(rows[1:], start=2):
-        if not any(c.strip() for c in row):
-            continue
-        try:
-            vals = tuple(float(row[i]) for i in idx)
-        except (ValueError, IndexError):
-            raise InputError(f"expected three numbers, got {row!r}", source=src, row=line) from None
-        if not all(math.isfinite(x) for x in vals):
-            raise InputError("values must be finite", source=src, row=line)
-        out.append(vals)
-    if not out:
-        raise InputError("no speed-limit rows", source=src)
-    return out
+    cols = {c: {c: 1.0} for c in ("start_m", "end_m", "limit_kmh")}
+    t = read_table(
+        read_text_file(path), src, cols, required=tuple(cols), accepted="start_m, end_m, limit_kmh"
+    )
+    return [tuple(float(x) for x in row) for row in zip(*t.values.values(), strict=True)]
 
 
 def _rests(v: np.ndarray) -> list[tuple[int, int]]:

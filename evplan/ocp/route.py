@@ -36,7 +36,6 @@ limit never exceeds the posted one.
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -44,11 +43,13 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
+import evplan.validate as validate
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.ocp.problem import Phase, Trip
 from evplan.units import kmh_to_mps
+from evplan.validate import is_finite
 
 _KEYS = {
     "route": {
@@ -253,26 +254,16 @@ def load_route(name_or_path: str | Path) -> Route:
 def read_route_text(text: str, source: str = "<route>") -> Route:
     """Parse and validate route TOML text; errors name the table, entry and key."""
     data = parse_toml(text, source)
-    for table in data:
-        if table not in _KEYS:
-            close = difflib.get_close_matches(table, list(_KEYS), n=1)
-            hint = f" Did you mean {close[0]!r}?" if close else ""
-            raise InputError(
-                f"unknown table [{table}].{hint} Valid: {', '.join(_KEYS)}", source=source
-            )
+    validate.check_keys(data, _KEYS, "table", source=source)
 
     def check_keys(table, entry, where):
-        for k in entry:
-            if k not in _KEYS[table]:
-                close = difflib.get_close_matches(k, sorted(_KEYS[table]), n=1)
-                hint = f" Did you mean {close[0]!r}?" if close else ""
-                raise InputError(f"{where}: unknown key {k!r}.{hint}", source=source)
+        validate.check_keys(entry, sorted(_KEYS[table]), f"key in {where}", source=source)
 
     def num(entry, key, where, *, positive=False, nonneg=False):
         if key not in entry:
             raise InputError(f"{where}: missing {key}", source=source)
         v = entry[key]
-        if isinstance(v, bool) or not isinstance(v, int | float) or not np.isfinite(v):
+        if not is_finite(v):
             raise InputError(f"{where}: {key} must be a number, got {v!r}", source=source)
         if positive and v <= 0:
             raise InputError(f"{where}: {key} must be positive, got {v}", source=source)
@@ -403,10 +394,7 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
 
     def numbers(key):
         values = elev.get(key, [])
-        if not isinstance(values, list) or not all(
-            isinstance(x, int | float) and not isinstance(x, bool) and np.isfinite(x)
-            for x in values
-        ):
+        if not isinstance(values, list) or not all(is_finite(x) for x in values):
             raise InputError(
                 f"[elevation]: {key} must be a list of numbers, got {values!r}", source=source
             )

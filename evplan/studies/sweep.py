@@ -45,6 +45,7 @@ import pandas as pd
 
 from evplan.errors import InputError
 from evplan.io import OutputSet, atomic_write, parse_toml, read_text_file, to_json
+from evplan.validate import did_you_mean
 
 JOBS = ("simulate", "range", "optimize", "forward")
 _KEYS = {
@@ -200,10 +201,7 @@ def _check_names(study: Study, src: str) -> None:
         veh = load_vehicle(_resolve(v, base, ".toml"))
         for name in study.grid:
             if name not in veh.variable_parameters():
-                import difflib
-
-                close = difflib.get_close_matches(name, veh.variable_parameters(), n=1)
-                hint = f" Did you mean {close[0]!r}?" if close else ""
+                hint = did_you_mean(name, veh.variable_parameters())
                 raise InputError(
                     f"{veh.name} cannot vary this.{hint} Variable: see "
                     f"Vehicle.variable_parameters() or evplan vehicles show {veh.name}",
