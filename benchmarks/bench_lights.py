@@ -27,8 +27,10 @@ ROUTE = load_route("three_lights")
 
 def lights() -> None:
     print("three_lights, nissan_leaf_30kwh: window choice (default: exhaustive up to 12)")
-    print(" T [s] | feasible | default picks = exhaustive | default s | exhaustive s | "
-          "saving vs rule / lights-blind [%] | stops rule / blind / optimum")  # fmt: skip
+    print(
+        " T [s] | feasible | default picks = exhaustive | default s | exhaustive s | "
+        "saving vs rule / lights-blind [%] | stops rule / blind / optimum"
+    )
     for T in (300.0, 400.0, 520.0, 600.0):
         t0 = time.perf_counter()
         res = optimize_lights(LEAF, ROUTE, T)

@@ -24,6 +24,7 @@ from evplan.errors import (
     InfeasibleError,
     InputError,
 )
+from evplan.units import m_to_km, mps_to_kmh, s_to_ms, w_to_kw
 
 
 def _fmt_summary(summary: dict, audit: dict) -> str:
@@ -33,7 +34,7 @@ def _fmt_summary(summary: dict, audit: dict) -> str:
             "cycle",
             summary["cycle"] + (" (SURROGATE trace)" if summary["cycle_is_surrogate"] else ""),
         ),
-        ("distance", f"{summary['distance_m'] / 1000:.3f} km in {summary['duration_s']:.0f} s"),
+        ("distance", f"{m_to_km(summary['distance_m']):.3f} km in {summary['duration_s']:.0f} s"),
         (
             "SOC",
             f"{summary['initial_soc'] * 100:.2f} % -> {summary['final_soc'] * 100:.2f} % "
@@ -45,8 +46,8 @@ def _fmt_summary(summary: dict, audit: dict) -> str:
         ),
         (
             "battery power",
-            f"max {summary['max_battery_power_w'] / 1000:.1f} kW, "
-            f"min {summary['min_battery_power_w'] / 1000:.1f} kW (regen)",
+            f"max {w_to_kw(summary['max_battery_power_w']):.1f} kW, "
+            f"min {w_to_kw(summary['min_battery_power_w']):.1f} kW (regen)",
         ),
         (
             "battery current",
@@ -57,17 +58,21 @@ def _fmt_summary(summary: dict, audit: dict) -> str:
         ("trace misses", f"{summary['trace_miss_steps']} steps"),
     ]
     if summary["depleted"]:
-        rows.append((
-            "DEPLETED",
-            f"SOC reached {summary['min_soc_limit'] * 100:.1f} % at "
-            f"t = {summary['depleted_at_s']:.1f} s after {summary['range_m'] / 1000:.3f} km",
-        ))  # fmt: skip
+        rows.append(
+            (
+                "DEPLETED",
+                f"SOC reached {summary['min_soc_limit'] * 100:.1f} % at "
+                f"t = {summary['depleted_at_s']:.1f} s after {m_to_km(summary['range_m']):.3f} km",
+            )
+        )
     if summary["time_at_max_soc_s"] > 0:
-        rows.append((
-            "battery full",
-            f"{summary['time_at_max_soc_s']:.0f} s at max_soc, "
-            f"{summary['soc_limit_friction_wh']:.1f} Wh to the friction brakes",
-        ))  # fmt: skip
+        rows.append(
+            (
+                "battery full",
+                f"{summary['time_at_max_soc_s']:.0f} s at max_soc, "
+                f"{summary['soc_limit_friction_wh']:.1f} Wh to the friction brakes",
+            )
+        )
     width = max(len(k) for k, _ in rows)
     return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
 
@@ -136,7 +141,7 @@ def _simulate_forward(args, vehicle, cycle) -> int:
         f"{s['soc_drop_backward'] * 100:.4f} %-pt ({s['soc_gap_percent']:+.3f} % of the drop)"
     )
     print(
-        f"  tracking: max error {s['max_speed_error_mps'] * 3.6:.2f} km/h, "
+        f"  tracking: max error {mps_to_kmh(s['max_speed_error_mps']):.2f} km/h, "
         f"falls behind in {s['falls_behind_segments']} stretches"
     )
     print("  J2951: " + ", ".join(f"{k} {m[k]:+.3f}" for k in J2951_METRICS))
@@ -265,9 +270,13 @@ def _cmd_vehicles(args) -> int:
 
 
 _IMPORT_OPTIONS = (
-    "vehicle_name", "gear_ratio", "peak_torque_nm", "max_speed_rpm", "pack_voltage_v",
+    "vehicle_name",
+    "gear_ratio",
+    "peak_torque_nm",
+    "max_speed_rpm",
+    "pack_voltage_v",
     "cells_in_series",
-)  # fmt: skip
+)
 
 
 def _import_fastsim(args) -> int:
@@ -362,9 +371,13 @@ def _cmd_calibrate(args) -> int:
         f"figures on {', '.join(keys)} (time step {args.dt_s:g} s)"
     )
     result = cal.calibrate(
-        reference, targets, cycles, parameters=params, objective=args.objective,
+        reference,
+        targets,
+        cycles,
+        parameters=params,
+        objective=args.objective,
         progress=_progress,
-    )  # fmt: skip
+    )
     print(result.report())
     if target is not None:
         command = "evplan " + shlex.join(args.argv)
@@ -405,9 +418,9 @@ def _cmd_reproduce(args) -> int:
     print("  " + " " * 44 + "".join(f"{h:>24}" for h in heads))
     for (cyc, fig), g in f.groupby(["cycle", "figure"], sort=False):
         print(f"  {cyc:<6}{fig:<38}" + "".join(f"{x:>+24.1f}" for x in g.deviation_percent))
-    print(f"wrote into {args.out}/: " + ", ".join(
-        str(p.relative_to(args.out)) for p in rep.written
-    ))  # fmt: skip
+    print(
+        f"wrote into {args.out}/: " + ", ".join(str(p.relative_to(args.out)) for p in rep.written)
+    )
     return 0
 
 
@@ -427,7 +440,8 @@ def _print_ocp(res) -> None:
     if not res.success:
         return
     print(
-        f"  {res.name} ({res.mode}): trip {s['duration_s']:.0f} s, {s['distance_m'] / 1000:.3f} km"
+        f"  {res.name} ({res.mode}): trip {s['duration_s']:.0f} s, "
+        f"{m_to_km(s['distance_m']):.3f} km"
     )
     print(
         f"  SOC drop: optimal {s['predicted_soc_drop'] * 100:.4f} %-pt (re-simulated "
@@ -489,9 +503,13 @@ def _cmd_optimize(args) -> int:
             _say(args)(f"{route.name}: {route.description}")
         _say(args)(f"optimising {route.name} for {vehicle.name} within {limit_s:g} s")
         res = optimize(
-            vehicle, route=route, trip_time_s=limit_s, comfort=comfort,
-            solver=args.solver, progress=_say(args),
-        )  # fmt: skip
+            vehicle,
+            route=route,
+            trip_time_s=limit_s,
+            comfort=comfort,
+            solver=args.solver,
+            progress=_say(args),
+        )
     else:
         mode = args.mode or "same-schedule"
         _say(args)(f"optimising {cycle.name} ({mode}) for {vehicle.name}")
@@ -527,9 +545,14 @@ def _optimize_lights(args, vehicle, route, comfort) -> int:
         f"within {args.trip_time_s:g} s"
     )
     res = optimize_lights(
-        vehicle, route, args.trip_time_s, comfort=comfort, margin_s=args.margin_s,
-        max_sequences=args.max_sequences, progress=_say(args),
-    )  # fmt: skip
+        vehicle,
+        route,
+        args.trip_time_s,
+        comfort=comfort,
+        margin_s=args.margin_s,
+        max_sequences=args.max_sequences,
+        progress=_say(args),
+    )
     s = res.summary()
     print(f"{route.name}: {len(route.lights)} lights, {res.method}")
     if res.success:
@@ -584,10 +607,16 @@ def _cmd_replan(args) -> int:
         f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s"
     )
     res = replan(
-        vehicle, route, args.trip_time_s, horizon_s=args.horizon_s, step_s=args.step_s,
-        disturbances=disturbances, comfort=_comfort(args), margin_s=args.margin_s,
+        vehicle,
+        route,
+        args.trip_time_s,
+        horizon_s=args.horizon_s,
+        step_s=args.step_s,
+        disturbances=disturbances,
+        comfort=_comfort(args),
+        margin_s=args.margin_s,
         progress=_say(args),
-    )  # fmt: skip
+    )
     s = res.summary()
     print(f"{route.name}: {s['replans']} replans of {args.horizon_s:g} s")
     if res.success:
@@ -597,8 +626,8 @@ def _cmd_replan(args) -> int:
             f"{s['energy_gap_percent']:+.2f} %"
         )
     print(
-        f"  solve time per replan: median {s['solve_time_median_s'] * 1e3:.1f} ms, max "
-        f"{s['solve_time_max_s'] * 1e3:.1f} ms; {s['replans_failed']} failed replans"
+        f"  solve time per replan: median {s_to_ms(s['solve_time_median_s']):.1f} ms, max "
+        f"{s_to_ms(s['solve_time_max_s']):.1f} ms; {s['replans_failed']} failed replans"
     )
     if s["lights_passed_on_green"] is False:
         print("  WARNING: a light was passed on amber or red", file=sys.stderr)
@@ -643,8 +672,10 @@ def _cmd_pareto(args) -> int:
     fixed = None
     if out is not None:  # the same-schedule optimum, marked on the front in the report
         fixed = optimize(vehicle, cycle=cycle, comfort=comfort, solver=args.solver)
-    report = ("pareto.pdf", lambda p: write_pareto_report(
-        results, p, fastest_trip_time_s=t_min, same_schedule=fixed))  # fmt: skip
+    report = (
+        "pareto.pdf",
+        lambda p: write_pareto_report(results, p, fastest_trip_time_s=t_min, same_schedule=fixed),
+    )
     _commit(out, pareto_files(results), pdf=report)
     return 0 if all(r.success for r in results) else EXIT_FAILED
 
@@ -666,25 +697,35 @@ def _add_ocp_options(p) -> None:
 
     c = Comfort()
     p.add_argument(
-        "--solver", choices=SOLVERS, default=_defaults(optimize)["solver"],
+        "--solver",
+        choices=SOLVERS,
+        default=_defaults(optimize)["solver"],
         help="NLP solver (default: %(default)s; FATROP rejects this formulation)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--max-acceleration-mps2", type=float, default=c.max_acceleration_mps2,
+        "--max-acceleration-mps2",
+        type=float,
+        default=c.max_acceleration_mps2,
         help="comfort bound on acceleration [m/s²] (default: %(default)s)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--max-deceleration-mps2", type=float, default=c.max_deceleration_mps2,
+        "--max-deceleration-mps2",
+        type=float,
+        default=c.max_deceleration_mps2,
         help="comfort bound on deceleration, positive [m/s²] (default: %(default)s)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--max-jerk-mps3", type=float, default=c.max_jerk_mps3 or 0.0,
+        "--max-jerk-mps3",
+        type=float,
+        default=c.max_jerk_mps3 or 0.0,
         help="bound on the change of acceleration [m/s³]; 0: no bound (default: %(default)s)",
-    )  # fmt: skip
+    )
     p.add_argument(
-        "--comfort-weight", type=float, default=c.weight,
+        "--comfort-weight",
+        type=float,
+        default=c.weight,
         help="weight on the integral of acceleration squared; 0: off (default: %(default)s)",
-    )  # fmt: skip
+    )
     p.add_argument("--out", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr while solving")
 
@@ -851,13 +892,24 @@ def build_parser() -> argparse.ArgumentParser:
         default=rdef["margin_s"],
         help="the plan passes this far inside every green window [s] (default: %(default)s)",
     )
-    rp.add_argument("--gust", action="append", metavar="START_S,END_S,WIND_MPS",
-                    help="head-wind gust unknown to the planner (repeatable)")  # fmt: skip
-    rp.add_argument("--lead", action="append", metavar="START_S,END_S,SPEED_KMH",
-                    help="a slower vehicle ahead caps the speed (repeatable)")  # fmt: skip
-    rp.add_argument("--light", action="append", metavar="LIGHT,AT_S,SHIFT_S",
-                    help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at "
-                    "AT_S (repeatable)")  # fmt: skip
+    rp.add_argument(
+        "--gust",
+        action="append",
+        metavar="START_S,END_S,WIND_MPS",
+        help="head-wind gust unknown to the planner (repeatable)",
+    )
+    rp.add_argument(
+        "--lead",
+        action="append",
+        metavar="START_S,END_S,SPEED_KMH",
+        help="a slower vehicle ahead caps the speed (repeatable)",
+    )
+    rp.add_argument(
+        "--light",
+        action="append",
+        metavar="LIGHT,AT_S,SHIFT_S",
+        help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (repeatable)",
+    )
     _add_ocp_options(rp)
     rp.set_defaults(func=_cmd_replan)
 

@@ -98,3 +98,67 @@ def label(name: str) -> str:
             return f"{quantity[:1].upper()}{quantity[1:]} [{SUFFIX_UNITS[suffix]}]"
     quantity = name.replace("_", " ")
     return f"{quantity[:1].upper()}{quantity[1:]} [-]"
+
+
+#: Coulombs per ampere-hour (SOC by coulomb counting: ``dSOC = −I dt / (3600 C_Ah)``).
+COULOMB_PER_AH = 3600.0
+#: Metres per kilometre; watts per kilowatt; milliseconds per second.
+M_PER_KM = 1000.0
+W_PER_KW = 1000.0
+MS_PER_S = 1000.0
+MOHM_PER_OHM = 1000.0
+
+
+def m_to_km(x: ArrayLike) -> ArrayLike:
+    """Convert m to km."""
+    return x / M_PER_KM
+
+
+def km_to_m(x: ArrayLike) -> ArrayLike:
+    """Convert km to m."""
+    return x * M_PER_KM
+
+
+def w_to_kw(x: ArrayLike) -> ArrayLike:
+    """Convert W to kW."""
+    return x / W_PER_KW
+
+
+def kw_to_w(x: ArrayLike) -> ArrayLike:
+    """Convert kW to W."""
+    return x * W_PER_KW
+
+
+def wh_to_kwh(x: ArrayLike) -> ArrayLike:
+    """Convert Wh to kWh."""
+    return x / W_PER_KW
+
+
+def s_to_ms(x: ArrayLike) -> ArrayLike:
+    """Convert s to ms."""
+    return x * MS_PER_S
+
+
+def s_to_h(x: ArrayLike) -> ArrayLike:
+    """Convert s to h."""
+    return x / S_PER_H
+
+
+def ohm_to_mohm(x: ArrayLike) -> ArrayLike:
+    """Convert Ω to mΩ."""
+    return x * MOHM_PER_OHM
+
+
+def j_to_kwh(x: ArrayLike) -> ArrayLike:
+    """Convert J to kWh."""
+    return x / J_PER_WH / W_PER_KW
+
+
+def c_to_k(x: ArrayLike) -> ArrayLike:
+    """Convert °C to K."""
+    return x + 273.15
+
+
+def k_to_c(x: ArrayLike) -> ArrayLike:
+    """Convert K to °C."""
+    return x - 273.15

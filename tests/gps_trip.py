@@ -55,10 +55,14 @@ def write_gpx(path: Path = OUT) -> None:
     seg = gpxpy.gpx.GPXTrackSegment()
     t0 = dt.datetime(2026, 5, 4, 7, 30, tzinfo=dt.UTC)
     for ti, a, b, e in zip(t, lat, lon, z, strict=True):
-        seg.points.append(gpxpy.gpx.GPXTrackPoint(
-            round(float(a), 7), round(float(b), 7), elevation=round(float(e), 1),
-            time=t0 + dt.timedelta(seconds=float(ti)),
-        ))  # fmt: skip
+        seg.points.append(
+            gpxpy.gpx.GPXTrackPoint(
+                round(float(a), 7),
+                round(float(b), 7),
+                elevation=round(float(e), 1),
+                time=t0 + dt.timedelta(seconds=float(ti)),
+            )
+        )
     trk.segments.append(seg)
     gpx.tracks.append(trk)
     path.parent.mkdir(parents=True, exist_ok=True)

@@ -69,8 +69,9 @@ def test_agrees_with_an_independent_fine_step_integration(rc):
         held.append(x.copy())
     held = np.array(held)
     np.testing.assert_allclose(held[:, 0], ts.soc, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(held[:-1, 1:].sum(axis=1), ts.polarization_voltage_v[1:],
-                               rtol=1e-9, atol=1e-9)  # fmt: skip
+    np.testing.assert_allclose(
+        held[:-1, 1:].sum(axis=1), ts.polarization_voltage_v[1:], rtol=1e-9, atol=1e-9
+    )
     # 2. the continuous DAE, RK4 with the current re-solved in every substep
     x = np.r_[b.initial_soc, 0.0, 0.0]
     socs, pols = [x[0]], [0.0]
@@ -122,8 +123,14 @@ def test_relaxation_at_rest_is_two_exponentials(rc):
 
 def test_negligible_pairs_give_the_r_int_results():
     base = evplan.load_vehicle("nissan_leaf_30kwh")
-    tiny = base.replace(**{"battery.cell_r1_ohm": 1e-12, "battery.cell_c1_f": 1.0,
-                           "battery.cell_r2_ohm": 1e-12, "battery.cell_c2_f": 2.0})  # fmt: skip
+    tiny = base.replace(
+        **{
+            "battery.cell_r1_ohm": 1e-12,
+            "battery.cell_c1_f": 1.0,
+            "battery.cell_r2_ohm": 1e-12,
+            "battery.cell_c2_f": 2.0,
+        }
+    )
     cyc = evplan.load_cycle("wltc_class3b")
     a, b = evplan.simulate(base, cyc), evplan.simulate(tiny, cyc)
     assert tiny.battery.rc_pairs == 2
@@ -202,8 +209,9 @@ def test_bad_rc_tables_are_named(changes, message):
 
 def test_cli_simulate_forward(tmp_path):
     out = tmp_path / "fwd"
-    assert main(["simulate", "--forward", "--vehicle", RC, "--cycle", "udds",
-                 "--out", str(out)]) == 0  # fmt: skip
+    assert (
+        main(["simulate", "--forward", "--vehicle", RC, "--cycle", "udds", "--out", str(out)]) == 0
+    )
     assert (out / "timeseries.csv").exists()
 
 

@@ -168,8 +168,22 @@ def test_packaged_imports_are_the_importers_output():
 def test_cli_import_writes_a_loadable_vehicle(tmp_path, capsys):
     out = tmp_path / "my_leaf.toml"
     src = DATA / "2016_nissan_leaf_30_kwh.yaml"
-    assert main(["vehicles", "import-fastsim", str(src), "--out", str(out),
-                 "--gear-ratio", "8.19", "--peak-torque-nm", "254"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "vehicles",
+                "import-fastsim",
+                str(src),
+                "--out",
+                str(out),
+                "--gear-ratio",
+                "8.19",
+                "--peak-torque-nm",
+                "254",
+            ]
+        )
+        == 0
+    )
     err = capsys.readouterr().err
     assert "RMS error" in err and "udds" in err
     v = evplan.load_vehicle(out)
@@ -228,9 +242,13 @@ def test_the_older_x_f_x_curve_layout_reads_the_same(tmp_path):
     doc = fsi.read_fastsim_yaml(src.read_text())
     em = doc["pt_type"]["BEV"]["em"]
     cur = em["eff_interp_achieved"]
-    em["eff_interp_achieved"] = {"Interp1D": {"x": cur["data"]["grid"][0],
-                                              "f_x": cur["data"]["values"],
-                                              "strategy": cur["strategy"]}}  # fmt: skip
+    em["eff_interp_achieved"] = {
+        "Interp1D": {
+            "x": cur["data"]["grid"][0],
+            "f_x": cur["data"]["values"],
+            "strategy": cur["strategy"],
+        }
+    }
     f = tmp_path / src.name
     f.write_text(yaml.safe_dump(doc))
     a, b = fsi.import_fastsim(src), fsi.import_fastsim(f)

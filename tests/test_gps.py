@@ -59,7 +59,10 @@ def test_a_csv_log_with_timestamps_and_speeds(tmp_path):
     [
         ("time_s,lat,lon\n0,48.1,11.5\n0,48.1,11.5001\n", "line 3: time does not increase"),
         ("time_s,lat,lon\n0,48.1,11.5\n1,98.1,11.5\n", "line 3: latitude 98.1 is off the globe"),
-        ("time_s,lat,lon\n0,48.1,11.5\n1,abc,11.5\n", "line 3: value 'abc' in column 'lat' is not a number"),
+        (
+            "time_s,lat,lon\n0,48.1,11.5\n1,abc,11.5\n",
+            "line 3: value 'abc' in column 'lat' is not a number",
+        ),
         ("time_s,lon\n0,11.5\n", "missing lat column"),
     ],
 )

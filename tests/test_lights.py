@@ -72,8 +72,13 @@ def test_signal_phases_windows_and_next_green():
     lt = TrafficLight(position_m=100.0, green_s=20.0, amber_s=3.0, red_s=17.0, offset_s=7.0)
     assert lt.cycle_s == 40.0
     assert list(lt.is_green([6.9, 7.0, 26.9, 27.0, 46.9, 47.0])) == [
-        False, True, True, False, False, True,
-    ]  # fmt: skip
+        False,
+        True,
+        True,
+        False,
+        False,
+        True,
+    ]
     assert lt.next_green_s(30.0) == 47.0 and lt.next_green_s(10.0) == 10.0
     assert lt.green_at(50.0) == (47.0, 67.0)
     # windows with a 1-s margin that overlap [0, 100], clipped
@@ -176,10 +181,20 @@ def test_lights_blind_and_lights_optima_agree_where_the_blind_plan_meets_green()
 
 def test_impossible_trip_time_is_reported_infeasible(tmp_path, capsys):
     out = tmp_path / "lights"
-    code = main([
-        "optimize", "--vehicle", "nissan_leaf_30kwh", "--route", "three_lights",
-        "--trip-time-s", "250", "--out", str(out), "--quiet",
-    ])  # fmt: skip
+    code = main(
+        [
+            "optimize",
+            "--vehicle",
+            "nissan_leaf_30kwh",
+            "--route",
+            "three_lights",
+            "--trip-time-s",
+            "250",
+            "--out",
+            str(out),
+            "--quiet",
+        ]
+    )
     assert code == 1
     assert "no green window sequence fits" in capsys.readouterr().err
     doc = json.loads((out / "summary.json").read_text())
@@ -189,10 +204,23 @@ def test_impossible_trip_time_is_reported_infeasible(tmp_path, capsys):
 
 def test_cli_writes_the_lights_report(tmp_path, capsys):
     out = tmp_path / "lights"
-    assert main([
-        "optimize", "--vehicle", "nissan_leaf_30kwh", "--route", "three_lights",
-        "--trip-time-s", "300", "--out", str(out), "--quiet",
-    ]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "optimize",
+                "--vehicle",
+                "nissan_leaf_30kwh",
+                "--route",
+                "three_lights",
+                "--trip-time-s",
+                "300",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     text = capsys.readouterr().out
     assert "passed at" in text and "saves" in text
     assert (out / "traffic_lights.pdf").stat().st_size > 10_000

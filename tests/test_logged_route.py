@@ -81,8 +81,9 @@ def test_limits_from_a_table_and_from_a_column(tmp_path):
     table.write_text(f"start_m,end_m,limit_kmh\n0,400,50\n400,{L},70\n")
     r = route_from_log(c, speed_limits=read_speed_limits(table))
     assert [(a, b, round(v * 3.6, 9)) for a, b, v in r.limits] == [
-        (0, 400, 50), (400, pytest.approx(L), 70)
-    ]  # fmt: skip
+        (0, 400, 50),
+        (400, pytest.approx(L), 70),
+    ]
     lim = np.where(c.distance_m < 300, 50 / 3.6, 80 / 3.6)
     r2 = route_from_log(GpsLog(c, lim))
     assert [round(v * 3.6, 6) for _, _, v in r2.limits] == [50, 80]
@@ -92,8 +93,10 @@ def test_limits_from_a_table_and_from_a_column(tmp_path):
 def test_a_csv_log_with_a_limit_column(tmp_path):
     t, _, _, z, lat, lon = truth()
     rows = ["time_s,lat,lon,elevation_m,speed_limit_kmh"]
-    rows += [f"{a},{b:.7f},{c:.7f},{e:.1f},{60 if a < 250 else 90}"
-             for a, b, c, e in zip(t, lat, lon, z, strict=True)]  # fmt: skip
+    rows += [
+        f"{a},{b:.7f},{c:.7f},{e:.1f},{60 if a < 250 else 90}"
+        for a, b, c, e in zip(t, lat, lon, z, strict=True)
+    ]
     p = tmp_path / "log.csv"
     p.write_text("\n".join(rows))
     r = load_logged_route(p)
@@ -104,7 +107,10 @@ def test_a_csv_log_with_a_limit_column(tmp_path):
     "text, message",
     [
         ("start_m,limit_kmh\n0,50\n", "missing end_m column"),
-        ("start_m,end_m,limit_kmh\n0,100,abc\n", "line 2: value 'abc' in column 'limit_kmh' is not a number"),
+        (
+            "start_m,end_m,limit_kmh\n0,100,abc\n",
+            "line 2: value 'abc' in column 'limit_kmh' is not a number",
+        ),
         ("start_m,end_m,limit_kmh\n0,300,50\n200,400,60\n", r"\[\[speed_limit\]\] #2"),
         ("start_m,end_m,limit_kmh\n0,300,-5\n", "limit_kmh must be positive"),
     ],
@@ -123,9 +129,19 @@ def test_a_log_that_never_moves_is_refused():
 
 
 def test_cli_refuses_speed_limits_without_a_log(tmp_path, capsys):
-    args = ["optimize", "--vehicle", "nissan_leaf_30kwh", "--route", "flat_town",
-            "--trip-time-s", "400",
-            "--speed-limits", "x.csv", "--out", str(tmp_path / "o")]  # fmt: skip
+    args = [
+        "optimize",
+        "--vehicle",
+        "nissan_leaf_30kwh",
+        "--route",
+        "flat_town",
+        "--trip-time-s",
+        "400",
+        "--speed-limits",
+        "x.csv",
+        "--out",
+        str(tmp_path / "o"),
+    ]
     assert main(args) == 2
     assert "--speed-limits applies to --route with a GPX or CSV log" in capsys.readouterr().err
 
@@ -134,8 +150,16 @@ def test_cli_refuses_speed_limits_without_a_log(tmp_path, capsys):
 def test_optimize_a_logged_gpx_trip_from_the_cli(tmp_path, capsys):
     """The packaged commute: same stops, same trip time, against the logged drive."""
     out = tmp_path / "commute"
-    args = ["optimize", "--vehicle", "nissan_leaf_30kwh", "--route", str(OUT),
-            "--out", str(out), "--quiet"]  # fmt: skip
+    args = [
+        "optimize",
+        "--vehicle",
+        "nissan_leaf_30kwh",
+        "--route",
+        str(OUT),
+        "--out",
+        str(out),
+        "--quiet",
+    ]
     assert main(args) == 0
     s = json.loads((out / "summary.json").read_text())
     route = load_route(out / "route.toml")  # written, and a valid route file

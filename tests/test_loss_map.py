@@ -96,7 +96,7 @@ def test_map_errors_name_the_file_and_line(tmp_path):
     with pytest.raises(InputError, match=r"em57_loss.csv.*line 3"):
         evplan.load_vehicle(_vehicle_file(tmp_path, 'loss_map_file = "em57_loss.csv"'))
     p.write_text("torque,rpm,loss\n", encoding="utf-8")
-    with pytest.raises(InputError, match="unknown column .torque."):
+    with pytest.raises(InputError, match="unknown column 'torque'"):
         evplan.load_vehicle(_vehicle_file(tmp_path, 'loss_map_file = "em57_loss.csv"'))
     with pytest.raises(InputError, match="no such file"):
         evplan.load_vehicle(_vehicle_file(tmp_path, 'loss_map_file = "nope.csv"'))

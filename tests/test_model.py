@@ -227,9 +227,12 @@ def test_energy_audit_agrees_with_independent_integrals(name):
     # road side: closed forms on the trace (level road, still air)
     aero_wh = np.sum(k_aero * vbar**3 * dt) / 3600
     rolling_wh = (
-        body.rolling_resistance_coefficient * body.mass_kg * env.gravity_mps2
-        * np.sum((vbar * dt)[moving]) / 3600
-    )  # fmt: skip
+        body.rolling_resistance_coefficient
+        * body.mass_kg
+        * env.gravity_mps2
+        * np.sum((vbar * dt)[moving])
+        / 3600
+    )
     assert a["aero_wh"] == pytest.approx(aero_wh, rel=1e-9)
     assert a["rolling_wh"] == pytest.approx(rolling_wh, rel=1e-9)
     assert abs(a["inertia_wh"]) < 1e-9 * a["traction_wh"]  # rest to rest: ½ m_eff Δ(v²) = 0

@@ -44,8 +44,11 @@ def test_closed_loop_honours_limits_and_comfort(undisturbed):
 
 
 def test_disturbed_closed_loop_still_passes_on_green_and_costs_more():
-    dist = [Disturbance("gust", 30, 60, 10.0), Disturbance("lead", 100, 130, 6.0),
-            Disturbance("light", 150, 150, 10.0, light=3)]  # fmt: skip
+    dist = [
+        Disturbance("gust", 30, 60, 10.0),
+        Disturbance("lead", 100, 130, 6.0),
+        Disturbance("light", 150, 150, 10.0, light=3),
+    ]
     res = replan(LEAF, ROUTE, 300.0, disturbances=dist)
     assert res.success
     c = crossings(res.simulation.cycle, res.final_route.lights)
@@ -81,8 +84,23 @@ def test_unknown_light_and_bad_horizon_are_refused():
 
 def test_cli_replan_writes_trace_times_and_report(tmp_path, capsys):
     out = tmp_path / "rp"
-    assert main(["replan", "--route", "three_lights", "--trip-time-s", "300",
-                 "--horizon-s", "20", "--out", str(out), "--quiet"]) == 0  # fmt: skip
+    assert (
+        main(
+            [
+                "replan",
+                "--route",
+                "three_lights",
+                "--trip-time-s",
+                "300",
+                "--horizon-s",
+                "20",
+                "--out",
+                str(out),
+                "--quiet",
+            ]
+        )
+        == 0
+    )
     assert "median" in capsys.readouterr().out
     doc = json.loads((out / "summary.json").read_text())
     assert doc["horizon_s"] == 20 and doc["replans"] > 250

@@ -103,9 +103,23 @@ def test_a_real_cluster_survives_a_worker_killed_mid_study(tmp_path):
     port = _free_port()
     address = f"tcp://127.0.0.1:{port}"
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    procs = [subprocess.Popen([dask_cli, "scheduler", "--host", "127.0.0.1", "--port", str(port),
-                               "--dashboard-address", ":0"], env=env,
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)]  # fmt: skip
+    procs = [
+        subprocess.Popen(
+            [
+                dask_cli,
+                "scheduler",
+                "--host",
+                "127.0.0.1",
+                "--port",
+                str(port),
+                "--dashboard-address",
+                ":0",
+            ],
+            env=env,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL,
+        )
+    ]
     try:
         time.sleep(2)
         workers = [
@@ -161,10 +175,14 @@ def test_a_real_cluster_survives_a_worker_killed_mid_study(tmp_path):
 def test_optimize_and_forward_jobs(tmp_path):
     """The other jobs: a same-stops plan per trip-time factor, a closed-loop drive."""
     opt = STUDY.replace('job = "simulate"', 'job = "optimize"')
-    opt = opt[: opt.index("[grid]")].replace(
-        'cycles = ["udds", "hwfet", "nedc", "us06"]', 'cycles = ["hwfet"]'
-    ).replace('vehicles = ["nissan_leaf_30kwh", "urazel_keskin_calibrated"]',
-              'vehicles = ["nissan_leaf_30kwh"]')  # fmt: skip
+    opt = (
+        opt[: opt.index("[grid]")]
+        .replace('cycles = ["udds", "hwfet", "nedc", "us06"]', 'cycles = ["hwfet"]')
+        .replace(
+            'vehicles = ["nissan_leaf_30kwh", "urazel_keskin_calibrated"]',
+            'vehicles = ["nissan_leaf_30kwh"]',
+        )
+    )
     opt += '[optimize]\nmode = "same-stops"\ntrip_time_factors = [1.0, 1.3]\n'
     t = sweep(_write(tmp_path, opt), tmp_path / "o")
     assert list(t["trip_time_factor"]) == [1.0, 1.3] and t["success"].all()

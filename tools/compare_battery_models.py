@@ -20,8 +20,9 @@ def steady_climb() -> evplan.DriveCycle:
     """100 km/h up a 4 % grade for 10 minutes (ramps of 20 s): a sustained load."""
     t = np.arange(0.0, 641.0)
     v = np.clip(np.minimum(t, 640 - t) / 20, 0, 1) * 100 / 3.6
-    return evplan.DriveCycle(name="climb_100kmh_4pct", time_s=t, speed_mps=v,
-                             grade=np.full(t.size, 0.04))  # fmt: skip
+    return evplan.DriveCycle(
+        name="climb_100kmh_4pct", time_s=t, speed_mps=v, grade=np.full(t.size, 0.04)
+    )
 
 
 def us06_rows(cyc=None):

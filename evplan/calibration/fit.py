@@ -401,9 +401,13 @@ class _Fit:
             r = self.residual_expr()
             lbx, ubx = (self.lo - self.center) / self.scale, (self.hi - self.center) / self.scale
             opts = {
-                "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": 1e-10, "ipopt.max_iter": 300, "ipopt.bound_relax_factor": 0.0,
-            }  # fmt: skip
+                "ipopt.print_level": 0,
+                "print_time": False,
+                "ipopt.sb": "yes",
+                "ipopt.tol": 1e-10,
+                "ipopt.max_iter": 300,
+                "ipopt.bound_relax_factor": 0.0,
+            }
             if self.objective == "minimax":  # the largest |relative miss|, prior as tie-break
                 t = ca.MX.sym("t")
                 z = ca.vertcat(self.x, t)
@@ -415,9 +419,12 @@ class _Fit:
                 solver = ca.nlpsol("calibration", "ipopt", nlp, opts)
                 t0 = float(np.max(np.abs(np.asarray(ca.Function("r0", [self.x], [r])(xk)))))
                 sol = solver(
-                    x0=np.r_[xk, t0], lbx=np.r_[lbx, 0.0], ubx=np.r_[ubx, np.inf],
-                    lbg=0.0, ubg=np.inf,
-                )  # fmt: skip
+                    x0=np.r_[xk, t0],
+                    lbx=np.r_[lbx, 0.0],
+                    ubx=np.r_[ubx, np.inf],
+                    lbg=0.0,
+                    ubg=np.inf,
+                )
                 x_new = np.asarray(sol["x"]).ravel()[:-1]
             else:
                 nlp = {"x": self.x, "f": ca.sumsqr(r / self.sigma) + ca.sumsqr(self.x)}

@@ -30,7 +30,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from evplan.errors import InputError
-from evplan.units import kmh_to_mps
+from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
 
 if TYPE_CHECKING:
     import pandas as pd
@@ -421,7 +421,7 @@ class DriveCycle:
         tag = " (surrogate)" if self.surrogate else ""
         return (
             f"DriveCycle({self.name!r}{tag}: {self.n_samples} samples, {s.duration_s:.0f} s, "
-            f"{s.distance_m / 1000:.3f} km, max {s.max_speed_mps * 3.6:.1f} km/h)"
+            f"{m_to_km(s.distance_m):.3f} km, max {mps_to_kmh(s.max_speed_mps):.1f} km/h)"
         )
 
 
@@ -486,7 +486,7 @@ def validate_trace(
     if bad.size:
         k = bad[0]
         raise InputError(
-            f"{label(k)}speed {v[k] * 3.6:.1f} km/h exceeds 250 km/h; check the speed unit "
+            f"{label(k)}speed {mps_to_kmh(v[k]):.1f} km/h exceeds 250 km/h; check the speed unit "
             "of the column",
             source=src,
             row=where(k),
@@ -515,7 +515,7 @@ def validate_trace(
         k = bad[0]
         raise InputError(
             f"{label(k)}wind speed {w[k]:g} m/s is beyond ±{MAX_ABS_WIND_MPS:g} m/s "
-            f"({MAX_ABS_WIND_MPS * 3.6:.0f} km/h); check the wind column and its unit",
+            f"({mps_to_kmh(MAX_ABS_WIND_MPS):.0f} km/h); check the wind column and its unit",
             source=src,
             row=where(k),
         )

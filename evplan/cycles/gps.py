@@ -31,7 +31,7 @@ from evplan.cycles.cycle import DriveCycle, validate_elevation
 from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
 from evplan.errors import EvplanWarning, InputError
 from evplan.io import read_text_file
-from evplan.units import kmh_to_mps
+from evplan.units import kmh_to_mps, m_to_km
 from evplan.validate import read_table
 
 #: Mean Earth radius (IUGG) [m].
@@ -113,8 +113,9 @@ def read_gps_log(
     for arr, lim, what in ((lat, 90, "latitude"), (lon, 180, "longitude")):
         off = np.flatnonzero(~np.isfinite(arr) | (np.abs(arr) > lim))
         if off.size:
-            raise InputError(f"{where[off[0]]}: {what} {float(arr[off[0]])!r} is off the globe",
-                             source=src)  # fmt: skip
+            raise InputError(
+                f"{where[off[0]]}: {what} {float(arr[off[0]])!r} is off the globe", source=src
+            )
     dts = np.diff(t)
     if spd is None:  # speed from positions, smoothed first: noise would read as motion
         lat_s, lon_s = _smooth(lat, t), _smooth(lon, t)
@@ -131,7 +132,7 @@ def read_gps_log(
     trace = DriveCycle(name=name or Path(src).stem, time_s=t - t[0], speed_mps=v)
     if trace.total_distance_m > 0:  # the path's length, not the speeds' integral
         trace = trace.replace(speed_mps=v * seg.sum() / trace.total_distance_m)
-    notes = [f"{t.size} fixes, {seg.sum() / 1000:.3f} km by haversine"]
+    notes = [f"{t.size} fixes, {m_to_km(seg.sum()):.3f} km by haversine"]
     if ele is None:
         return GpsLog(trace.replace(provenance=f"GPS log {src}", notes=tuple(notes)), limit)
     validate_elevation(trace.name, ele, source=src, rows=np.arange(1, t.size + 1))

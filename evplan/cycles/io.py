@@ -201,9 +201,13 @@ def read_csv(
         grade = values.get("grade", np.zeros(n))
         validate_trace(cname, t, v, grade, wind, source=src, rows=line_no)
         return DriveCycle(
-            name=cname, time_s=t, speed_mps=v, grade=grade, wind_speed_mps=wind,
+            name=cname,
+            time_s=t,
+            speed_mps=v,
+            grade=grade,
+            wind_speed_mps=wind,
             provenance=f"read from {path}",
-        )  # fmt: skip
+        )
     validate_trace(cname, t, v, np.zeros(n), wind, source=src, rows=line_no)
     column = table.headers["elevation"]
     raw = values["elevation"]

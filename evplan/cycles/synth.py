@@ -27,6 +27,7 @@ import numpy as np
 
 from evplan.cycles.cycle import DriveCycle
 from evplan.errors import InputError
+from evplan.units import kmh_to_mps, mps_to_kmh
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -34,11 +35,11 @@ class SynthesisTargets:
     """Target statistics for :func:`synthesize` (SI units in the names)."""
 
     name: str = "synthetic"
-    duration_s: int = 3600
+    duration_s: int = 3600  # one hour [s]
     distance_m: float = 11_000.0
     idle_fraction: float = 0.40
     stops: int = 30
-    max_speed_mps: float = 70 / 3.6
+    max_speed_mps: float = kmh_to_mps(70.0)
     mean_acceleration_mps2: float = 1.0
     max_acceleration_mps2: float = 1.6
     mean_deceleration_mps2: float = 1.1
@@ -88,7 +89,7 @@ NREL_CLASS3_TARGETS = SynthesisTargets(
     distance_m=11_000.0,
     idle_fraction=0.40,
     stops=30,
-    max_speed_mps=72 / 3.6,
+    max_speed_mps=kmh_to_mps(72.0),
     mean_acceleration_mps2=1.0,
     max_acceleration_mps2=1.6,
     mean_deceleration_mps2=1.1,
@@ -220,7 +221,7 @@ def main() -> None:  # pragma: no cover - maintenance entry point
     cycle = synthesize(NREL_CLASS3_TARGETS)
     out = resources.files("evplan.cycles") / "data" / "nrel_class3_surrogate.csv"
     lines = ["time_s,speed_kmh"] + [
-        f"{int(t)},{v * 3.6:.4f}" for t, v in zip(cycle.time_s, cycle.speed_mps, strict=True)
+        f"{int(t)},{mps_to_kmh(v):.4f}" for t, v in zip(cycle.time_s, cycle.speed_mps, strict=True)
     ]
     with open(str(out), "w", encoding="utf-8", newline="\n") as fh:
         fh.write("\n".join(lines) + "\n")

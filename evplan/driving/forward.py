@@ -32,7 +32,7 @@ from evplan.errors import InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, check_inputs, evaluate, simulate
-from evplan.units import MPH_TO_MPS
+from evplan.units import MPH_TO_MPS, mps_to_kmh
 
 #: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
 TRACE_TOLERANCE_MPS = 2 * MPH_TO_MPS
@@ -86,9 +86,9 @@ class ForwardResult:
         if len(self.misses):
             m = self.misses
             out.append(
-                f"the driver falls more than {TRACE_TOLERANCE_MPS * 3.6:.1f} km/h behind the "
+                f"the driver falls more than {mps_to_kmh(TRACE_TOLERANCE_MPS):.1f} km/h behind the "
                 f"trace in {len(m)} stretches (first at t = {m['start_s'].iloc[0]:g} s, up to "
-                f"{m['max_error_mps'].max() * 3.6:.1f} km/h), "
+                f"{mps_to_kmh(m['max_error_mps'].max()):.1f} km/h), "
                 f"{m['distance_behind_m'].max():.1f} m behind at worst; the vehicle drives "
                 f"{self.distance_lost_m:.1f} m less than the trace"
             )
@@ -203,14 +203,27 @@ def simulate_forward(
         fns = model_functions(vehicle)
         pf = evaluate(
             fns.power_flow.map("feedforward", "serial", n, [4], []),
-            vmean, cycle.acceleration_mps2[1:], grade, wind, p,
-        )  # fmt: skip
+            vmean,
+            cycle.acceleration_mps2[1:],
+            grade,
+            wind,
+            p,
+        )
         fff = pf[POWER_FLOW_OUTPUTS.index("tractive_force_n")].ravel()
     else:
         fff = np.zeros(n)
-    u = np.vstack([
-        cycle.speed_mps[:-1], cycle.speed_mps[1:], fff, kp, ki, grade, wind, cycle.dt_s,
-    ])  # fmt: skip
+    u = np.vstack(
+        [
+            cycle.speed_mps[:-1],
+            cycle.speed_mps[1:],
+            fff,
+            kp,
+            ki,
+            grade,
+            wind,
+            cycle.dt_s,
+        ]
+    )
     step = _step_function(vehicle, substeps)
     acc = step.mapaccum("closed_loop", n)
     v0 = float(cycle.speed_mps[0] if initial_speed_mps is None else initial_speed_mps)
@@ -233,21 +246,32 @@ def simulate_forward(
     )
     rl = road_load(vehicle)
     metrics = j2951(
-        cycle.time_s, cycle.speed_mps, v,
-        f0_n=rl["f0_n"], f1_n_per_mps=rl["f1_n_per_mps"], f2_n_s2_per_m2=rl["f2_n_s2_per_m2"],
+        cycle.time_s,
+        cycle.speed_mps,
+        v,
+        f0_n=rl["f0_n"],
+        f1_n_per_mps=rl["f1_n_per_mps"],
+        f2_n_s2_per_m2=rl["f2_n_s2_per_m2"],
         mass_kg=rl["effective_mass_kg"],
-    )  # fmt: skip
+    )
     metrics["within_bands"] = within_bands(metrics)
     metrics["bands"] = {k: list(b) for k, b in BANDS.items()}
     return ForwardResult(
-        result=result, backward=backward, target=cycle, driven=driven, tracking=tracking,
-        misses=_behind(cycle, v), metrics=metrics, design=design, gains=gains,
+        result=result,
+        backward=backward,
+        target=cycle,
+        driven=driven,
+        tracking=tracking,
+        misses=_behind(cycle, v),
+        metrics=metrics,
+        design=design,
+        gains=gains,
         soc_gap=(
             result.summary["soc_drop"] - backward.summary["soc_drop"]
             if result.summary["completed"] and backward.summary["completed"]
             else float("nan")
         ),
-    )  # fmt: skip
+    )
 
 
 def _behind(cycle: DriveCycle, v: np.ndarray) -> pd.DataFrame:

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from evplan.model.params import SI_PARAMETER_NAMES, Vehicle
-from evplan.units import rpm_to_radps
+from evplan.units import COULOMB_PER_AH, rpm_to_radps
 
 #: A CasADi expression or a number (what the symbolic building blocks take).
 Sym = ca.SX | ca.MX | ca.DM | float
@@ -332,7 +332,9 @@ def charge_acceptance(
     """
     voc, res, cap_ah = pack(soc, P, ocv)
     headroom = ca.fmax(P["battery.max_soc"] - soc, 0)
-    i_acc = headroom * 3600 * cap_ah / (P["battery.charge_efficiency"] * ca.fmax(dt, 1e-9))
+    i_acc = (
+        headroom * COULOMB_PER_AH * cap_ah / (P["battery.charge_efficiency"] * ca.fmax(dt, 1e-9))
+    )
     e = voc - polarization_v
     return sw.min(P["battery.max_charge_power_w"], e * i_acc + res * i_acc**2, 100.0)
 
@@ -433,11 +435,15 @@ class ModelFunctions:
         self.traction_limit = ca.Function(
             "traction_limit",
             [v, p],
-            [motor_torque_limit(v / r_w * ratio, P, sw) * ratio
-             * P["driveline.transmission_efficiency"] / r_w],
+            [
+                motor_torque_limit(v / r_w * ratio, P, sw)
+                * ratio
+                * P["driveline.transmission_efficiency"]
+                / r_w
+            ],
             ["speed_mps", "p"],
             ["max_wheel_force_n"],
-        )  # fmt: skip
+        )
         # level road, still air, 1 m/s (exact switches): rolling force and aero coefficient
         f_aero1, f_roll1, _, _ = road_forces(1.0, 0.0, 0.0, 0.0, P, EXACT)
         self.road_load = ca.Function(
@@ -545,13 +551,35 @@ class ModelFunctions:
         speed_excess = ca.fmax(w_motor - P["motor.max_speed_radps"], 0)
         power_short = ca.fmax(p_batt - P["battery.max_discharge_power_w"], 0)
         return (
-            f_aero, f_roll, f_grade, f_inertia, f_total,
-            t_wheel, w_wheel, p_wheel,
-            w_motor, t_motor, t_lim, p_mech, p_loss, p_elec, eff,
-            p_driveline, p_friction, p_aux + 0 * v, p_batt,
-            f_aero * v, f_roll * v, f_grade * v, f_inertia * v,
-            shortfall, speed_excess, power_short, acceptance_w + 0 * v, p_soc_limit,
-        )  # fmt: skip
+            f_aero,
+            f_roll,
+            f_grade,
+            f_inertia,
+            f_total,
+            t_wheel,
+            w_wheel,
+            p_wheel,
+            w_motor,
+            t_motor,
+            t_lim,
+            p_mech,
+            p_loss,
+            p_elec,
+            eff,
+            p_driveline,
+            p_friction,
+            p_aux + 0 * v,
+            p_batt,
+            f_aero * v,
+            f_roll * v,
+            f_grade * v,
+            f_inertia * v,
+            shortfall,
+            speed_excess,
+            power_short,
+            acceptance_w + 0 * v,
+            p_soc_limit,
+        )
 
     @staticmethod
     def _battery(soc, pb, P: Params, ocv, sw: Switches, u_pol: Sym = 0.0):
@@ -569,7 +597,7 @@ class ModelFunctions:
         eff = sw.select(
             current, 1 / P["battery.discharge_efficiency"], P["battery.charge_efficiency"], 5.0
         )
-        soc_rate = -eff * current / (3600 * cap_ah)
+        soc_rate = -eff * current / (COULOMB_PER_AH * cap_ah)
         return current, voc, v_term, loss, p_max, u_pol + 0 * pb, soc_rate
 
     # ---------------------------------------------------------------- kernels
@@ -616,9 +644,12 @@ class ModelFunctions:
             socs.append(x[0])
             ys.append(y)
         f = ca.Function(
-            "step_chunk", [x0, U, p], [x, ca.horzcat(*socs), ca.horzcat(*ys)],
-            ["x0", "U", "p"], ["x_end", "SOC", "Y"],
-        )  # fmt: skip
+            "step_chunk",
+            [x0, U, p],
+            [x, ca.horzcat(*socs), ca.horzcat(*ys)],
+            ["x0", "U", "p"],
+            ["x_end", "SOC", "Y"],
+        )
         self._chunked[key] = f
         return f
 
@@ -633,9 +664,12 @@ class ModelFunctions:
         U, p = ca.MX.sym("U", 5, chunk), ca.MX.sym("p", n_params())
         X, Y = acc(x0, U, ca.repmat(p, 1, chunk))
         f = ca.Function(
-            "step_loop", [x0, U, p], [X[:, chunk - 1], X[0, :], Y],
-            ["x0", "U", "p"], ["x_end", "SOC", "Y"],
-        )  # fmt: skip
+            "step_loop",
+            [x0, U, p],
+            [X[:, chunk - 1], X[0, :], Y],
+            ["x0", "U", "p"],
+            ["x_end", "SOC", "Y"],
+        )
         self._chunked[key] = f
         return f
 

@@ -60,6 +60,7 @@ from evplan.model.params import (
     Vehicle,
     vehicle_to_toml,
 )
+from evplan.units import j_to_wh, rpm_to_radps
 from evplan.validate import is_finite
 
 #: FASTSim 3.1's constant air density [kg/m³] (``SimParams.f2_const_air_density``).
@@ -317,9 +318,12 @@ def _envelope(vehicle: Vehicle, cycles) -> dict[str, dict[str, np.ndarray]]:
     for name in cycles:
         cyc = load_cycle(name)
         y = flow.map(cyc.n_samples - 1)(
-            cyc.interval_speed_mps, cyc.acceleration_mps2[1:], cyc.interval_grade,
-            cyc.interval_wind_speed_mps, p,
-        )  # fmt: skip
+            cyc.interval_speed_mps,
+            cyc.acceleration_mps2[1:],
+            cyc.interval_grade,
+            cyc.interval_wind_speed_mps,
+            p,
+        )
         res = {k: np.asarray(v).ravel() for k, v in zip(POWER_FLOW_OUTPUTS, y, strict=True)}
         lim = res["motor_torque_limit_nm"]
         out[name] = {
@@ -551,11 +555,11 @@ def import_fastsim(
 
     ratio = gear_ratio if gear_ratio is not None else DEFAULT_GEAR_RATIO
     n_max = max_speed_rpm if max_speed_rpm is not None else DEFAULT_MAX_SPEED_RPM
-    w_max = n_max * math.pi / 30
+    w_max = rpm_to_radps(n_max)
     t_peak = peak_torque_nm if peak_torque_nm is not None else p_motor / (w_max / 3)
     v_pack = pack_voltage_v if pack_voltage_v is not None else DEFAULT_PACK_VOLTAGE_V
     n_series = cells_in_series if cells_in_series is not None else DEFAULT_CELLS_IN_SERIES
-    cap_ah = e_j / 3600 / v_pack
+    cap_ah = j_to_wh(e_j) / v_pack
     const_eff = isinstance(batt_eff, float)
     fname = path.name
     vname = name or "fastsim_" + "".join(
@@ -693,7 +697,7 @@ def import_fastsim(
     if const_eff:
         battery_fit = {"method": f"constant one-way efficiency {batt_eff:.6g} (exact)"}
     else:
-        vehicle, battery_fit = _fit_battery(vehicle, batt_eff, e_j / 3600, envelope_cycles)
+        vehicle, battery_fit = _fit_battery(vehicle, batt_eff, j_to_wh(e_j), envelope_cycles)
     notes = []
     if gear_ratio is None or peak_torque_nm is None or max_speed_rpm is None:
         notes.append(
@@ -705,10 +709,12 @@ def import_fastsim(
         "source_file": fname,
         "fastsim_name": str(d.get("name")),
         "motor_fit_rms_w": round(motor_fit["rms_w"], 3),
-        **{f"motor_loss_energy_error_pct_{c}": round(e, 4)
-           for c, e in motor_fit["loss_energy_error_pct"].items()},
+        **{
+            f"motor_loss_energy_error_pct_{c}": round(e, 4)
+            for c, e in motor_fit["loss_energy_error_pct"].items()
+        },
         "battery_method": battery_fit["method"],
-    }  # fmt: skip
+    }
     if "loss_energy_error_pct" in battery_fit:
         summary.update(
             {

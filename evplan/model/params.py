@@ -22,7 +22,7 @@ import numpy as np
 
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
-from evplan.units import rpm_to_radps
+from evplan.units import ohm_to_mohm, rpm_to_radps, w_to_kw, wh_to_kwh
 from evplan.validate import is_finite, is_number, read_table, unknown
 
 
@@ -377,10 +377,10 @@ class Vehicle:
             f"{self.name}: {self.meta.get('description', '')}".rstrip(": "),
             f"  mass {body.mass_kg:.0f} kg, CdA {cda:.3f} m², "
             f"Crr {body.rolling_resistance_coefficient:.4f}",
-            f"  motor {m.peak_power_w / 1000:.0f} kW / {m.peak_torque_nm:.0f} N·m, "
+            f"  motor {w_to_kw(m.peak_power_w):.0f} kW / {m.peak_torque_nm:.0f} N·m, "
             f"ratio {ratio:.2f}",
-            f"  battery {b.capacity_ah:.1f} Ah, {b.resistance_ohm * 1000:.0f} mΩ, "
-            f"{b.nominal_energy_wh / 1000:.1f} kWh nominal, OCV {ocv_lo:.0f}–{ocv_hi:.0f} V",
+            f"  battery {b.capacity_ah:.1f} Ah, {ohm_to_mohm(b.resistance_ohm):.0f} mΩ, "
+            f"{wh_to_kwh(b.nominal_energy_wh):.1f} kWh nominal, OCV {ocv_lo:.0f}–{ocv_hi:.0f} V",
             f"  auxiliaries {self.auxiliaries.power_w:.0f} W",
         ]
         pairs = [("cell_r1_ohm", "cell_c1_f"), ("cell_r2_ohm", "cell_c2_f")][: b.rc_pairs]
@@ -389,8 +389,10 @@ class Vehicle:
             for j, (r, c) in enumerate(pairs):
                 rr, cc = np.asarray(getattr(b, r)), np.asarray(getattr(b, c))
                 tau = rr * cc  # per SOC breakpoint (a constant broadcasts)
-                parts.append(f"R{j + 1} {rr.min() * 1000:.2g}–{rr.max() * 1000:.2g} mΩ, "
-                             f"τ{j + 1} {tau.min():.3g}–{tau.max():.3g} s")  # fmt: skip
+                parts.append(
+                    f"R{j + 1} {ohm_to_mohm(rr.min()):.2g}–{ohm_to_mohm(rr.max()):.2g} mΩ, "
+                    f"τ{j + 1} {tau.min():.3g}–{tau.max():.3g} s"
+                )
             lines.insert(4, f"  polarisation ({b.rc_pairs} RC per cell): " + "; ".join(parts))
         return "\n".join(lines)
 
@@ -491,9 +493,12 @@ def read_loss_map(path: str | Path) -> dict[str, tuple[float, ...]]:
         "loss": {"loss_w": 1.0},
     }
     table = read_table(
-        read_text_file(path), src, cols, required=tuple(cols),
+        read_text_file(path),
+        src,
+        cols,
+        required=tuple(cols),
         accepted="torque_nm, speed_rpm (or speed_radps) and loss_w",
-    )  # fmt: skip
+    )
     pts: dict[tuple[float, float], float] = {}
     for k, (t, s, loss) in enumerate(
         zip(table["torque"], table["speed"], table["loss"], strict=True)
@@ -543,11 +548,13 @@ def _validate_rc(b: Battery, source: str) -> None:
     for pair in (pair1, pair2):
         if (pair[0] in given) != (pair[1] in given):
             have, lack = (pair[0], pair[1]) if pair[0] in given else (pair[1], pair[0])
-            raise InputError(f"{have} needs {lack} (an RC pair is a resistance and a capacitance)",
-                             source=where)  # fmt: skip
+            raise InputError(
+                f"{have} needs {lack} (an RC pair is a resistance and a capacitance)", source=where
+            )
     if pair2[0] in given and pair1[0] not in given:
-        raise InputError("cell_r2_ohm/cell_c2_f need the first pair cell_r1_ohm/cell_c1_f",
-                         source=where)  # fmt: skip
+        raise InputError(
+            "cell_r2_ohm/cell_c2_f need the first pair cell_r1_ohm/cell_c1_f", source=where
+        )
     if pair1[0] not in given:
         raise InputError("cell_rc_soc needs cell_r1_ohm and cell_c1_f", source=where)
     for key, values in given.items():

@@ -20,7 +20,7 @@ from evplan.errors import InfeasibleError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, check_inputs, simulate, start_soc
-from evplan.units import J_PER_WH
+from evplan.units import J_PER_WH, m_to_km, s_to_h
 
 #: Longest repeated trace :func:`estimate_range` simulates [intervals].
 MAX_INTERVALS = 20_000_000
@@ -57,7 +57,7 @@ class RangeResult:
     @property
     def range_km(self) -> float:
         """Range [km]."""
-        return self.range_m / 1000
+        return m_to_km(self.range_m)
 
     def summary(self) -> dict:
         """JSON-ready digest."""
@@ -125,7 +125,7 @@ def estimate_range(
         if n * (cycle.n_samples - 1) > MAX_INTERVALS:
             raise InfeasibleError(
                 f"the range on {cycle.name!r} exceeds {n} cycles "
-                f"({n * cycle.duration_s / 3600:.0f} h of driving); not simulated"
+                f"({s_to_h(n * cycle.duration_s):.0f} h of driving); not simulated"
             )
         run = simulate(vehicle, cycle.repeat(n), initial_soc=soc0)
         if run.summary["depleted"]:
@@ -153,7 +153,7 @@ def _result(run: SimulationResult, cycle: DriveCycle, n: int) -> RangeResult:
                 "distance_m": dist,
                 "end_soc": float(g["soc"].iloc[-1]),
                 "energy_wh": float(g["_e"].sum()),
-                "energy_wh_per_km": float(g["_e"].sum()) / (dist / 1000) if dist > 0 else np.nan,
+                "energy_wh_per_km": float(g["_e"].sum()) / (m_to_km(dist)) if dist > 0 else np.nan,
                 "complete": len(g) == per,
             }
         )

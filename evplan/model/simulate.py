@@ -43,7 +43,7 @@ from evplan.model.equations import (
 )
 from evplan.model.kernels import compiled, kernel_path
 from evplan.model.params import TABLE_PARAMETERS, Vehicle
-from evplan.units import J_PER_WH
+from evplan.units import J_PER_WH, m_to_km, radps_to_rpm, w_to_kw
 from evplan.validate import did_you_mean
 
 #: Parts of the energy audit that add up to the battery's internal (Voc·I) energy.
@@ -114,8 +114,13 @@ class SimulationResult:
     def trace_misses(self) -> pd.DataFrame:
         """The rows where the vehicle cannot follow the trace (built on first access)."""
         miss = self._flags["trace_miss"]
-        cols = ("time_s", "speed_mps", "torque_shortfall_nm", "speed_excess_radps",
-                "power_shortfall_w")  # fmt: skip
+        cols = (
+            "time_s",
+            "speed_mps",
+            "torque_shortfall_nm",
+            "speed_excess_radps",
+            "power_shortfall_w",
+        )
         return pd.DataFrame({k: self._block[miss, self._columns.index(k)] for k in cols})
 
     @property
@@ -496,9 +501,14 @@ def run_kernel(
 
 #: The first columns of ``SimulationResult.timeseries``: the trace (row k: interval k).
 _HEAD = (
-    "time_s", "speed_mps", "interval_speed_mps", "acceleration_mps2", "distance_m", "grade",
+    "time_s",
+    "speed_mps",
+    "interval_speed_mps",
+    "acceleration_mps2",
+    "distance_m",
+    "grade",
     "wind_speed_mps",
-)  # fmt: skip
+)
 #: Columns of ``SimulationResult.timeseries`` before the two flags.
 TIMESERIES_COLUMNS: tuple[str, ...] = (*_HEAD, *STEP_OUTPUTS, "soc")
 
@@ -520,19 +530,23 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
         k = int(np.argmax(over > 0))
         raise BatteryPowerError(
             f"cycle {cycle.name!r}, step {k + 1} (t = {t[k + 1]:g} s): the demanded battery "
-            f"power {vals['battery_power_w'][k] / 1000:.1f} kW exceeds the most this battery "
+            f"power {w_to_kw(vals['battery_power_w'][k]):.1f} kW exceeds the most this battery "
             f"can deliver at SOC {soc[k - 1] if k else soc0:.3f}, "
-            f"Voc²/4R = {vals['battery_max_power_w'][k] / 1000:.1f} kW. Use a battery with "
+            f"Voc²/4R = {w_to_kw(vals['battery_max_power_w'][k]):.1f} kW. Use a battery with "
             "more cells or lower resistance, or a gentler cycle"
         )
 
     # the trace columns; row 0 is the initial state (at rest, the battery at open circuit)
     columns = TIMESERIES_COLUMNS
     head = (
-        t, cycle.speed_mps[: n + 1], cycle.interval_speed_mps[:n],
-        cycle.acceleration_mps2[: n + 1], cycle.distance_m[: n + 1], cycle.interval_grade[:n],
+        t,
+        cycle.speed_mps[: n + 1],
+        cycle.interval_speed_mps[:n],
+        cycle.acceleration_mps2[: n + 1],
+        cycle.distance_m[: n + 1],
+        cycle.interval_grade[:n],
         cycle.interval_wind_speed_mps[:n],
-    )  # fmt: skip
+    )
     for j, x in enumerate(head):
         block[n + 1 - x.size :, j] = x
     if n:
@@ -601,7 +615,9 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
         "range_m": None if dep is None else dep[2],
         "battery_energy_wh": audit["battery_terminal_wh"],
         "energy_wh_per_km": (
-            audit["battery_terminal_wh"] / (dist_m / 1000) if dist_m > MIN_DISTANCE_M else math.nan
+            audit["battery_terminal_wh"] / (m_to_km(dist_m))
+            if dist_m > MIN_DISTANCE_M
+            else math.nan
         ),
         "max_battery_power_w": peak(pb, np.max),
         "min_battery_power_w": peak(pb, np.min),
@@ -610,7 +626,7 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
         "min_terminal_voltage_v": float(v_term.min()),
         "max_terminal_voltage_v": float(v_term.max()),
         "max_motor_torque_nm": peak(vals["motor_torque_nm"], np.max),
-        "max_motor_speed_rpm": peak(vals["motor_speed_radps"], np.max) * 60 / (2 * math.pi),
+        "max_motor_speed_rpm": radps_to_rpm(peak(vals["motor_speed_radps"], np.max)),
         "max_soc": float(max(soc.max(initial=soc0), soc0)),
         "min_soc": float(min(soc.min(initial=soc0), soc0)),
         "time_at_max_soc_s": time_at_max,
@@ -629,8 +645,8 @@ def _warnings(s: dict, first_miss_s: float | None) -> list[str]:
     if s["depleted"]:
         out.append(
             f"battery depleted: SOC reached min_soc {s['min_soc_limit']:g} at "
-            f"t = {s['depleted_at_s']:.1f} s after {s['range_m'] / 1000:.3f} km of the "
-            f"{s['cycle_distance_m'] / 1000:.3f} km cycle; the run stops there"
+            f"t = {s['depleted_at_s']:.1f} s after {m_to_km(s['range_m']):.3f} km of the "
+            f"{m_to_km(s['cycle_distance_m']):.3f} km cycle; the run stops there"
         )
     if s["trace_miss_steps"]:
         out.append(
@@ -774,7 +790,7 @@ def simulate_batch(
     res["distance_m"] = dist
     res["battery_energy_wh"] = e_wh
     with np.errstate(all="ignore"):
-        res["energy_wh_per_km"] = np.where(dist > MIN_DISTANCE_M, e_wh / (dist / 1000), np.nan)
+        res["energy_wh_per_km"] = np.where(dist > MIN_DISTANCE_M, e_wh / (m_to_km(dist)), np.nan)
     pb, cur = sig["battery_power_w"], sig["battery_current_a"]
     res["max_battery_power_w"] = masked(pb, -np.inf).max(axis=1, initial=-np.inf)
     res["min_battery_power_w"] = masked(pb, np.inf).min(axis=1, initial=np.inf)

@@ -182,9 +182,12 @@ class StageBlockNLP:
         self.grad_f = ca.Function("grad_f", [x, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"])
         self.jac_g = ca.Function("jac_g", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"])
         self.hess_lag = ca.Function(
-            "hess_lag", [x, p, lam_f, lam_g], [hess_lag],
-            ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"],
-        )  # fmt: skip
+            "hess_lag",
+            [x, p, lam_f, lam_g],
+            [hess_lag],
+            ["x", "p", "lam_f", "lam_g"],
+            ["hess_gamma_x_x"],
+        )
         self.outputs_y = ca.Function("stage_outputs", [x, p], [Y])
 
     def solver(self, name: str, opts: dict) -> ca.Function:

@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING
 
 from evplan.model.equations import BATTERY_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
-from evplan.units import J_PER_WH
+from evplan.units import COULOMB_PER_AH, J_PER_WH
 
 if TYPE_CHECKING:
     from evplan.ocp.problem import Trip
@@ -75,7 +75,7 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
     v_drain, v_gain = _ocv(vehicle, b.initial_soc), _ocv(vehicle, b.min_soc)
 
     def soc(e_j):
-        return e_j / (3600.0 * b.capacity_ah * (v_drain if e_j >= 0 else v_gain))
+        return e_j / (COULOMB_PER_AH * b.capacity_ah * (v_drain if e_j >= 0 else v_gain))
 
     return {
         "no_stop_wh": no_stop / J_PER_WH,

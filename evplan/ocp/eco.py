@@ -296,16 +296,18 @@ def trip_from_cycle(
         nxt = bounds[i + 1][0] if i + 1 < len(bounds) else cycle.n_samples - 1
         seg = v[s : e + 1]
         dist = float(cycle.distance_m[e] - cycle.distance_m[s])
-        phases.append(Phase(
-            distance_m=dist,
-            n_intervals=e - s,
-            duration_s=float(t[e] - t[s]) if mode == "same-schedule" else None,
-            dwell_s=float(t[nxt] - t[e]),
-            dwell_intervals=max(nxt - e, 1) if t[nxt] > t[e] else 0,
-            start_m=float(cycle.distance_m[s]),
-            speed_limit_mps=cap,
-            grade=grade_fn if grade_fn is not None else 0.0,
-        ))  # fmt: skip
+        phases.append(
+            Phase(
+                distance_m=dist,
+                n_intervals=e - s,
+                duration_s=float(t[e] - t[s]) if mode == "same-schedule" else None,
+                dwell_s=float(t[nxt] - t[e]),
+                dwell_intervals=max(nxt - e, 1) if t[nxt] > t[e] else 0,
+                start_m=float(cycle.distance_m[s]),
+                speed_limit_mps=cap,
+                grade=grade_fn if grade_fn is not None else 0.0,
+            )
+        )
         guesses.append(seg.copy())
     limit = None
     if mode == "same-stops":
@@ -376,9 +378,12 @@ def solve_trip(
         sim = simulate(vehicle, profile)
         if abs(_mismatch(sol, sim)) > POLISH_MISMATCH_PERCENT:  # closer to the exact model
             polished = nlp.refined(POLISH_SCALE).solve(
-                limit if nlp.free_timing else None, warm=sol, max_iter=FIRST_ATTEMPT_MAX_ITER,
-                progress=progress, windows=windows,
-            )  # fmt: skip
+                limit if nlp.free_timing else None,
+                warm=sol,
+                max_iter=FIRST_ATTEMPT_MAX_ITER,
+                progress=progress,
+                windows=windows,
+            )
             if polished.success:
                 p_profile = _profile_cycle(polished, trip, vehicle.name, grade_fn)
                 p_sim = simulate(vehicle, p_profile)
@@ -403,15 +408,32 @@ def solve_trip(
     total = float(sol.time_s[-1])
     bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
     res = OcpResult(
-        success=sol.success, status=sol.status, message=message, mode=mode, vehicle=vehicle,
-        profile=profile, duration_s=total, distance_m=trip.distance_m, failure=failure,
-        trip_time_limit_s=limit if nlp.free_timing else None, fastest_trip_time_s=t_min,
-        predicted_soc_drop=sol.predicted_soc_drop, simulation=sim, baseline=baseline,
-        bounds=bounds, iterations=sol.iterations, solve_time_s=sol.solve_time_s,
-        build_time_s=nlp.build_time_s, solver=solver, comfort_weight=comfort.weight,
-        comfort_term=sol.comfort_term, name=trip.name, initial_guess=start,
-        smoothing_scale=scale, comfort=comfort,
-    )  # fmt: skip
+        success=sol.success,
+        status=sol.status,
+        message=message,
+        mode=mode,
+        vehicle=vehicle,
+        profile=profile,
+        duration_s=total,
+        distance_m=trip.distance_m,
+        failure=failure,
+        trip_time_limit_s=limit if nlp.free_timing else None,
+        fastest_trip_time_s=t_min,
+        predicted_soc_drop=sol.predicted_soc_drop,
+        simulation=sim,
+        baseline=baseline,
+        bounds=bounds,
+        iterations=sol.iterations,
+        solve_time_s=sol.solve_time_s,
+        build_time_s=nlp.build_time_s,
+        solver=solver,
+        comfort_weight=comfort.weight,
+        comfort_term=sol.comfort_term,
+        name=trip.name,
+        initial_guess=start,
+        smoothing_scale=scale,
+        comfort=comfort,
+    )
     return res, nlp, sol
 
 
@@ -573,9 +595,15 @@ def optimize(
         else:
             reference = simulate(vehicle, reference_drive(route, grade_fn=grade_fn))
         res, _, _ = solve_trip(
-            vehicle, trip, mode="route", comfort=comfort, solver=solver, grade_fn=grade_fn,
-            progress=progress, baseline=reference,
-        )  # fmt: skip
+            vehicle,
+            trip,
+            mode="route",
+            comfort=comfort,
+            solver=solver,
+            grade_fn=grade_fn,
+            progress=progress,
+            baseline=reference,
+        )
         if route.logged is not None:
             res = dataclasses.replace(res, baseline_label="logged drive")
         return res
@@ -781,17 +809,19 @@ def pareto_table(results: list[OcpResult]) -> pd.DataFrame:
     for r in results:
         b = r.bounds or {}
         s = r.summary()  # a failed point has no SOC figures there
-        rows.append({
-            "trip_time_limit_s": r.trip_time_limit_s,
-            "duration_s": r.duration_s,
-            "success": r.success,
-            "status": r.status,
-            **{k: _nan(s[k]) for k in ("predicted_soc_drop", "soc_drop", "mismatch_percent")},
-            "same_stops_bound_soc_drop": b.get("same_stops_soc_drop"),
-            "no_stop_bound_soc_drop": b.get("no_stop_soc_drop"),
-            "iterations": r.iterations,
-            "solve_time_s": r.solve_time_s,
-        })  # fmt: skip
+        rows.append(
+            {
+                "trip_time_limit_s": r.trip_time_limit_s,
+                "duration_s": r.duration_s,
+                "success": r.success,
+                "status": r.status,
+                **{k: _nan(s[k]) for k in ("predicted_soc_drop", "soc_drop", "mismatch_percent")},
+                "same_stops_bound_soc_drop": b.get("same_stops_soc_drop"),
+                "no_stop_bound_soc_drop": b.get("no_stop_soc_drop"),
+                "iterations": r.iterations,
+                "solve_time_s": r.solve_time_s,
+            }
+        )
     return pd.DataFrame(rows)
 
 

@@ -93,11 +93,16 @@ def crossings(cycle: DriveCycle, lights: tuple[TrafficLight, ...]) -> pd.DataFra
         at = np.flatnonzero(np.abs(d - lt.position_m) < 0.05)
         t_pass = float(t[at[-1]]) if at.size else float(_times_at(cycle, lt.position_m)[0])
         v = _speed_at(cycle, lt.position_m)
-        rows.append({
-            "light": lt.label(), "position_m": lt.position_m, "passing_time_s": t_pass,
-            "speed_mps": v, "green": _green(lt, t_pass),
-            "stopped": v < STOPPED_MPS,
-        })  # fmt: skip
+        rows.append(
+            {
+                "light": lt.label(),
+                "position_m": lt.position_m,
+                "passing_time_s": t_pass,
+                "speed_mps": v,
+                "green": _green(lt, t_pass),
+                "stopped": v < STOPPED_MPS,
+            }
+        )
     return pd.DataFrame(rows, columns=CROSSING_COLUMNS)
 
 
@@ -350,8 +355,10 @@ class LightsResult:
         optimum's saving against each baseline [%]."""
         rows = {}
         opt_drop = self.optimum.resimulated_soc_drop if self.success else math.nan
-        drives = [("optimal", self.optimum.simulation, 0), ("stop_at_red", self.rule,
-                  self.rule_stops)]  # fmt: skip
+        drives = [
+            ("optimal", self.optimum.simulation, 0),
+            ("stop_at_red", self.rule, self.rule_stops),
+        ]
         if self.blind is not None and self.blind.success:
             drives.append(("lights_blind", self.blind.simulation, self.blind_stops))
         for name, sim, stops in drives:
@@ -377,24 +384,26 @@ class LightsResult:
         def fig(row, col):
             return float(comp.loc[row, col]) if row in comp.index else None
 
-        s.update({
-            "mode": "route with traffic lights",
-            "lights": [lt.label() for lt in self.route.lights],
-            "margin_s": self.margin_s,
-            "passing_time_bounds_s": [list(w) for w in self.windows],
-            "window_choice": self.method,
-            "window_sequences_feasible": self.n_sequences,
-            "window_sequences_solved": len(self.candidates),
-            "stop_at_red_soc_drop": fig("stop_at_red", "soc_drop"),
-            "stop_at_red_trip_time_s": fig("stop_at_red", "trip_time_s"),
-            "stop_at_red_stops": self.rule_stops,
-            "saving_vs_stop_at_red_percent": fig("stop_at_red", "saving_of_optimal_percent"),
-            "lights_blind_soc_drop": fig("lights_blind", "soc_drop"),
-            "lights_blind_trip_time_s": fig("lights_blind", "trip_time_s"),
-            "lights_blind_stops": self.blind_stops if self.blind is not None else None,
-            "saving_vs_lights_blind_percent": fig("lights_blind", "saving_of_optimal_percent"),
-            "optimal_red_light_stops": fig("optimal", "red_light_stops"),
-        })  # fmt: skip
+        s.update(
+            {
+                "mode": "route with traffic lights",
+                "lights": [lt.label() for lt in self.route.lights],
+                "margin_s": self.margin_s,
+                "passing_time_bounds_s": [list(w) for w in self.windows],
+                "window_choice": self.method,
+                "window_sequences_feasible": self.n_sequences,
+                "window_sequences_solved": len(self.candidates),
+                "stop_at_red_soc_drop": fig("stop_at_red", "soc_drop"),
+                "stop_at_red_trip_time_s": fig("stop_at_red", "trip_time_s"),
+                "stop_at_red_stops": self.rule_stops,
+                "saving_vs_stop_at_red_percent": fig("stop_at_red", "saving_of_optimal_percent"),
+                "lights_blind_soc_drop": fig("lights_blind", "soc_drop"),
+                "lights_blind_trip_time_s": fig("lights_blind", "trip_time_s"),
+                "lights_blind_stops": self.blind_stops if self.blind is not None else None,
+                "saving_vs_lights_blind_percent": fig("lights_blind", "saving_of_optimal_percent"),
+                "optimal_red_light_stops": fig("optimal", "red_light_stops"),
+            }
+        )
         if not self.success:
             for k in [k for k in s if k.startswith("saving_vs")]:
                 s[k] = None
@@ -419,9 +428,13 @@ class LightsResult:
 
 #: Files :meth:`LightsResult.write` may write.
 LIGHTS_FILES: tuple[str, ...] = (
-    "profile.csv", "timeseries.csv", "comparison.csv", "crossings.csv", "windows.csv",
+    "profile.csv",
+    "timeseries.csv",
+    "comparison.csv",
+    "crossings.csv",
+    "windows.csv",
     "summary.json",
-)  # fmt: skip
+)
 
 
 def optimize_lights(
@@ -468,9 +481,14 @@ def optimize_lights(
     nlp = TripNLP(vehicle, trip, comfort)
     say(f"lights-blind optimum ({len(route.lights)} lights ignored)")
     blind_plan, _, blind_sol = solve_trip(
-        vehicle, trip, mode="route", comfort=comfort, nlp=nlp, grade_fn=grade_fn,
+        vehicle,
+        trip,
+        mode="route",
+        comfort=comfort,
+        nlp=nlp,
+        grade_fn=grade_fn,
         progress=progress,
-    )  # fmt: skip
+    )
     rule_cycle, rule_stops = stop_at_red_drive(route, grade_fn=grade_fn)
     rule = simulate(vehicle, rule_cycle)
 
@@ -500,18 +518,29 @@ def optimize_lights(
         spans = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
         say(f"window sequence {j + 1}/{len(seqs)}: {spans}")
         res, _, _ = solve_trip(
-            vehicle, trip, mode="route", comfort=comfort, nlp=nlp, grade_fn=grade_fn,
-            warm=blind_sol if blind_plan.success else None, windows=w, progress=progress,
+            vehicle,
+            trip,
+            mode="route",
+            comfort=comfort,
+            nlp=nlp,
+            grade_fn=grade_fn,
+            warm=blind_sol if blind_plan.success else None,
+            windows=w,
+            progress=progress,
             baseline=rule,
-        )  # fmt: skip
+        )
         ok = res.success and _passes_on_green(res, route.lights)
         row = {f"window_{i + 1}_s": f"{a:.2f}-{b:.2f}" for i, (a, b) in enumerate(w)}
-        row.update({
-            "success": ok, "status": res.status if res.success else res.message or res.status,
-            "predicted_soc_drop": res.predicted_soc_drop if res.success else math.nan,
-            "soc_drop": res.resimulated_soc_drop if res.success else math.nan,
-            "iterations": res.iterations, "solve_time_s": res.solve_time_s,
-        })  # fmt: skip
+        row.update(
+            {
+                "success": ok,
+                "status": res.status if res.success else res.message or res.status,
+                "predicted_soc_drop": res.predicted_soc_drop if res.success else math.nan,
+                "soc_drop": res.resimulated_soc_drop if res.success else math.nan,
+                "iterations": res.iterations,
+                "solve_time_s": res.solve_time_s,
+            }
+        )
         rows.append(row)
         if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
             best, best_w = res, tuple(w)
@@ -524,23 +553,39 @@ def optimize_lights(
         )
         kind = "infeasible" if not seqs else "stalled"
         best = dataclasses.replace(
-            blind_plan, success=False, message=f"{kind}: {why}", failure=kind,
-            profile=None, simulation=None,
-        )  # fmt: skip
+            blind_plan,
+            success=False,
+            message=f"{kind}: {why}",
+            failure=kind,
+            profile=None,
+            simulation=None,
+        )
         best_w = ()
     blind, blind_stops = None, 0
     if baselines:
         say("baseline: the lights-blind optimum, stopping where it meets red")
         blind, blind_stops = lights_blind_drive(vehicle, route, trip_time_s, comfort=comfort)
     best = dataclasses.replace(
-        best, baseline=rule, initial_guess=best.initial_guess + "; " + method,
+        best,
+        baseline=rule,
+        initial_guess=best.initial_guess + "; " + method,
         name=route.name,
-    )  # fmt: skip
+    )
     return LightsResult(
-        route=route, vehicle=vehicle, trip_time_limit_s=float(trip_time_s), optimum=best,
-        windows=best_w, candidates=table, method=method, n_sequences=n_all, margin_s=margin_s,
-        rule=rule, rule_stops=rule_stops, blind=blind, blind_stops=blind_stops,
-    )  # fmt: skip
+        route=route,
+        vehicle=vehicle,
+        trip_time_limit_s=float(trip_time_s),
+        optimum=best,
+        windows=best_w,
+        candidates=table,
+        method=method,
+        n_sequences=n_all,
+        margin_s=margin_s,
+        rule=rule,
+        rule_stops=rule_stops,
+        blind=blind,
+        blind_stops=blind_stops,
+    )
 
 
 def _passes_on_green(res: OcpResult, lights) -> bool:

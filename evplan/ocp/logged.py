@@ -179,8 +179,13 @@ def route_from_log(
         + json.dumps(f"logged trip {Path(src).name}: {len(stops)} stops; {limit_note}"),
     ]
     for a, b, kmh in speed_limits:
-        lines += ["", "[[speed_limit]]", f"start_m = {float(a)!r}",
-                  f"end_m = {float(min(b, length))!r}", f"limit_kmh = {float(kmh)!r}"]  # fmt: skip
+        lines += [
+            "",
+            "[[speed_limit]]",
+            f"start_m = {float(a)!r}",
+            f"end_m = {float(min(b, length))!r}",
+            f"limit_kmh = {float(kmh)!r}",
+        ]
     for x, dwell in stops:
         lines += ["", "[[stop]]", f"position_m = {float(x)!r}", f"dwell_s = {float(dwell)!r}"]
     if trip.elevation_m is not None or trip.grade is not None:
@@ -193,8 +198,12 @@ def route_from_log(
         d = np.linspace(0.0, length, max(2, int(np.ceil(length / spacing)) + 1))
         su, iu = np.unique(s, return_index=True)
         ze = np.interp(d, su, z[iu])
-        lines += ["", "[elevation]", f"distance_m = {[float(x) for x in d]}",
-                  f"elevation_m = {[round(float(x), 3) for x in ze]}"]  # fmt: skip
+        lines += [
+            "",
+            "[elevation]",
+            f"distance_m = {[float(x) for x in d]}",
+            f"elevation_m = {[round(float(x), 3) for x in ze]}",
+        ]
     text = "\n".join(lines) + "\n"
     route = read_route_text(text, source=f"{src} (route derived from the log)")
     return dataclasses.replace(route, logged=trip, source=src, toml=text)

@@ -299,16 +299,34 @@ class TripNLP:
         prev = np.maximum(k - 1, 0)
         # stage inputs: v_{k-1}, v_k, v_{k+1}, h_{k-1}, h_k, soc_k, soc_{k+1}, q_k, q_{k+1}
         U_i = [np.r_[-1, np.arange(u, u + N)] for u in u_offs]
-        index = np.column_stack([
-            np.where(k > 0, V_i[prev], -1), V_i[k], V_i[k + 1],
-            np.where(k > 0, H_i[prev], -1), H_i[k], S_i[k], S_i[k + 1], Q_i[k], Q_i[k + 1],
-            *[c for ui in U_i for c in (ui[k], ui[k + 1])],
-        ])  # fmt: skip
-        const = np.column_stack([
-            np.where(k > 0, V_c[prev], 0.0), V_c[k], V_c[k + 1],
-            np.where(k > 0, H_c[prev], 1.0), H_c[k], S_c[k], S_c[k + 1], Q_c[k], Q_c[k + 1],
-            *[np.zeros(N) for _ in range(2 * pairs)],
-        ])  # fmt: skip
+        index = np.column_stack(
+            [
+                np.where(k > 0, V_i[prev], -1),
+                V_i[k],
+                V_i[k + 1],
+                np.where(k > 0, H_i[prev], -1),
+                H_i[k],
+                S_i[k],
+                S_i[k + 1],
+                Q_i[k],
+                Q_i[k + 1],
+                *[c for ui in U_i for c in (ui[k], ui[k + 1])],
+            ]
+        )
+        const = np.column_stack(
+            [
+                np.where(k > 0, V_c[prev], 0.0),
+                V_c[k],
+                V_c[k + 1],
+                np.where(k > 0, H_c[prev], 1.0),
+                H_c[k],
+                S_c[k],
+                S_c[k + 1],
+                Q_c[k],
+                Q_c[k + 1],
+                *[np.zeros(N) for _ in range(2 * pairs)],
+            ]
+        )
         self._maps = (V_i, V_c, H_i, H_c)
 
         # ---- constraints: linear in the stage outputs Y[k, i] and in x
@@ -402,9 +420,18 @@ class TripNLP:
             f0 = fixed_time / 100.0
         stage = stage_function(vehicle, trip, smoothing_scale)
         self.blocks = StageBlockNLP(
-            stage, index, const, Linear.cat(ay), Linear.cat(ax), np.concatenate(bb), c_y, c_x,
-            f0, n_x, self.p.size,
-        )  # fmt: skip
+            stage,
+            index,
+            const,
+            Linear.cat(ay),
+            Linear.cat(ax),
+            np.concatenate(bb),
+            c_y,
+            c_x,
+            f0,
+            n_x,
+            self.p.size,
+        )
         self._comfort_weight = comfort.weight
         self.lbx, self.ubx = np.concatenate(lbx), np.concatenate(ubx)
         self.x0 = np.concatenate(x0)
@@ -474,9 +501,13 @@ class TripNLP:
         if smoothing_scale not in self._refined:
             vehicle, trip, comfort, objective, solver = self._build_args
             self._refined[smoothing_scale] = TripNLP(
-                vehicle, trip, comfort, objective=objective, solver=solver,
+                vehicle,
+                trip,
+                comfort,
+                objective=objective,
+                solver=solver,
                 smoothing_scale=smoothing_scale,
-            )  # fmt: skip
+            )
         return self._refined[smoothing_scale]
 
     def _solver(self, *, warm: bool, max_iter: int | None, mu: str = "monotone") -> ca.Function:
@@ -498,13 +529,15 @@ class TripNLP:
                 "iteration_callback": self._callback,
             }
             if warm:  # IPOPT ignores the duals it is given unless told to use them
-                opts.update({
-                    "ipopt.warm_start_init_point": "yes",
-                    "ipopt.warm_start_bound_push": 1e-6,
-                    "ipopt.warm_start_slack_bound_push": 1e-6,
-                    "ipopt.warm_start_mult_bound_push": 1e-6,
-                    "ipopt.mu_init": 1e-5,
-                })  # fmt: skip
+                opts.update(
+                    {
+                        "ipopt.warm_start_init_point": "yes",
+                        "ipopt.warm_start_bound_push": 1e-6,
+                        "ipopt.warm_start_slack_bound_push": 1e-6,
+                        "ipopt.warm_start_mult_bound_push": 1e-6,
+                        "ipopt.mu_init": 1e-5,
+                    }
+                )
             self._solvers[key] = self.blocks.solver("eco", opts)
         return self._solvers[key]
 

@@ -54,6 +54,7 @@ from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, optimize
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, crossings, optimize_lights
 from evplan.ocp.problem import STAGE_OUTPUTS, Comfort, stage_function
 from evplan.ocp.route import Route, TrafficLight, on_road, trip_from_route
+from evplan.units import kmh_to_mps, mps_to_kmh, s_to_ms
 
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
@@ -111,7 +112,7 @@ class Disturbance:
             return f"head-wind gust {self.value:g} m/s from {self.start_s:g} to {self.end_s:g} s"
         if self.kind == "lead":
             return (
-                f"slower vehicle ahead: at most {self.value * 3.6:.0f} km/h from "
+                f"slower vehicle ahead: at most {mps_to_kmh(self.value):.0f} km/h from "
                 f"{self.start_s:g} to {self.end_s:g} s"
             )
         return f"light #{self.light} shifts its timing by {self.value:+g} s at {self.start_s:g} s"
@@ -133,7 +134,7 @@ def parse_disturbance(kind: str, text: str) -> Disturbance:
         if nums[0] != int(nums[0]) or nums[0] < 1:
             raise InputError(f"--light: LIGHT must be 1, 2, ..., got {parts[0]!r}", source=kind)
         return Disturbance("light", nums[1], nums[1], nums[2], light=int(nums[0]))
-    value = nums[2] / 3.6 if kind == "lead" else nums[2]  # lead speed given in km/h
+    value = kmh_to_mps(nums[2]) if kind == "lead" else nums[2]  # lead speed given in km/h
     return Disturbance(kind, nums[0], nums[1], value)
 
 
@@ -183,8 +184,9 @@ class HorizonNLP:
         comfort: Comfort = DEFAULT_COMFORT,
     ):
         if not (isinstance(n_intervals, int) and 2 <= n_intervals <= 2000):
-            raise InputError(f"must be an integer in [2, 2000], got {n_intervals!r}",
-                             source="horizon")  # fmt: skip
+            raise InputError(
+                f"must be an integer in [2, 2000], got {n_intervals!r}", source="horizon"
+            )
         if not (isinstance(step_s, int | float) and 0.05 <= step_s <= 10):
             raise InputError(f"must be in [0.05, 10] s, got {step_s!r}", source="step_s")
         t0 = time.perf_counter()
@@ -205,8 +207,20 @@ class HorizonNLP:
         U = lambda j, k: self.iu + j * (N + 1) + k  # noqa: E731
         k = np.arange(N)
         rc_cols = [c for j in range(pairs) for c in (U(j, k), U(j, k + 1))]
-        index = np.column_stack([V(k - 1), V(k), V(k + 1), -np.ones(N), -np.ones(N), Q(k),
-                                 Q(k + 1), S(k), S(k + 1), *rc_cols])  # fmt: skip
+        index = np.column_stack(
+            [
+                V(k - 1),
+                V(k),
+                V(k + 1),
+                -np.ones(N),
+                -np.ones(N),
+                Q(k),
+                Q(k + 1),
+                S(k),
+                S(k + 1),
+                *rc_cols,
+            ]
+        )
         const = np.zeros((N, 9 + 2 * pairs))
         const[:, 3] = const[:, 4] = h
         ny = len(STAGE_OUTPUTS)
@@ -246,8 +260,13 @@ class HorizonNLP:
         kk = np.arange(N + 1)
         r = row + 3 * kk
         ax.append(Linear.of(np.r_[r, r], np.r_[S(kk), np.full(N + 1, self.ie)], 1.0))
-        ax.append(Linear.of(np.r_[r + 1, r + 1], np.r_[V(kk), np.full(N + 1, self.ie + 1)],
-                            np.r_[np.ones(N + 1), -np.ones(N + 1)]))  # fmt: skip
+        ax.append(
+            Linear.of(
+                np.r_[r + 1, r + 1],
+                np.r_[V(kk), np.full(N + 1, self.ie + 1)],
+                np.r_[np.ones(N + 1), -np.ones(N + 1)],
+            )
+        )
         ax.append(Linear.of(np.r_[r + 2, r + 2], np.r_[V(kk), np.full(N + 1, self.ie + 1)], 1.0))
         bb.append(np.zeros(3 * (N + 1)))
         lbg.append(np.full(3 * (N + 1), -np.inf))
@@ -258,24 +277,54 @@ class HorizonNLP:
         c_x[Q(0)], c_x[Q(N)] = 100.0, -100.0  # SOC drop [%-pt]
         c_x[self.ie], c_x[self.ie + 1] = TERMINAL_WEIGHT_PER_M, TERMINAL_WEIGHT_PER_MPS
         self.blocks = StageBlockNLP(
-            stage_function(vehicle, trip), index, const, Linear.cat(ay), Linear.cat(ax),
-            np.concatenate(bb), np.zeros((N, ny)), c_x, 0.0, n_x, self.p.size,
-        )  # fmt: skip
+            stage_function(vehicle, trip),
+            index,
+            const,
+            Linear.cat(ay),
+            Linear.cat(ax),
+            np.concatenate(bb),
+            np.zeros((N, ny)),
+            c_x,
+            0.0,
+            n_x,
+            self.p.size,
+        )
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
-        self.lbx = np.r_[np.zeros(N + 2), np.zeros(N + 1), np.full(N + 1, b.min_soc), 0, 0,
-                         np.full(pairs * (N + 1), -1e3)]  # fmt: skip
-        self.ubx = np.r_[np.full(N + 2, v_max), np.full(N + 1, route.length_m),
-                         np.full(N + 1, b.max_soc), np.inf, np.inf,
-                         np.full(pairs * (N + 1), 1e3)]  # fmt: skip
-        self.solver = self.blocks.solver("horizon", {
-            "print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-            "ipopt.tol": 1e-7, "ipopt.acceptable_tol": 1e-5, "ipopt.max_iter": 200,
-            "ipopt.linear_solver": "mumps", "ipopt.mumps_pivot_order": 0,
-            "ipopt.warm_start_init_point": "yes", "ipopt.warm_start_bound_push": 1e-6,
-            "ipopt.warm_start_slack_bound_push": 1e-6, "ipopt.warm_start_mult_bound_push": 1e-6,
-            "ipopt.mu_init": 1e-4,
-        })  # fmt: skip
+        self.lbx = np.r_[
+            np.zeros(N + 2),
+            np.zeros(N + 1),
+            np.full(N + 1, b.min_soc),
+            0,
+            0,
+            np.full(pairs * (N + 1), -1e3),
+        ]
+        self.ubx = np.r_[
+            np.full(N + 2, v_max),
+            np.full(N + 1, route.length_m),
+            np.full(N + 1, b.max_soc),
+            np.inf,
+            np.inf,
+            np.full(pairs * (N + 1), 1e3),
+        ]
+        self.solver = self.blocks.solver(
+            "horizon",
+            {
+                "print_time": False,
+                "ipopt.print_level": 0,
+                "ipopt.sb": "yes",
+                "ipopt.tol": 1e-7,
+                "ipopt.acceptable_tol": 1e-5,
+                "ipopt.max_iter": 200,
+                "ipopt.linear_solver": "mumps",
+                "ipopt.mumps_pivot_order": 0,
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.mu_init": 1e-4,
+            },
+        )
         self.build_time_s = time.perf_counter() - t0
         self._last = None
 
@@ -308,8 +357,12 @@ class HorizonNLP:
         N, h = self.n, self.h
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
         v0 = max(speed_mps, 0.0)
-        fix = {self.iv: v0 - acceleration_mps2 * h, self.iv + 1: v0, self.is_: position_m,
-               self.isoc: soc}  # fmt: skip
+        fix = {
+            self.iv: v0 - acceleration_mps2 * h,
+            self.iv + 1: v0,
+            self.is_: position_m,
+            self.isoc: soc,
+        }
         if len(polarization_v) != self.pairs:
             raise InputError(
                 f"expected {self.pairs} polarisation voltages, got {len(polarization_v)}",
@@ -370,9 +423,14 @@ class HorizonNLP:
         guess; clipped to the bounds."""
         N = self.n
         if self._last is None:
-            x = np.r_[np.full(N + 2, v0), s0 + v0 * self.h * np.arange(N + 1),
-                      np.full(N + 1, soc0), 0.0, 0.0,
-                      *[np.full(N + 1, float(u)) for u in u0]]  # fmt: skip
+            x = np.r_[
+                np.full(N + 2, v0),
+                s0 + v0 * self.h * np.arange(N + 1),
+                np.full(N + 1, soc0),
+                0.0,
+                0.0,
+                *[np.full(N + 1, float(u)) for u in u0],
+            ]
         else:
             prev = self._last["x"]
 
@@ -382,8 +440,10 @@ class HorizonNLP:
             v = shift(prev[self.iv : self.iv + N + 2])
             s = shift(prev[self.is_ : self.is_ + N + 1])
             q = shift(prev[self.isoc : self.isoc + N + 1])
-            us = [shift(prev[self.iu + j * (N + 1) : self.iu + (j + 1) * (N + 1)])
-                  for j in range(self.pairs)]  # fmt: skip
+            us = [
+                shift(prev[self.iu + j * (N + 1) : self.iu + (j + 1) * (N + 1)])
+                for j in range(self.pairs)
+            ]
             x = np.r_[v, s, q, prev[self.ie : self.ie + 2], *us]
         return np.clip(x, lbx, ubx)
 
@@ -507,11 +567,19 @@ def full_plan(
 ) -> tuple[OcpResult, LightsResult | None]:
     """The full-horizon optimum of a route (through its lights, when it has any)."""
     if route.lights:
-        lights = optimize_lights(vehicle, route, trip_time_s, comfort=comfort,
-                                 margin_s=margin_s, baselines=False, progress=progress)  # fmt: skip
+        lights = optimize_lights(
+            vehicle,
+            route,
+            trip_time_s,
+            comfort=comfort,
+            margin_s=margin_s,
+            baselines=False,
+            progress=progress,
+        )
         return lights.optimum, lights
-    return optimize(vehicle, route=route, trip_time_s=trip_time_s, comfort=comfort,
-                    progress=progress), None  # fmt: skip
+    return optimize(
+        vehicle, route=route, trip_time_s=trip_time_s, comfort=comfort, progress=progress
+    ), None
 
 
 def replan(
@@ -620,9 +688,17 @@ def replan(
                 lo = lt.next_green_s(hi + 1e-6)
                 hi = lo + lt.green_s
             windows.append((lt, lo, hi))
-        sol = nlp.solve(t_s=t, position_m=s, speed_mps=v, acceleration_mps2=a, soc=soc,
-                        reference=reference, windows=windows, arrival_s=pt[-1],
-                        polarization_v=tuple(pol))  # fmt: skip
+        sol = nlp.solve(
+            t_s=t,
+            position_m=s,
+            speed_mps=v,
+            acceleration_mps2=a,
+            soc=soc,
+            reference=reference,
+            windows=windows,
+            arrival_s=pt[-1],
+            polarization_v=tuple(pol),
+        )
         if sol["success"]:
             held, since = sol["speed_mps"], 1
         else:  # fall back on the last successful plan, one step further on
@@ -647,21 +723,30 @@ def replan(
             fns.step(state, 0.5 * (v + v_cmd), a_new, grade, wind, step_s, p)[0], dtype=float
         ).ravel()
         soc_next, pol = float(x_next[0]), x_next[1:]
-        rows.append({
-            "time_s": t, "position_m": s, "speed_mps": v, "acceleration_mps2": a, "soc": soc,
-            "plan_position_m": reference(t)[0], "command_mps": v_cmd,
-            "wind_speed_mps": _wind_at(disturbances, t),
-            "solve_time_s": sol["solve_time_s"], "iterations": sol["iterations"],
-            "success": sol["success"], "status": sol["status"],
-            "terminal_slack_m": sol["terminal_slack_m"],
-        })  # fmt: skip
+        rows.append(
+            {
+                "time_s": t,
+                "position_m": s,
+                "speed_mps": v,
+                "acceleration_mps2": a,
+                "soc": soc,
+                "plan_position_m": reference(t)[0],
+                "command_mps": v_cmd,
+                "wind_speed_mps": _wind_at(disturbances, t),
+                "solve_time_s": sol["solve_time_s"],
+                "iterations": sol["iterations"],
+                "success": sol["success"],
+                "status": sol["status"],
+                "terminal_slack_m": sol["terminal_slack_m"],
+            }
+        )
         s = s_next
         v, a, soc, t = v_cmd, a_new, soc_next, t + step_s
         times.append(t)
         speeds.append(v)
         winds.append(_wind_at(disturbances, t))
         if len(rows) % 30 == 0:
-            ms = sol["solve_time_s"] * 1e3
+            ms = s_to_ms(sol["solve_time_s"])
             say(f"t = {t:.0f} s, {s:.0f} of {route.length_m:.0f} m, last replan {ms:.0f} ms")
         if s >= route.length_m - 0.05 and v < 0.05:
             arrived = True
@@ -670,18 +755,27 @@ def replan(
     sim = None
     if arrived:
         cyc = DriveCycle(
-            name=f"{route.name}_closed_loop", time_s=np.asarray(times),
+            name=f"{route.name}_closed_loop",
+            time_s=np.asarray(times),
             speed_mps=np.where(np.asarray(speeds) < 1e-9, 0.0, speeds),
             provenance=f"evplan receding-horizon closed loop on {route.name}",
-        )  # fmt: skip
+        )
         cyc = on_road(cyc, nlp.grade_fn).replace(wind_speed_mps=np.asarray(winds))
         sim = simulate(vehicle, cyc)
     return ReplanResult(
-        route=route, vehicle=vehicle, trip_time_limit_s=float(trip_time_s),
-        horizon_s=float(horizon_s), step_s=float(step_s), disturbances=disturbances, plan=plan,
-        trace=trace, simulation=sim, plant_soc_drop=vehicle.battery.initial_soc - soc,
-        arrived=arrived, build_time_s=nlp.build_time_s,
-    )  # fmt: skip
+        route=route,
+        vehicle=vehicle,
+        trip_time_limit_s=float(trip_time_s),
+        horizon_s=float(horizon_s),
+        step_s=float(step_s),
+        disturbances=disturbances,
+        plan=plan,
+        trace=trace,
+        simulation=sim,
+        plant_soc_drop=vehicle.battery.initial_soc - soc,
+        arrived=arrived,
+        build_time_s=nlp.build_time_s,
+    )
 
 
 __all__ = ["Disturbance", "HorizonNLP", "ReplanResult", "full_plan", "parse_disturbance", "replan"]

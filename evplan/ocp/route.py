@@ -48,7 +48,7 @@ from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.ocp.problem import Phase, Trip
-from evplan.units import kmh_to_mps
+from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
 from evplan.validate import is_finite
 
 _KEYS = {
@@ -181,11 +181,13 @@ class Route:
 
     def describe(self) -> str:
         """A few lines: length, limits, stops, elevation (for ``evplan routes show``)."""
-        lines = [f"route {self.name}: {self.length_m / 1000:.3f} km" + (
-            f" — {self.description}" if self.description else "")]  # fmt: skip
-        lines.append(f"  default speed limit {self.default_limit_mps * 3.6:.0f} km/h")
+        lines = [
+            f"route {self.name}: {m_to_km(self.length_m):.3f} km"
+            + (f" — {self.description}" if self.description else "")
+        ]
+        lines.append(f"  default speed limit {mps_to_kmh(self.default_limit_mps):.0f} km/h")
         for a, b, v in self.limits:
-            lines.append(f"  speed limit {v * 3.6:.0f} km/h from {a:.0f} m to {b:.0f} m")
+            lines.append(f"  speed limit {mps_to_kmh(v):.0f} km/h from {a:.0f} m to {b:.0f} m")
         for x, dw in self.stops:
             lines.append(f"  stop at {x:.0f} m for {dw:g} s")
         for lt in self.lights:
@@ -425,11 +427,19 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
                 source=source,
             )
     return Route(
-        name=str(head.get("name", Path(source).stem)), length_m=length, limits=tuple(limits),
-        default_limit_mps=default, stops=tuple(stops), elevation_distance_m=d, elevation_m=e,
-        smoothing_m=smoothing, source=source, description=str(head.get("description", "")),
-        synthetic=bool(head.get("synthetic", False)), lights=tuple(lights),
-    )  # fmt: skip
+        name=str(head.get("name", Path(source).stem)),
+        length_m=length,
+        limits=tuple(limits),
+        default_limit_mps=default,
+        stops=tuple(stops),
+        elevation_distance_m=d,
+        elevation_m=e,
+        smoothing_m=smoothing,
+        source=source,
+        description=str(head.get("description", "")),
+        synthetic=bool(head.get("synthetic", False)),
+        lights=tuple(lights),
+    )
 
 
 #: The route reference drive: accelerations of a typical (not an eco) driver [m/s²].
@@ -525,11 +535,19 @@ def trip_from_route(
     for x, at_rest, dwell, _ in ends:
         dist = x - start
         n = int(np.clip(round(dist / spacing_m), 20, 400))
-        phases.append(Phase(
-            distance_m=dist, n_intervals=n, duration_s=None, dwell_s=dwell,
-            dwell_intervals=1 if dwell > 0 else 0, start_m=start,
-            speed_limit_mps=route.smooth_limit, grade=route.smooth_grade, end_at_rest=at_rest,
-        ))  # fmt: skip
+        phases.append(
+            Phase(
+                distance_m=dist,
+                n_intervals=n,
+                duration_s=None,
+                dwell_s=dwell,
+                dwell_intervals=1 if dwell > 0 else 0,
+                start_m=start,
+                speed_limit_mps=route.smooth_limit,
+                grade=route.smooth_grade,
+                end_at_rest=at_rest,
+            )
+        )
         start = x
     trip = Trip(
         phases=phases,

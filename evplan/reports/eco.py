@@ -10,6 +10,7 @@ from matplotlib.figure import Figure
 
 from evplan.reports import figures as F
 from evplan.reports.pdf import now_text, software_versions
+from evplan.units import m_to_km, mps_to_kmh, w_to_kw
 
 if TYPE_CHECKING:
     from evplan.ocp.eco import OcpResult
@@ -17,8 +18,8 @@ if TYPE_CHECKING:
 
 
 _SIGNALS = (
-    ("speed_mps", 3.6, "Speed [km/h]"),
-    ("battery_power_w", 1e-3, "Battery power [kW]"),
+    ("speed_mps", mps_to_kmh(1.0), "Speed [km/h]"),
+    ("battery_power_w", w_to_kw(1.0), "Battery power [kW]"),
     ("battery_current_a", 1.0, "Battery current [A]"),
     ("soc", 100.0, "SOC [%]"),
 )
@@ -37,7 +38,7 @@ def _stats_lines(res) -> list[str]:
         f"Solver: {res.solver}, {s['status']}, {s['iterations']} iterations, "
         f"solve {s['solve_time_s']:.2f} s (NLP build {s['build_time_s']:.2f} s)",
         f"Start: {res.initial_guess}",
-        f"Trip time {s['duration_s']:.1f} s, distance {s['distance_m'] / 1000:.3f} km",
+        f"Trip time {s['duration_s']:.1f} s, distance {m_to_km(s['distance_m']):.3f} km",
         f"SOC drop: optimal (predicted) {s['predicted_soc_drop'] * 100:.4f} %-pt, re-simulated "
         f"{(s['soc_drop'] or 0) * 100:.4f} %-pt (mismatch "
         f"{(s['mismatch_percent'] or 0):+.3f} % of the drop)",
@@ -158,11 +159,11 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
         runs.insert(0, (_ref_label(res), res.baseline, F.COLORS["baseline"]))
     for name, run, color in runs:
         ts = run.timeseries
-        d, v = ts["distance_m"].to_numpy() / 1000, ts["speed_mps"].to_numpy()
+        d, v = m_to_km(ts["distance_m"].to_numpy()), ts["speed_mps"].to_numpy()
         a = ts["acceleration_mps2"].to_numpy()
         t = ts["time_s"].to_numpy()
         jerk = np.r_[0.0, np.diff(a) / np.maximum(np.diff(t), 1e-9)]
-        ax1.plot(d, v * 3.6, color=color, lw=1, label=name)
+        ax1.plot(d, mps_to_kmh(v), color=color, lw=1, label=name)
         ax2.plot(d, a, color=color, lw=0.8, label=name)
         ax3.plot(d, jerk, color=color, lw=0.6, label=name)
     stops = _stop_positions_km(res, route)
@@ -172,7 +173,14 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
         ax.grid(True, lw=0.3)
     if route is not None:
         s = np.linspace(0, route.length_m, 2000)
-        ax1.plot(s / 1000, route.limit_at(s) * 3.6, color="k", ls="--", lw=0.8, label="speed limit")
+        ax1.plot(
+            m_to_km(s),
+            mps_to_kmh(route.limit_at(s)),
+            color="k",
+            ls="--",
+            lw=0.8,
+            label="speed limit",
+        )
     c = res.comfort
     F.mark_level(ax2, c.max_acceleration_mps2, f"+{c.max_acceleration_mps2:g} m/s² bound")
     F.mark_level(ax2, -c.max_deceleration_mps2, f"−{c.max_deceleration_mps2:g} m/s² bound")
@@ -185,12 +193,15 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
     ax3.set_xlabel("Distance [km]  (dotted: stops)")
     ax1.legend(loc="upper right", fontsize=8)
     ax3.text(
-        0.0, -0.42,
+        0.0,
+        -0.42,
         "The jerk bound holds between consecutive intervals of one drive; at a stop the "
         "acceleration steps to zero (the vehicle is held), which is not bounded, so the jerk "
         "spikes there.",
-        transform=ax3.transAxes, fontsize=8, va="top",
-    )  # fmt: skip
+        transform=ax3.transAxes,
+        fontsize=8,
+        va="top",
+    )
     for ax in (ax2, ax3):
         lo, hi = ax.get_ylim()
         ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.1 * (hi - lo))  # headroom for the labels
@@ -199,10 +210,10 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
 
 def _stop_positions_km(res: OcpResult, route: Route | None) -> list[float]:
     if route is not None:
-        return [x / 1000 for x, _ in route.stops]
+        return [m_to_km(x) for x, _ in route.stops]
     prof = res.simulation.cycle
     d = prof.distance_m
-    return [d[s] / 1000 for s, _ in prof.microtrip_bounds()[1:]]
+    return [m_to_km(d[s]) for s, _ in prof.microtrip_bounds()[1:]]
 
 
 def route_page(res: OcpResult, route: Route) -> Figure:
@@ -210,9 +221,9 @@ def route_page(res: OcpResult, route: Route) -> Figure:
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ts = res.simulation.timeseries
     d = ts["distance_m"].to_numpy()
-    ax1.plot(d, ts["speed_mps"] * 3.6, color=F.COLORS["optimal"], label="optimal speed")
+    ax1.plot(d, mps_to_kmh(ts["speed_mps"]), color=F.COLORS["optimal"], label="optimal speed")
     s = np.linspace(0, route.length_m, 2000)
-    ax1.plot(s, route.limit_at(s) * 3.6, color="k", ls="--", lw=0.8, label="speed limit")
+    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label="speed limit")
     for x, _ in route.stops:
         ax1.axvline(x, color=F.COLORS["power"], lw=0.8, ls=":")
     ax1.set_ylabel("Speed [km/h]")
@@ -254,9 +265,11 @@ def audit_page(res: OcpResult) -> Figure:
             b, o = res.baseline.audit[key], res.simulation.audit[key]
             rows.append([name, _fmt(b, 1), _fmt(o, 1), _fmt(o - b, 1, signed=True)])
         F.draw_table(
-            fig.add_subplot(gs[1]), rows, ["energy [Wh]", ref, "optimal", "change [Wh]"],
+            fig.add_subplot(gs[1]),
+            rows,
+            ["energy [Wh]", ref, "optimal", "change [Wh]"],
             fontsize=8,
-        )  # fmt: skip
+        )
     return fig
 
 

@@ -15,7 +15,7 @@ import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from evplan.units import label
+from evplan.units import label, m_to_km
 
 #: A4 portrait and landscape sizes [inch].
 A4_PORTRAIT = (8.27, 11.69)
@@ -178,7 +178,7 @@ def energy_audit_bars(ax: Axes, audits: dict[str, dict], distances_m: dict[str, 
     names = list(audits)
     y = np.arange(len(names)) * 1.6
     for i, name in enumerate(names):
-        a, km = audits[name], distances_m[name] / 1000
+        a, km = audits[name], m_to_km(distances_m[name])
         left = 0.0
         for j, (key, disp) in enumerate(AUDIT_SINKS):
             w = a[key] / km

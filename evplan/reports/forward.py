@@ -12,6 +12,7 @@ from evplan.driving.forward import TRACE_TOLERANCE_MPS
 from evplan.driving.quality import J2951_METRICS
 from evplan.reports import figures as F
 from evplan.reports.pdf import write_pdf
+from evplan.units import mps_to_kmh, w_to_kw
 
 if TYPE_CHECKING:
     from evplan.driving import DriverDesign, ForwardResult
@@ -25,7 +26,7 @@ def tracking_page(fr: ForwardResult) -> Figure:
     ax = fig.add_subplot(gs[0, 0])
     ax.plot(  # the target wide and light underneath, so it shows where they coincide
         tr["time_s"],
-        tr["target_speed_mps"] * 3.6,
+        mps_to_kmh(tr["target_speed_mps"]),
         color="#bbbbbb",
         lw=3.0,
         label="target",
@@ -33,7 +34,7 @@ def tracking_page(fr: ForwardResult) -> Figure:
     )
     ax.plot(
         tr["time_s"],
-        tr["speed_mps"] * 3.6,
+        mps_to_kmh(tr["speed_mps"]),
         color=F.COLORS["optimal"],
         lw=0.8,
         label="driven (closed loop)",
@@ -55,11 +56,11 @@ def tracking_page(fr: ForwardResult) -> Figure:
         ax,
         tr,
         "error_mps",
-        scale=3.6,
+        scale=mps_to_kmh(1.0),
         unit_label="Target − driven [km/h]",
         color=F.COLORS["current"],
     )
-    band = TRACE_TOLERANCE_MPS * 3.6
+    band = mps_to_kmh(TRACE_TOLERANCE_MPS)
     ax.axhspan(-band, band, color="#2ca02c", alpha=0.12, lw=0)
     F.mark_level(ax, band, f"+2 mph ({band:.2f} km/h) tolerance", color="#2ca02c")
     F.mark_level(ax, -band, f"−2 mph ({band:.2f} km/h)", color="#2ca02c")
@@ -88,7 +89,7 @@ def tracking_page(fr: ForwardResult) -> Figure:
         ["SOC drop fwd [%-pt]", f"{s['soc_drop_forward'] * 100:.4f}", ""],
         ["SOC drop bwd [%-pt]", f"{s['soc_drop_backward'] * 100:.4f}", ""],
         ["SOC gap [% of drop]", f"{s['soc_gap_percent']:+.3f}", ""],
-        ["max |error| [km/h]", f"{s['max_speed_error_mps'] * 3.6:.2f}", ""],
+        ["max |error| [km/h]", f"{mps_to_kmh(s['max_speed_error_mps']):.2f}", ""],
     ]
     F.draw_table(
         fig.add_subplot(gs[:2, 1]),
@@ -109,11 +110,19 @@ def battery_page(fr: ForwardResult) -> Figure:
     ts = fr.result.timeseries
     b = fr.result.vehicle.battery
     t = ts["time_s"].to_numpy()
-    ax1.plot(t, ts["battery_power_w"] / 1000, color=F.COLORS["power"], lw=0.8)
-    F.mark_level(ax1, b.max_discharge_power_w / 1000,
-                 f"discharge limit {b.max_discharge_power_w / 1000:g} kW", side="left")  # fmt: skip
-    F.mark_level(ax1, -b.max_charge_power_w / 1000,
-                 f"charge limit −{b.max_charge_power_w / 1000:g} kW", side="left")  # fmt: skip
+    ax1.plot(t, w_to_kw(ts["battery_power_w"]), color=F.COLORS["power"], lw=0.8)
+    F.mark_level(
+        ax1,
+        w_to_kw(b.max_discharge_power_w),
+        f"discharge limit {w_to_kw(b.max_discharge_power_w):g} kW",
+        side="left",
+    )
+    F.mark_level(
+        ax1,
+        -w_to_kw(b.max_charge_power_w),
+        f"charge limit −{w_to_kw(b.max_charge_power_w):g} kW",
+        side="left",
+    )
     ax1.axhline(0, color="k", lw=0.4)
     ax2.plot(t, ts["battery_current_a"], color=F.COLORS["current"], lw=0.8)
     ax2.axhline(0, color="k", lw=0.4)
@@ -125,8 +134,14 @@ def battery_page(fr: ForwardResult) -> Figure:
         lo, hi = ax.get_ylim()
         ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))
     if miss.any():
-        ax1.plot(t[miss], ts["battery_power_w"].to_numpy()[miss] / 1000, "x", color="k", ms=3,
-                 label="step beyond a limit (trace miss)")  # fmt: skip
+        ax1.plot(
+            t[miss],
+            w_to_kw(ts["battery_power_w"].to_numpy()[miss]),
+            "x",
+            color="k",
+            ms=3,
+            label="step beyond a limit (trace miss)",
+        )
         ax1.legend(fontsize=8, loc="upper right")
     ax1.set_ylabel("Battery power [kW]")
     ax2.set_ylabel("Battery current [A]")
@@ -164,9 +179,11 @@ def design_page(design: DriverDesign) -> Figure:
     )
     axm.legend(fontsize=7)
     F.mark_level(
-        axp, -180 + design.phase_margin_deg,
-        f"−180° + {design.phase_margin_deg:g}° (the requested phase margin)", color="k",
-    )  # fmt: skip
+        axp,
+        -180 + design.phase_margin_deg,
+        f"−180° + {design.phase_margin_deg:g}° (the requested phase margin)",
+        color="k",
+    )
     axp.set_ylabel("∠L(jω) [deg]")
     axp.set_xlabel("Angular frequency [rad/s]")
     axs.set_xlabel("Time [s]")

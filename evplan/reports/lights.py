@@ -12,6 +12,7 @@ from matplotlib.figure import Figure
 from evplan.reports import figures as F
 from evplan.reports.eco import audit_page, eco_footer, summary_page
 from evplan.reports.pdf import now_text, software_versions
+from evplan.units import mps_to_kmh, s_to_ms, w_to_kw
 
 if TYPE_CHECKING:
     from evplan.ocp.lights import LightsResult
@@ -45,15 +46,24 @@ def signal_bands(ax, route: Route, t_max_s: float, *, km: bool = False) -> None:
         k = k0
         while lt.offset_s + k * lt.cycle_s < t_max_s:
             t0 = lt.offset_s + k * lt.cycle_s
-            for name, dur, lw in (("green", lt.green_s, 5), ("amber", lt.amber_s, 3),
-                                  ("red", lt.red_s, 3)):  # fmt: skip
+            for name, dur, lw in (
+                ("green", lt.green_s, 5),
+                ("amber", lt.amber_s, 3),
+                ("red", lt.red_s, 3),
+            ):
                 a, b = max(t0, 0.0), min(t0 + dur, t_max_s)
                 if b > a:
                     ax.plot([a, b], [y, y], color=SIGNAL[name], lw=lw, solid_capstyle="butt")
                 t0 += dur
             k += 1
-        ax.annotate(lt.label(), (t_max_s, y), xytext=(3, 0), textcoords="offset points",
-                    fontsize=7, va="center")  # fmt: skip
+        ax.annotate(
+            lt.label(),
+            (t_max_s, y),
+            xytext=(3, 0),
+            textcoords="offset points",
+            fontsize=7,
+            va="center",
+        )
 
 
 def _drives(res: LightsResult) -> list[tuple[str, object]]:
@@ -74,13 +84,23 @@ def distance_time_page(res: LightsResult) -> Figure:
     signal_bands(ax, res.route, t_max)
     for name, sim in drives:
         label, color = DRIVES[name]
-        ax.plot(sim.timeseries["time_s"], sim.timeseries["distance_m"], color=color, lw=1.2,
-                label=f"{label} ({sim.summary['duration_s']:.0f} s)")  # fmt: skip
+        ax.plot(
+            sim.timeseries["time_s"],
+            sim.timeseries["distance_m"],
+            color=color,
+            lw=1.2,
+            label=f"{label} ({sim.summary['duration_s']:.0f} s)",
+        )
     for lo, hi in res.windows:  # the chosen windows, margins applied
         ax.axvspan(lo, hi, color=SIGNAL["green"], alpha=0.06, lw=0)
     ax.axvline(res.trip_time_limit_s, color="k", ls="--", lw=0.8)
-    ax.annotate(f"trip-time limit {res.trip_time_limit_s:.0f} s", (res.trip_time_limit_s, 0),
-                xytext=(3, 3), textcoords="offset points", fontsize=8)  # fmt: skip
+    ax.annotate(
+        f"trip-time limit {res.trip_time_limit_s:.0f} s",
+        (res.trip_time_limit_s, 0),
+        xytext=(3, 3),
+        textcoords="offset points",
+        fontsize=8,
+    )
     ax.set_xlim(0, t_max)
     ax.set_ylim(0, res.route.length_m * 1.02)
     ax.set_xlabel("Time [s]")
@@ -90,8 +110,9 @@ def distance_time_page(res: LightsResult) -> Figure:
     ax.set_title(
         f"{res.route.name}: drives through the signal phases (bars at each light: green, "
         f"amber, red; pale columns: the chosen green windows, {res.margin_s:g} s margins)",
-        loc="left", fontsize=10,
-    )  # fmt: skip
+        loc="left",
+        fontsize=10,
+    )
     return fig
 
 
@@ -101,12 +122,12 @@ def speed_distance_page(res: LightsResult) -> Figure:
     ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
     route = res.route
     s = np.linspace(0, route.length_m, 2000)
-    ax1.plot(s, route.limit_at(s) * 3.6, color="k", ls="--", lw=0.8, label="speed limit")
+    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label="speed limit")
     for name, sim in _drives(res):
         label, color = DRIVES[name]
         ts = sim.timeseries
-        ax1.plot(ts["distance_m"], ts["speed_mps"] * 3.6, color=color, lw=1, label=label)
-        ax2.plot(ts["distance_m"], ts["battery_power_w"] / 1e3, color=color, lw=0.8)
+        ax1.plot(ts["distance_m"], mps_to_kmh(ts["speed_mps"]), color=color, lw=1, label=label)
+        ax2.plot(ts["distance_m"], w_to_kw(ts["battery_power_w"]), color=color, lw=0.8)
     for ax in (ax1, ax2):
         for lt in route.lights:
             ax.axvline(lt.position_m, color=SIGNAL["red"], lw=0.6, ls=":")
@@ -155,17 +176,30 @@ def lights_summary_page(res: LightsResult) -> Figure:
     rows = []
     for name in comp.index:
         r = comp.loc[name]
-        rows.append([
-            SHORT[name], f"{r['trip_time_s']:.0f}", f"{r['soc_drop'] * 100:.4f}",
-            f"{r['energy_wh_per_km']:.1f}", f"{int(r['red_light_stops'])}",
-            f"{r['saving_of_optimal_percent']:.1f}",
-        ])  # fmt: skip
+        rows.append(
+            [
+                SHORT[name],
+                f"{r['trip_time_s']:.0f}",
+                f"{r['soc_drop'] * 100:.4f}",
+                f"{r['energy_wh_per_km']:.1f}",
+                f"{int(r['red_light_stops'])}",
+                f"{r['saving_of_optimal_percent']:.1f}",
+            ]
+        )
     F.draw_table(
-        fig.add_subplot(gs[1]), rows,
-        ["drive", "trip time [s]", "SOC drop [%-pt]", "energy [Wh/km]", "red-light stops",
-         "optimum saves [%]"],
-        fontsize=8, title="The three drives (SOC drops re-simulated)",
-    )  # fmt: skip
+        fig.add_subplot(gs[1]),
+        rows,
+        [
+            "drive",
+            "trip time [s]",
+            "SOC drop [%-pt]",
+            "energy [Wh/km]",
+            "red-light stops",
+            "optimum saves [%]",
+        ],
+        fontsize=8,
+        title="The three drives (SOC drops re-simulated)",
+    )
     cand = res.candidates
     wcols = [c for c in cand.columns if c.startswith("window_")]
     best = None
@@ -174,20 +208,24 @@ def lights_summary_page(res: LightsResult) -> Figure:
     rows = []
     for i, r in cand.head(16).iterrows():
         mark = " ◀ chosen" if i == best else ""
-        rows.append([
-            *[str(r[c]) for c in wcols],
-            f"{r['soc_drop'] * 100:.4f}{mark}" if r["success"] else f"failed: {r['status']}",
-            f"{int(r['iterations'])}", f"{r['solve_time_s']:.2f}",
-        ])  # fmt: skip
+        rows.append(
+            [
+                *[str(r[c]) for c in wcols],
+                f"{r['soc_drop'] * 100:.4f}{mark}" if r["success"] else f"failed: {r['status']}",
+                f"{int(r['iterations'])}",
+                f"{r['solve_time_s']:.2f}",
+            ]
+        )
     if rows:
         names = [lt.label() for lt in res.route.lights]
         F.draw_table(
-            fig.add_subplot(gs[2]), rows,
+            fig.add_subplot(gs[2]),
+            rows,
             [f"{n}: pass in [s]" for n in names] + ["SOC drop [%-pt]", "iterations", "solve [s]"],
             fontsize=7,
             title=f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
             + (", first 16 shown)" if len(cand) > 16 else ")"),
-        )  # fmt: skip
+        )
     return fig
 
 
@@ -205,9 +243,11 @@ def write_lights_report(res: LightsResult, path: str | Path) -> int:
             yield audit_page(res.optimum)
 
     return write_pdf(
-        path, pages(), title=f"evplan traffic lights {res.route.name}",
+        path,
+        pages(),
+        title=f"evplan traffic lights {res.route.name}",
         footer=eco_footer(res.optimum, res.route) + " · traffic lights",
-    )  # fmt: skip
+    )
 
 
 # ---------------------------------------------------------------- replanning
@@ -235,9 +275,9 @@ def replan_summary_page(res) -> Figure:
             f"full-horizon plan {s['plan_soc_drop'] * 100:.4f} %-pt in "
             f"{s['plan_duration_s']:.0f} s: energy gap {s['energy_gap_percent']:+.2f} %",
             f"Replans: {s['replans']} ({s['replans_failed']} failed, each then drove on the "
-            f"previous plan); solve time median {s['solve_time_median_s'] * 1e3:.1f} ms, 95th "
-            f"percentile {s['solve_time_p95_s'] * 1e3:.1f} ms, max "
-            f"{s['solve_time_max_s'] * 1e3:.1f} ms; {s['iterations_median']:.0f} IPOPT "
+            f"previous plan); solve time median {s_to_ms(s['solve_time_median_s']):.1f} ms, 95th "
+            f"percentile {s_to_ms(s['solve_time_p95_s']):.1f} ms, max "
+            f"{s_to_ms(s['solve_time_max_s']):.1f} ms; {s['iterations_median']:.0f} IPOPT "
             "iterations (median)",
         ]
         if s["lights_passed_on_green"] is not None:
@@ -253,10 +293,15 @@ def replan_summary_page(res) -> Figure:
     F.text_block(fig.add_subplot(gs[0, :]), lines, fontsize=9)
     tr = res.trace
     ax = fig.add_subplot(gs[1, 0])
-    ax.plot(tr["time_s"], tr["solve_time_s"] * 1e3, color=F.COLORS["speed"], lw=0.8)
+    ax.plot(tr["time_s"], s_to_ms(tr["solve_time_s"]), color=F.COLORS["speed"], lw=0.8)
     bad = tr[~tr["success"]]
-    ax.plot(bad["time_s"], bad["solve_time_s"] * 1e3, "x", color=F.COLORS["power"],
-            label="failed replan")  # fmt: skip
+    ax.plot(
+        bad["time_s"],
+        s_to_ms(bad["solve_time_s"]),
+        "x",
+        color=F.COLORS["power"],
+        label="failed replan",
+    )
     ax.axhline(100, color="k", ls="--", lw=0.8)
     ax.annotate("100 ms goal", (0, 100), xytext=(3, 3), textcoords="offset points", fontsize=8)
     ax.set_xlabel("Time [s]")
@@ -265,7 +310,7 @@ def replan_summary_page(res) -> Figure:
     if len(bad):
         ax.legend(fontsize=8)
     ax2 = fig.add_subplot(gs[1, 1])
-    ax2.hist(tr["solve_time_s"] * 1e3, bins=40, color=F.COLORS["speed"])
+    ax2.hist(s_to_ms(tr["solve_time_s"]), bins=40, color=F.COLORS["speed"])
     ax2.set_xlabel("Solve time per replan [ms]")
     ax2.set_ylabel("Replans")
     ax2.grid(True, lw=0.3)
@@ -286,7 +331,7 @@ def replan_drive_page(res) -> Figure:
     for name, ts in runs:
         label, color = DRIVES[name]
         ax1.plot(ts["time_s"], ts["distance_m"], color=color, lw=1.1, label=label)
-        ax2.plot(ts["time_s"], ts["speed_mps"] * 3.6, color=color, lw=1, label=label)
+        ax2.plot(ts["time_s"], mps_to_kmh(ts["speed_mps"]), color=color, lw=1, label=label)
     for d in res.disturbances:
         if d.kind != "light":
             for ax in (ax1, ax2):

@@ -17,7 +17,7 @@ from matplotlib.figure import Figure
 from evplan.calibration import implied_battery_model
 from evplan.reports import figures as F
 from evplan.reports.pdf import now_text, software_versions, write_pdf
-from evplan.units import label
+from evplan.units import label, m_to_km, mps_to_kmh
 
 if TYPE_CHECKING:
     from evplan.studies.urazel_keskin import Reproduction
@@ -43,7 +43,7 @@ def report_pages(rep: Reproduction) -> Iterator[Figure]:
     yield _signal_page(
         rep,
         "speed_mps",
-        3.6,
+        mps_to_kmh(1.0),
         "Speed [km/h]",
         F.COLORS["speed"],
         "Vehicle speed (cf. paper Figs 6 and 9)",
@@ -224,14 +224,22 @@ def _signal_page(rep, column, scale, ylabel, color, title, paper):
             note = f"evplan final SOC {res.summary['final_soc'] * 100:.1f} %"
             if pv is not None and not surrogate:
                 soc0 = ts["soc"].iloc[0]
-                F.mark_level(ax, (soc0 - pv) * 100, f"paper final SOC {(soc0 - pv) * 100:.1f} %",
-                             side="left")  # fmt: skip
+                F.mark_level(
+                    ax, (soc0 - pv) * 100, f"paper final SOC {(soc0 - pv) * 100:.1f} %", side="left"
+                )
                 note += f" (drop {100 * (drop - pv) / pv:+.1f} %)"
             t_end, s_end = ts["time_s"].iloc[-1], ts["soc"].iloc[-1] * 100
             ax.plot(t_end, s_end, "o", color="k", ms=3)
             box = {"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none"}
-            ax.annotate(note, xy=(t_end, s_end), xytext=(-6, 10), textcoords="offset points",
-                        ha="right", fontsize=7, bbox=box)  # fmt: skip
+            ax.annotate(
+                note,
+                xy=(t_end, s_end),
+                xytext=(-6, 10),
+                textcoords="offset points",
+                ha="right",
+                fontsize=7,
+                bbox=box,
+            )
             lo, hi = ax.get_ylim()
             ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.05 * (hi - lo))
         elif paper and paper != "soc":
@@ -252,11 +260,15 @@ def _signal_page(rep, column, scale, ylabel, color, title, paper):
                     note += f" ({100 * (ours - pv) / abs(pv):+.1f} %)"
                 ax.plot(t_k, ts[column][k] * scale, "o", color="k", ms=3)
                 ax.annotate(
-                    note, xy=(t_k, ts[column][k] * scale), xytext=(-6 if late else 6, 0),
-                    textcoords="offset points", fontsize=7, va="center",
+                    note,
+                    xy=(t_k, ts[column][k] * scale),
+                    xytext=(-6 if late else 6, 0),
+                    textcoords="offset points",
+                    fontsize=7,
+                    va="center",
                     ha="right" if late else "left",
                     bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
-                )  # fmt: skip
+                )
             lo, hi = ax.get_ylim()
             ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))  # headroom for the labels
         ax.set_xlim(ts["time_s"].iloc[0], ts["time_s"].iloc[-1])
@@ -284,12 +296,12 @@ def _short_title(rep, folder: str) -> str:
 #: What the paper states about its cycles and results, checked against evplan's traces.
 _CYCLE_CLAIMS = (
     ("nedc", "duration [s]", 1180.0, lambda c, r: c.duration_s),
-    ("nedc", "mean speed [km/h]", 33.0, lambda c, r: c.stats().mean_speed_mps * 3.6),
-    ("udds", "distance [km]", 12.0, lambda c, r: c.total_distance_m / 1000),
-    ("udds", "mean speed [km/h]", 32.0, lambda c, r: c.stats().mean_speed_mps * 3.6),
-    ("udds", "max speed [km/h]", 92.0, lambda c, r: c.stats().max_speed_mps * 3.6),
-    ("nrel_class3", "distance [km]", 11.0, lambda c, r: c.total_distance_m / 1000),
-    ("nrel_class3", "mean speed [km/h]", 11.0, lambda c, r: c.stats().mean_speed_mps * 3.6),
+    ("nedc", "mean speed [km/h]", 33.0, lambda c, r: mps_to_kmh(c.stats().mean_speed_mps)),
+    ("udds", "distance [km]", 12.0, lambda c, r: m_to_km(c.total_distance_m)),
+    ("udds", "mean speed [km/h]", 32.0, lambda c, r: mps_to_kmh(c.stats().mean_speed_mps)),
+    ("udds", "max speed [km/h]", 92.0, lambda c, r: mps_to_kmh(c.stats().max_speed_mps)),
+    ("nrel_class3", "distance [km]", 11.0, lambda c, r: m_to_km(c.total_distance_m)),
+    ("nrel_class3", "mean speed [km/h]", 11.0, lambda c, r: mps_to_kmh(c.stats().mean_speed_mps)),
 )
 
 
@@ -348,10 +360,24 @@ def _assumptions_page(rep):
         ts = udds.timeseries
         t_max = float(ts["time_s"][ts["battery_power_w"].idxmax()])
         t_min = float(ts["time_s"][ts["battery_power_w"].idxmin()])
-        rows.append(["UDDS", "time of peak power [s]", "180-320", f"{t_max:.0f}",
-                     "inside" if 180 <= t_max <= 320 else "OUTSIDE"])  # fmt: skip
-        rows.append(["UDDS", "time of minimum power [s]", "850-900", f"{t_min:.0f}",
-                     "inside" if 850 <= t_min <= 900 else "OUTSIDE"])  # fmt: skip
+        rows.append(
+            [
+                "UDDS",
+                "time of peak power [s]",
+                "180-320",
+                f"{t_max:.0f}",
+                "inside" if 180 <= t_max <= 320 else "OUTSIDE",
+            ]
+        )
+        rows.append(
+            [
+                "UDDS",
+                "time of minimum power [s]",
+                "850-900",
+                f"{t_min:.0f}",
+                "inside" if 850 <= t_min <= 900 else "OUTSIDE",
+            ]
+        )
     F.draw_table(
         fig.add_subplot(gs[1]),
         rows,
@@ -527,16 +553,28 @@ def _audit_page(rep):
 
     rows = [[name] + [fmt(audits[f][k]) for f in audits] for k, name in keys.items()]
     worst = max(a["closure_relative_error"] for a in audits.values())
-    rows.append(["closure (parts − total)/total", *(["< 1e-12" if worst < 1e-12 else
-                 f"{audits[f]['closure_relative_error']:.0e}" for f in audits])])  # fmt: skip
+    rows.append(
+        [
+            "closure (parts − total)/total",
+            *(
+                [
+                    "< 1e-12" if worst < 1e-12 else f"{audits[f]['closure_relative_error']:.0e}"
+                    for f in audits
+                ]
+            ),
+        ]
+    )
     titles = [
         rep.titles[f].split(" — ")[0] + (" (surrogate)" if "SURROGATE" in rep.titles[f] else "")
         for f in audits
     ]
     F.draw_table(
-        fig.add_subplot(gs[1]), rows, ["energy [Wh]", *titles], fontsize=8,
+        fig.add_subplot(gs[1]),
+        rows,
+        ["energy [Wh]", *titles],
+        fontsize=8,
         col_widths=[0.34, 0.22, 0.22, 0.22],
-    )  # fmt: skip
+    )
     return fig
 
 
@@ -587,10 +625,14 @@ def _calibration_page(rep):
     for k, r in v.meta["calibration_fit"].items():
         cyc, _, metric = k.partition(".")
         name, scale, unit = _FIG_NAMES[metric]
-        rows.append([
-            f"{cyc.upper()} {name} [{unit}]", f"{r['target'] * scale:.4g}",
-            f"{r['fitted'] * scale:.4g}", f"{r['deviation_percent']:+.2f} %",
-        ])  # fmt: skip
+        rows.append(
+            [
+                f"{cyc.upper()} {name} [{unit}]",
+                f"{r['target'] * scale:.4g}",
+                f"{r['fitted'] * scale:.4g}",
+                f"{r['deviation_percent']:+.2f} %",
+            ]
+        )
     F.draw_table(
         fig.add_subplot(gs[2]),
         rows,

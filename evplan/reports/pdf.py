@@ -15,6 +15,10 @@ from matplotlib.figure import Figure
 
 from evplan.io import atomic_write
 
+#: Typographic points per inch; the mean width of a 7-pt footer character [pt].
+POINTS_PER_INCH = 72.0
+FOOTER_CHAR_WIDTH_PT = 3.6
+
 
 def software_versions() -> dict[str, str]:
     """Versions of evplan and the libraries behind a result."""
@@ -74,7 +78,7 @@ def _furnish(fig: Figure, left: list[str], right: str) -> None:
     if engine is not None and hasattr(engine, "set"):
         engine.set(rect=(side / w, bottom / h, 1 - 2 * side / w, 1 - (bottom + top) / h))
     one_line = " · ".join(left)
-    fits = len(one_line) + len(right) + 6 < (w - 2 * side) * 72 / 3.6
+    fits = len(one_line) + len(right) + 6 < (w - 2 * side) * POINTS_PER_INCH / FOOTER_CHAR_WIDTH_PT
     text = one_line if fits else "\n".join(left)
     y = 0.22 / h
     fig.text(side / w, y, text, fontsize=7, color="#555555", ha="left", va="bottom")

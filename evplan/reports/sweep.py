@@ -36,8 +36,11 @@ def _parameter_pages(table: pd.DataFrame, params: list[str], metric: str, ylabel
             ax.grid(True, lw=0.3)
         axes[0].set_ylabel(ylabel)
         axes[0].legend(fontsize=7)
-        fig.suptitle(f"{ylabel.split(' [')[0]} against {p} (mean over the other parameters)",
-                     fontsize=11, fontweight="bold")  # fmt: skip
+        fig.suptitle(
+            f"{ylabel.split(' [')[0]} against {p} (mean over the other parameters)",
+            fontsize=11,
+            fontweight="bold",
+        )
         yield fig
 
 
@@ -52,12 +55,23 @@ def _heat_map(table: pd.DataFrame, metric: str, ylabel: str) -> Figure:
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
             x = grid.to_numpy()[i, j]
-            ax.text(j, i, "–" if np.isnan(x) else f"{x:.3g}", ha="center", va="center",
-                    color="white", fontsize=9)  # fmt: skip
+            ax.text(
+                j,
+                i,
+                "–" if np.isnan(x) else f"{x:.3g}",
+                ha="center",
+                va="center",
+                color="white",
+                fontsize=9,
+            )
     fig.colorbar(im, ax=ax, label=ylabel)
     n_fail = int((~table["success"].astype(bool)).sum())
-    ax.set_title(f"{ylabel}: vehicle × cycle (mean over the parameter grid; {n_fail} failed "
-                 "cases left out, see results.csv)", loc="left", fontsize=10)  # fmt: skip
+    ax.set_title(
+        f"{ylabel}: vehicle × cycle (mean over the parameter grid; {n_fail} failed "
+        "cases left out, see results.csv)",
+        loc="left",
+        fontsize=10,
+    )
     return fig
 
 

@@ -55,10 +55,18 @@ _KEYS = {
 }
 #: Figures reported per case and job.
 _SIM_COLUMNS = (
-    "final_soc", "soc_drop", "distance_m", "battery_energy_wh", "energy_wh_per_km",
-    "max_battery_power_w", "min_battery_power_w", "max_battery_current_a",
-    "min_battery_current_a", "trace_miss_steps", "depleted",
-)  # fmt: skip
+    "final_soc",
+    "soc_drop",
+    "distance_m",
+    "battery_energy_wh",
+    "energy_wh_per_km",
+    "max_battery_power_w",
+    "min_battery_power_w",
+    "max_battery_current_a",
+    "min_battery_current_a",
+    "trace_miss_steps",
+    "depleted",
+)
 #: Grid variants per task for ``simulate`` (a fiftieth of that for the slower jobs).
 VARIANTS_PER_TASK = 500
 RESULT_FILES = ("results.csv", "results.parquet", "study.toml", "provenance.json", "study.pdf")
@@ -100,10 +108,14 @@ class Study:
         for v, c in itertools.product(self.vehicles, self.cycles):
             for a in range(0, n, size):
                 spec = {
-                    "job": self.job, "vehicle": v, "cycle": c, "base_dir": self.base_dir,
+                    "job": self.job,
+                    "vehicle": v,
+                    "cycle": c,
+                    "base_dir": self.base_dir,
                     "variants": {k: x[a : a + size].tolist() for k, x in variants.items()},
-                    "mode": self.mode, "trip_time_factors": list(self.trip_time_factors),
-                }  # fmt: skip
+                    "mode": self.mode,
+                    "trip_time_factors": list(self.trip_time_factors),
+                }
                 digest = hashlib.sha256(json.dumps(spec, sort_keys=True).encode()).hexdigest()
                 spec["key"] = digest[:16]
                 out.append(spec)
@@ -127,23 +139,28 @@ def read_study(path: str | Path) -> Study:
         raise InputError("missing [study] table", source=src)
     for key in head:
         if key not in _KEYS["study"]:
-            raise InputError(f"unknown key; known: {', '.join(sorted(_KEYS['study']))}",
-                             source=_where(src, "study", key))  # fmt: skip
+            raise InputError(
+                f"unknown key; known: {', '.join(sorted(_KEYS['study']))}",
+                source=_where(src, "study", key),
+            )
     job = head.get("job", "simulate")
     if job not in JOBS:
-        raise InputError(f"must be one of {', '.join(JOBS)}, got {job!r}",
-                         source=_where(src, "study", "job"))  # fmt: skip
+        raise InputError(
+            f"must be one of {', '.join(JOBS)}, got {job!r}", source=_where(src, "study", "job")
+        )
     lists = {}
     for key in ("vehicles", "cycles"):
         value = head.get(key)
         if not (isinstance(value, list) and value and all(isinstance(x, str) for x in value)):
-            raise InputError("give a non-empty list of names or paths",
-                             source=_where(src, "study", key))  # fmt: skip
+            raise InputError(
+                "give a non-empty list of names or paths", source=_where(src, "study", key)
+            )
         lists[key] = tuple(value)
     combine = head.get("combine", "product")
     if combine not in ("product", "zip"):
-        raise InputError(f"must be 'product' or 'zip', got {combine!r}",
-                         source=_where(src, "study", "combine"))  # fmt: skip
+        raise InputError(
+            f"must be 'product' or 'zip', got {combine!r}", source=_where(src, "study", "combine")
+        )
     grid = {}
     for name, spec in (data.get("grid") or {}).items():
         where = _where(src, "grid", name)
@@ -165,28 +182,42 @@ def read_study(path: str | Path) -> Study:
             raise InputError("values must be finite", source=where)
         grid[name] = vals
     if combine == "zip" and len({len(v) for v in grid.values()}) > 1:
-        raise InputError("with combine = 'zip' every grid list needs the same length",
-                         source=_where(src, "grid"))  # fmt: skip
+        raise InputError(
+            "with combine = 'zip' every grid list needs the same length", source=_where(src, "grid")
+        )
     opt = data.get("optimize") or {}
     for key in opt:
         if key not in _KEYS["optimize"]:
-            raise InputError("unknown key; known: mode, trip_time_factors",
-                             source=_where(src, "optimize", key))  # fmt: skip
+            raise InputError(
+                "unknown key; known: mode, trip_time_factors", source=_where(src, "optimize", key)
+            )
     mode = opt.get("mode", "same-stops")
     if mode not in ("same-schedule", "same-stops"):
-        raise InputError(f"must be 'same-schedule' or 'same-stops', got {mode!r}",
-                         source=_where(src, "optimize", "mode"))  # fmt: skip
+        raise InputError(
+            f"must be 'same-schedule' or 'same-stops', got {mode!r}",
+            source=_where(src, "optimize", "mode"),
+        )
     factors = opt.get("trip_time_factors", [1.0])
-    if not (isinstance(factors, list) and factors and all(
-            isinstance(f, int | float) and 0 < f < 10 for f in factors)):  # fmt: skip
-        raise InputError("give a list of factors in (0, 10)",
-                         source=_where(src, "optimize", "trip_time_factors"))  # fmt: skip
+    if not (
+        isinstance(factors, list)
+        and factors
+        and all(isinstance(f, int | float) and 0 < f < 10 for f in factors)
+    ):
+        raise InputError(
+            "give a list of factors in (0, 10)", source=_where(src, "optimize", "trip_time_factors")
+        )
     study = Study(
-        name=str(head.get("name", Path(src).stem)), job=job, vehicles=lists["vehicles"],
-        cycles=lists["cycles"], grid=grid, combine=combine, mode=mode,
-        trip_time_factors=tuple(float(f) for f in factors), text=text,
+        name=str(head.get("name", Path(src).stem)),
+        job=job,
+        vehicles=lists["vehicles"],
+        cycles=lists["cycles"],
+        grid=grid,
+        combine=combine,
+        mode=mode,
+        trip_time_factors=tuple(float(f) for f in factors),
+        text=text,
         base_dir=str(Path(src).resolve().parent),
-    )  # fmt: skip
+    )
     _check_names(study, src)
     return study
 
@@ -268,10 +299,14 @@ def run_task(spec: dict) -> list[dict]:
                 rows.append({**case(i), "success": False, "failure": bad[i]})
                 continue
             r = table.iloc[good.index(i)]
-            rows.append({
-                **case(i), **{k: r[k] for k in _SIM_COLUMNS},
-                "success": bool(r["feasible"]), "failure": r["failure"],
-            })  # fmt: skip
+            rows.append(
+                {
+                    **case(i),
+                    **{k: r[k] for k in _SIM_COLUMNS},
+                    "success": bool(r["feasible"]),
+                    "failure": r["failure"],
+                }
+            )
         return rows
     for i in range(n):
         change = {k: float(a[i]) for k, a in variants.items()}
@@ -279,22 +314,34 @@ def run_task(spec: dict) -> list[dict]:
             veh = vehicle.replace(**change) if change else vehicle
             if spec["job"] == "range":
                 res = estimate_range(veh, cycle)
-                rows.append({**case(i), "range_km": res.range_km,
-                             "cycles_completed": res.cycles_completed,
-                             "energy_wh_per_km": res.summary()["energy_wh_per_km"],
-                             "success": True, "failure": ""})  # fmt: skip
+                rows.append(
+                    {
+                        **case(i),
+                        "range_km": res.range_km,
+                        "cycles_completed": res.cycles_completed,
+                        "energy_wh_per_km": res.summary()["energy_wh_per_km"],
+                        "success": True,
+                        "failure": "",
+                    }
+                )
             elif spec["job"] == "forward":
                 from evplan.driving import simulate_forward
 
                 fr = simulate_forward(veh, cycle)
                 s = fr.summary()
-                rows.append({**case(i), "soc_drop": s["soc_drop_forward"],
-                             "soc_drop_backward": s["soc_drop_backward"],
-                             "energy_wh_per_km": fr.result.summary["energy_wh_per_km"],
-                             "max_speed_error_mps": s["max_speed_error_mps"],
-                             "falls_behind_segments": s["falls_behind_segments"],
-                             **{k: fr.metrics[k] for k in ("IWR_percent", "RMSSE_mps")},
-                             "success": True, "failure": ""})  # fmt: skip
+                rows.append(
+                    {
+                        **case(i),
+                        "soc_drop": s["soc_drop_forward"],
+                        "soc_drop_backward": s["soc_drop_backward"],
+                        "energy_wh_per_km": fr.result.summary["energy_wh_per_km"],
+                        "max_speed_error_mps": s["max_speed_error_mps"],
+                        "falls_behind_segments": s["falls_behind_segments"],
+                        **{k: fr.metrics[k] for k in ("IWR_percent", "RMSSE_mps")},
+                        "success": True,
+                        "failure": "",
+                    }
+                )
             else:
                 rows += _optimize_rows(veh, cycle, spec, case(i))
         except EvplanError as exc:
@@ -311,12 +358,19 @@ def _optimize_rows(vehicle, cycle, spec, case: dict) -> list[dict]:
         limit = f * cycle.duration_s if spec["mode"] == "same-stops" else None
         r = optimize(vehicle, cycle=cycle, mode=spec["mode"], trip_time_s=limit)
         s = r.summary()
-        out.append({
-            **case, "trip_time_factor": f, "trip_time_limit_s": limit,
-            "soc_drop": s["soc_drop"], "baseline_soc_drop": s["baseline_soc_drop"],
-            "saving_percent": s["saving_percent"], "iterations": r.iterations,
-            "success": r.success, "failure": r.failure or ("" if r.success else r.message),
-        })  # fmt: skip
+        out.append(
+            {
+                **case,
+                "trip_time_factor": f,
+                "trip_time_limit_s": limit,
+                "soc_drop": s["soc_drop"],
+                "baseline_soc_drop": s["baseline_soc_drop"],
+                "saving_percent": s["saving_percent"],
+                "iterations": r.iterations,
+                "success": r.success,
+                "failure": r.failure or ("" if r.success else r.message),
+            }
+        )
     return out
 
 
@@ -369,8 +423,12 @@ def sweep(
     if own:
         import os
 
-        cluster = LocalCluster(n_workers=os.cpu_count() or 1, threads_per_worker=1,
-                               processes=True, dashboard_address=None)  # fmt: skip
+        cluster = LocalCluster(
+            n_workers=os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
         client = Client(cluster)
     t0 = time.perf_counter()
     try:
@@ -383,8 +441,10 @@ def sweep(
                 if records is not None:  # recorded as it completes
                     atomic_write(records / f"{t['key']}.json", to_json(rows))
                 el = time.perf_counter() - t0
-                say(f"[{i}/{len(todo)}] {t['vehicle']} × {t['cycle']}: {el:.0f} s elapsed, "
-                    f"~{el / i * (len(todo) - i):.0f} s left")  # fmt: skip
+                say(
+                    f"[{i}/{len(todo)}] {t['vehicle']} × {t['cycle']}: {el:.0f} s elapsed, "
+                    f"~{el / i * (len(todo) - i):.0f} s left"
+                )
     finally:
         if own:
             client.close()
@@ -412,11 +472,15 @@ def result_files(study: Study, table: pd.DataFrame, scheduler: str) -> dict[str,
     buf = io.BytesIO()
     table.to_parquet(buf, index=False)
     prov = {
-        "evplan": __version__, "study": study.name, "job": study.job,
+        "evplan": __version__,
+        "study": study.name,
+        "job": study.job,
         "date": pd.Timestamp.now(tz="UTC").isoformat(timespec="seconds"),
-        "scheduler": scheduler, "python": sys.version.split()[0],
-        "cases": len(table), "failed": int((~table["success"].astype(bool)).sum()),
-    }  # fmt: skip
+        "scheduler": scheduler,
+        "python": sys.version.split()[0],
+        "cases": len(table),
+        "failed": int((~table["success"].astype(bool)).sum()),
+    }
     return {
         "results.csv": table.to_csv(index=False),
         "results.parquet": buf.getvalue(),

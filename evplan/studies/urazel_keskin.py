@@ -149,13 +149,15 @@ def _run(veh, cycles, time_step_s, progress) -> Reproduction:
     rows = []
     for t in targets:
         ours = results[folder_of[t.cycle]].summary[t.metric]
-        rows.append({
-            "cycle": folder_of[t.cycle],
-            "figure": t.metric,
-            "paper": t.value,
-            "evplan": ours,
-            "deviation_percent": 100 * (ours - t.value) / abs(t.value),
-        })  # fmt: skip
+        rows.append(
+            {
+                "cycle": folder_of[t.cycle],
+                "figure": t.metric,
+                "paper": t.value,
+                "evplan": ours,
+                "deviation_percent": 100 * (ours - t.value) / abs(t.value),
+            }
+        )
     fits = compare_fits({k: cycles[k][1].resample(time_step_s) for k in ("nedc", "udds")}, targets)
     return Reproduction(
         fits=fits,
@@ -181,11 +183,17 @@ def compare_fits(cycles: dict[str, DriveCycle], targets: list[Target]) -> pd.Dat
         for t in targets:
             if t.cycle in sims:
                 ours = sims[t.cycle][t.metric]
-                rows.append({
-                    "objective": objective, "ocv": ocv, "vehicle": name, "cycle": t.cycle,
-                    "figure": t.metric, "deviation_percent": 100 * (ours - t.value) / abs(t.value),
-                    "at_bound": ", ".join(bounds),
-                })  # fmt: skip
+                rows.append(
+                    {
+                        "objective": objective,
+                        "ocv": ocv,
+                        "vehicle": name,
+                        "cycle": t.cycle,
+                        "figure": t.metric,
+                        "deviation_percent": 100 * (ours - t.value) / abs(t.value),
+                        "at_bound": ", ".join(bounds),
+                    }
+                )
     return pd.DataFrame(rows)
 
 
