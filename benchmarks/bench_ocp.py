@@ -21,7 +21,7 @@ import time
 
 import evplan
 from evplan.cycles import available_cycles
-from evplan.model.kernels import kernel_path
+from evplan.kernels import kernel_path
 from evplan.ocp import default_pareto_times, optimize, pareto, trip_from_cycle
 from evplan.ocp.eco import minimum_time
 

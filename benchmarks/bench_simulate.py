@@ -26,7 +26,7 @@ import time
 import numpy as np
 
 import evplan
-from evplan.model.kernels import kernel_path
+from evplan.kernels import kernel_path
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 

@@ -280,7 +280,7 @@ _IMPORT_OPTIONS = (
 
 
 def _import_fastsim(args) -> int:
-    from evplan.model.fastsim import import_fastsim
+    from evplan.importers.fastsim import import_fastsim
 
     if not args.name:
         raise EvplanError("vehicles import-fastsim needs the FASTSim vehicle file (YAML)")

@@ -32,6 +32,8 @@ def is_finite(x: object) -> bool:
 
 
 def _range_text(lo, hi, lo_open: bool, hi_open: bool) -> str:
+    if lo == 0 and hi is None:
+        return "positive" if lo_open else "zero or positive"
     if lo is not None and hi is not None:
         return f"in {'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
     if lo is not None:

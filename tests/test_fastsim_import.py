@@ -28,7 +28,9 @@ import pytest
 import evplan
 from evplan.cli import main
 from evplan.errors import InputError
-from evplan.model import fastsim as fsi
+from evplan.importers import fastsim as fsi
+from evplan.importers.fastsim.fit import envelope
+from evplan.importers.fastsim.reader import battery_curve
 from evplan.model.params import PARAMETER_NAMES, RUN_PARAMETERS
 
 DATA = Path(__file__).parent / "data" / "fastsim"
@@ -85,7 +87,7 @@ def test_soc_drop_agrees_within_the_decomposed_tolerance(imported, stem, cycle):
     curve = fsi.motor_curve(doc["pt_type"]["BEV"]["em"], stem)
     thrml = res["thrml"] if isinstance(res["thrml"], dict) else {}
     temp_k = thrml.get("RESLumpedThermal", {}).get("state", {}).get("temperature_kelvin")
-    batt = fsi._battery_curve(res["eff_interp"], (temp_k or 295.15) - 273.15, stem)
+    batt = battery_curve(res["eff_interp"], (temp_k or 295.15) - 273.15, stem)
     dt = np.r_[0.0, np.diff(ts.time_s.to_numpy())]
     aux = np.where(dt > 0, ts.aux_power_w, 0.0)
 
@@ -133,7 +135,7 @@ def test_the_fit_is_a_least_squares_optimum(imported):
     r = imported["2016_nissan_leaf_30_kwh"]
     doc = fsi.read_fastsim_yaml((DATA / "2016_nissan_leaf_30_kwh.yaml").read_text())
     curve = fsi.motor_curve(doc["pt_type"]["BEV"]["em"], "leaf")
-    env = fsi._envelope(r.vehicle, fsi.ENVELOPE_CYCLES)
+    env = envelope(r.vehicle, fsi.ENVELOPE_CYCLES)
     T = np.concatenate([e["torque_nm"] for e in env.values()])
     W = np.concatenate([e["speed_radps"] for e in env.values()])
     dt = np.concatenate([e["dt_s"] for e in env.values()])

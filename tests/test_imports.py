@@ -16,10 +16,10 @@ ROOT = PKG.parent
 LAYERS = (
     ("evplan.errors", "evplan.units"),
     ("evplan.validate",),
-    ("evplan.io",),
+    ("evplan.io", "evplan.kernels"),
     ("evplan.cycles",),
     ("evplan.model",),
-    ("evplan.driving", "evplan.calibration"),
+    ("evplan.driving", "evplan.calibration", "evplan.importers"),
     ("evplan.ocp",),
     ("evplan.reports",),
     ("evplan.studies",),

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 import evplan
+from evplan import kernels
 from evplan.errors import EvplanWarning
-from evplan.model import kernels
 from evplan.model.simulate import cycle_evaluator, evaluate
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")

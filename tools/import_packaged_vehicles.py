@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from evplan.model.fastsim import import_fastsim
+from evplan.importers.fastsim import import_fastsim
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "tests" / "data" / "fastsim"

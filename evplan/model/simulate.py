@@ -34,6 +34,7 @@ from numpy.typing import ArrayLike
 from evplan.cycles import DriveCycle
 from evplan.errors import BatteryPowerError, InputError
 from evplan.io import to_json, write_files
+from evplan.kernels import compiled, kernel_path
 from evplan.model.equations import (
     BATTERY_OUTPUTS,
     CHUNK,
@@ -41,7 +42,6 @@ from evplan.model.equations import (
     ModelFunctions,
     model_functions,
 )
-from evplan.model.kernels import compiled, kernel_path
 from evplan.model.params import TABLE_PARAMETERS, Vehicle
 from evplan.units import J_PER_WH, m_to_km, radps_to_rpm, w_to_kw
 from evplan.validate import did_you_mean
@@ -188,7 +188,7 @@ class CycleEvaluator:
         Which :data:`~evplan.model.equations.STEP_OUTPUTS` to return (all by default).
     compile : bool
         Use the compiled kernel when this machine can build one (see
-        :mod:`evplan.model.kernels`); ``False`` for symbolic use (calibration
+        :mod:`evplan.kernels`); ``False`` for symbolic use (calibration
         differentiates through it).
 
     Attributes

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from evplan.model.kernels import compiled
+from evplan.kernels import compiled
 
 
 @dataclass(frozen=True)
