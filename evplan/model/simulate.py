@@ -513,21 +513,115 @@ _HEAD = (
 TIMESERIES_COLUMNS: tuple[str, ...] = (*_HEAD, *STEP_OUTPUTS, "soc")
 
 
+#: Kernel outputs every run's figures are computed from (:func:`run_figures`).
+FIGURE_SIGNALS = (
+    "battery_power_w",
+    "battery_current_a",
+    "battery_max_power_w",
+    "torque_shortfall_nm",
+    "speed_excess_radps",
+    "power_shortfall_w",
+    "soc_limit_brake_power_w",
+)
+
+
+def run_figures(
+    cycle: DriveCycle, soc0: np.ndarray, min_soc: np.ndarray, soc: np.ndarray, sig: dict
+) -> dict[str, np.ndarray]:
+    """The figures of ``S`` runs of one cycle, from their kernel outputs: what
+    :func:`simulate` and :func:`simulate_batch` both report, computed once.
+
+    Parameters
+    ----------
+    cycle : DriveCycle
+    soc0, min_soc : (S,) arrays
+        Start SOC and depletion limit per run.
+    soc : (S, n) array
+        SOC at the end of every interval.
+    sig : dict of str to (S, n) arrays
+        At least :data:`FIGURE_SIGNALS`.
+
+    Returns
+    -------
+    dict of str to (S,) arrays
+        ``intervals`` (complete intervals before depletion), ``depleted``,
+        ``depleted_at_s``, ``range_m`` (NaN when not depleted), ``final_soc``,
+        ``soc_drop``, ``distance_m``, ``battery_energy_wh``, ``energy_wh_per_km``,
+        ``max_/min_battery_power_w``, ``max_/min_battery_current_a``,
+        ``trace_miss_steps``, ``time_at_max_soc_s``, ``soc_limit_friction_wh``,
+        ``first_overload`` (the first interval whose demanded power exceeds ``Voc²/4R``,
+        −1 if none).
+    """
+    S, n = soc.shape
+    below = soc < min_soc[:, None]
+    depleted = below.any(axis=1)
+    n_ok = np.where(depleted, below.argmax(axis=1), n)
+    valid = np.arange(n)[None, :] < n_ok[:, None]
+    dts = cycle.dt_s[None, :]
+
+    def masked(x, fill):
+        return np.where(valid, x, fill)
+
+    def energy(x):
+        return (masked(x, 0.0) * dts).sum(axis=1) / J_PER_WH
+
+    points = [
+        depletion_point(cycle, soc0[i], soc[i], min_soc[i]) if depleted[i] else None
+        for i in range(S)
+    ]
+    dist = np.append(cycle.distance_m, 0.0)[n_ok]
+    e_wh = energy(sig["battery_power_w"])
+    final = np.where(n_ok > 0, soc[np.arange(S), np.maximum(n_ok - 1, 0)], soc0)
+    pb, cur = sig["battery_power_w"], sig["battery_current_a"]
+    miss = (
+        (sig["torque_shortfall_nm"] > 1e-9)
+        | (sig["speed_excess_radps"] > 1e-9)
+        | (sig["power_shortfall_w"] > 1e-9)
+    )
+    over = ((pb - sig["battery_max_power_w"]) > 0) & valid
+    with np.errstate(all="ignore"):
+        per_km = np.where(dist > MIN_DISTANCE_M, e_wh / m_to_km(dist), np.nan)
+    return {
+        "intervals": n_ok,
+        "depleted": depleted,
+        "depleted_at_s": np.array([np.nan if q is None else q[1] for q in points]),
+        "range_m": np.array([np.nan if q is None else q[2] for q in points]),
+        "final_soc": final,
+        "soc_drop": soc0 - final,
+        "distance_m": dist,
+        "battery_energy_wh": e_wh,
+        "energy_wh_per_km": per_km,
+        "max_battery_power_w": masked(pb, -np.inf).max(axis=1, initial=-np.inf),
+        "min_battery_power_w": masked(pb, np.inf).min(axis=1, initial=np.inf),
+        "max_battery_current_a": masked(cur, -np.inf).max(axis=1, initial=-np.inf),
+        "min_battery_current_a": masked(cur, np.inf).min(axis=1, initial=np.inf),
+        "trace_miss_steps": (miss & valid).sum(axis=1),
+        "time_at_max_soc_s": ((sig["soc_limit_brake_power_w"] > 1e-9) & valid) @ cycle.dt_s,
+        "soc_limit_friction_wh": energy(sig["soc_limit_brake_power_w"]),
+        "first_overload": np.where(over.any(axis=1), over.argmax(axis=1), -1),
+    }
+
+
 def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
     """The result of a run from its time-series ``block`` (kernel outputs filled in)."""
     b = vehicle.battery
     off = len(_HEAD)
-    dep = depletion_point(cycle, soc0, block[1:, -1], b.min_soc)
-    n = block.shape[0] - 1 if dep is None else dep[0]
+    Y_all = block[1:, off:-1]
+    sig = {k: Y_all[:, STEP_OUTPUTS.index(k)][None, :] for k in FIGURE_SIGNALS}
+    fig = {
+        k: v[0]
+        for k, v in run_figures(
+            cycle, np.array([soc0]), np.array([b.min_soc]), block[1:, -1][None, :], sig
+        ).items()
+    }
+    n = int(fig["intervals"])
     block = block[: n + 1]
     Y = block[1:, off:-1].T
     vals = {k: Y[i] for i, k in enumerate(STEP_OUTPUTS)}
     soc = block[1:, -1]
     t = cycle.time_s[: n + 1]
-    dt = cycle.dt_s[:n]
-    over = vals["battery_power_w"] - vals["battery_max_power_w"]
-    if np.any(over > 0):
-        k = int(np.argmax(over > 0))
+    if fig["first_overload"] >= 0:
+        k = int(fig["first_overload"])
         raise BatteryPowerError(
             f"cycle {cycle.name!r}, step {k + 1} (t = {t[k + 1]:g} s): the demanded battery "
             f"power {w_to_kw(vals['battery_power_w'][k]):.1f} kW exceeds the most this battery "
@@ -535,11 +629,72 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
             f"Voc²/4R = {w_to_kw(vals['battery_max_power_w'][k]):.1f} kW. Use a battery with "
             "more cells or lower resistance, or a gentler cycle"
         )
+    _fill_trace(block, cycle, n, soc0, vehicle, p)
+    miss = np.zeros(n + 1, dtype=bool)
+    miss[1:] = (
+        (vals["torque_shortfall_nm"] > 1e-9)
+        | (vals["speed_excess_radps"] > 1e-9)
+        | (vals["power_shortfall_w"] > 1e-9)
+    )
+    at_max = np.zeros(n + 1, dtype=bool)
+    at_max[1:] = vals["soc_limit_brake_power_w"] > 1e-9
+    audit = _audit(vals, cycle.dt_s[:n])
+    v_term = block[:, TIMESERIES_COLUMNS.index("terminal_voltage_v")]
 
-    # the trace columns; row 0 is the initial state (at rest, the battery at open circuit)
+    def peak(x, f):
+        return float(f(x)) if x.size else 0.0
+
+    summary = {
+        "vehicle": vehicle.name,
+        "cycle": cycle.name,
+        "cycle_is_surrogate": cycle.surrogate,
+        "duration_s": float(t[-1] - t[0]),
+        "distance_m": float(fig["distance_m"]),
+        "cycle_duration_s": cycle.duration_s,
+        "cycle_distance_m": cycle.total_distance_m,
+        "completed": not fig["depleted"],
+        "initial_soc": soc0,
+        "final_soc": float(fig["final_soc"]),
+        "soc_drop": float(fig["soc_drop"]),
+        "min_soc_limit": b.min_soc,
+        "max_soc_limit": b.max_soc,
+        "depleted": bool(fig["depleted"]),
+        "depleted_at_s": float(fig["depleted_at_s"]) if fig["depleted"] else None,
+        "range_m": float(fig["range_m"]) if fig["depleted"] else None,
+        "battery_energy_wh": float(fig["battery_energy_wh"]),
+        "energy_wh_per_km": float(fig["energy_wh_per_km"]),
+        **{
+            k: float(fig[k]) if n else 0.0
+            for k in (
+                "max_battery_power_w",
+                "min_battery_power_w",
+                "max_battery_current_a",
+                "min_battery_current_a",
+            )
+        },
+        "min_terminal_voltage_v": float(v_term.min()),
+        "max_terminal_voltage_v": float(v_term.max()),
+        "max_motor_torque_nm": peak(vals["motor_torque_nm"], np.max),
+        "max_motor_speed_rpm": radps_to_rpm(peak(vals["motor_speed_radps"], np.max)),
+        "max_soc": float(max(soc.max(initial=soc0), soc0)),
+        "min_soc": float(min(soc.min(initial=soc0), soc0)),
+        "time_at_max_soc_s": float(fig["time_at_max_soc_s"]),
+        "soc_limit_friction_wh": float(fig["soc_limit_friction_wh"]),
+        "trace_miss_steps": int(fig["trace_miss_steps"]),
+        "kernels": kernels,
+    }
+    first_miss = float(t[np.argmax(miss)]) if miss.any() else None
+    summary["warnings"] = _warnings(summary, first_miss)
+    flags = {"trace_miss": miss, "at_max_soc": at_max}
+    return SimulationResult(vehicle, cycle, summary, audit, TIMESERIES_COLUMNS, block, flags)
+
+
+def _fill_trace(block: np.ndarray, cycle: DriveCycle, n: int, soc0: float, vehicle, p) -> None:
+    """The trace columns of the time series; row 0 is the initial state (at rest, the
+    battery at open circuit)."""
     columns = TIMESERIES_COLUMNS
     head = (
-        t,
+        cycle.time_s[: n + 1],
         cycle.speed_mps[: n + 1],
         cycle.interval_speed_mps[:n],
         cycle.acceleration_mps2[: n + 1],
@@ -555,15 +710,11 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
     first = model_functions(vehicle).battery(soc0, 0.0, p)
     for name in ("ocv_v", "terminal_voltage_v", "battery_max_power_w"):
         block[0, columns.index(name)] = float(first[BATTERY_OUTPUTS.index(name)])
-    miss = np.zeros(n + 1, dtype=bool)
-    miss[1:] = (
-        (vals["torque_shortfall_nm"] > 1e-9)
-        | (vals["speed_excess_radps"] > 1e-9)
-        | (vals["power_shortfall_w"] > 1e-9)
-    )
-    at_max = np.zeros(n + 1, dtype=bool)
-    at_max[1:] = vals["soc_limit_brake_power_w"] > 1e-9
-    v_term = block[:, columns.index("terminal_voltage_v")]
+
+
+def _audit(vals: dict[str, np.ndarray], dt: np.ndarray) -> dict[str, float]:
+    """The energy audit [Wh] of a run: :data:`AUDIT_PARTS` add up to the battery's
+    internal energy ``Σ Voc·I·Δt`` (``closure_relative_error`` says how closely)."""
 
     def energy(x):
         return float(x @ dt / J_PER_WH)
@@ -587,57 +738,7 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
     parts = sum(audit[k] for k in AUDIT_PARTS)
     total = audit["battery_internal_wh"]
     audit["closure_relative_error"] = abs(parts - total) / max(abs(total), 1e-12)
-
-    dist_m = float(cycle.distance_m[n])
-    final_soc = float(soc[-1]) if n else soc0
-    pb, cur = vals["battery_power_w"], vals["battery_current_a"]
-
-    def peak(x, f):
-        return float(f(x)) if x.size else 0.0
-
-    time_at_max = float(np.sum(dt[vals["soc_limit_brake_power_w"] > 1e-9]))
-    summary = {
-        "vehicle": vehicle.name,
-        "cycle": cycle.name,
-        "cycle_is_surrogate": cycle.surrogate,
-        "duration_s": float(t[-1] - t[0]),
-        "distance_m": dist_m,
-        "cycle_duration_s": cycle.duration_s,
-        "cycle_distance_m": cycle.total_distance_m,
-        "completed": dep is None,
-        "initial_soc": soc0,
-        "final_soc": final_soc,
-        "soc_drop": soc0 - final_soc,
-        "min_soc_limit": b.min_soc,
-        "max_soc_limit": b.max_soc,
-        "depleted": dep is not None,
-        "depleted_at_s": None if dep is None else dep[1],
-        "range_m": None if dep is None else dep[2],
-        "battery_energy_wh": audit["battery_terminal_wh"],
-        "energy_wh_per_km": (
-            audit["battery_terminal_wh"] / (m_to_km(dist_m))
-            if dist_m > MIN_DISTANCE_M
-            else math.nan
-        ),
-        "max_battery_power_w": peak(pb, np.max),
-        "min_battery_power_w": peak(pb, np.min),
-        "max_battery_current_a": peak(cur, np.max),
-        "min_battery_current_a": peak(cur, np.min),
-        "min_terminal_voltage_v": float(v_term.min()),
-        "max_terminal_voltage_v": float(v_term.max()),
-        "max_motor_torque_nm": peak(vals["motor_torque_nm"], np.max),
-        "max_motor_speed_rpm": radps_to_rpm(peak(vals["motor_speed_radps"], np.max)),
-        "max_soc": float(max(soc.max(initial=soc0), soc0)),
-        "min_soc": float(min(soc.min(initial=soc0), soc0)),
-        "time_at_max_soc_s": time_at_max,
-        "soc_limit_friction_wh": audit["soc_limit_friction_wh"],
-        "trace_miss_steps": int(miss.sum()),
-        "kernels": kernels,
-    }
-    first_miss = float(t[np.argmax(miss)]) if miss.any() else None
-    summary["warnings"] = _warnings(summary, first_miss)
-    flags = {"trace_miss": miss, "at_max_soc": at_max}
-    return SimulationResult(vehicle, cycle, summary, audit, columns, block, flags)
+    return audit
 
 
 def _warnings(s: dict, first_miss_s: float | None) -> list[str]:
@@ -663,16 +764,6 @@ def _warnings(s: dict, first_miss_s: float | None) -> list[str]:
 
 
 # ------------------------------------------------------------------- batches
-#: Outputs the batch simulation needs from every interval.
-_BATCH_OUTPUTS = (
-    "battery_power_w",
-    "battery_current_a",
-    "battery_max_power_w",
-    "torque_shortfall_nm",
-    "speed_excess_radps",
-    "power_shortfall_w",
-    "soc_limit_brake_power_w",
-)
 
 
 def _variant_vehicles(vehicle: Vehicle, variants: dict) -> tuple[dict, list[Vehicle]]:
@@ -763,60 +854,36 @@ def simulate_batch(
     soc0 = np.array([start_soc(c, initial_soc) for c in cars])
     min_soc = np.array([c.battery.min_soc for c in cars])
     P = np.column_stack([c.parameter_vector() for c in cars])
-    ev = cycle_evaluator(vehicle, _BATCH_OUTPUTS)
+    ev = cycle_evaluator(vehicle, FIGURE_SIGNALS)
     n = cycle.n_samples - 1
     soc = np.empty((n_sims, n))
-    Y = np.empty((n_sims, len(_BATCH_OUTPUTS), n))
+    Y = np.empty((n_sims, len(FIGURE_SIGNALS), n))
     run_kernel(ev, cycle, soc0, P, soc, Y)
-    sig = {k: Y[:, i, :] for i, k in enumerate(_BATCH_OUTPUTS)}
-    below = soc < min_soc[:, None]
-    depleted = below.any(axis=1)
-    n_ok = np.where(depleted, below.argmax(axis=1), n)
-    valid = np.arange(n)[None, :] < n_ok[:, None]
-    dts = cycle.dt_s[None, :]
-
-    def masked(x, fill):
-        return np.where(valid, x, fill)
-
-    def energy(x):
-        return (masked(x, 0.0) * dts).sum(axis=1) / J_PER_WH
-
-    dist = np.append(cycle.distance_m, 0.0)[n_ok]
-    e_wh = energy(sig["battery_power_w"])
-    final = np.where(n_ok > 0, soc[np.arange(n_sims), np.maximum(n_ok - 1, 0)], soc0)
+    sig = {k: Y[:, i, :] for i, k in enumerate(FIGURE_SIGNALS)}
+    fig = run_figures(cycle, soc0, min_soc, soc, sig)
     res = pd.DataFrame(arrays)
-    res["final_soc"] = final
-    res["soc_drop"] = soc0 - final
-    res["distance_m"] = dist
-    res["battery_energy_wh"] = e_wh
-    with np.errstate(all="ignore"):
-        res["energy_wh_per_km"] = np.where(dist > MIN_DISTANCE_M, e_wh / (m_to_km(dist)), np.nan)
-    pb, cur = sig["battery_power_w"], sig["battery_current_a"]
-    res["max_battery_power_w"] = masked(pb, -np.inf).max(axis=1, initial=-np.inf)
-    res["min_battery_power_w"] = masked(pb, np.inf).min(axis=1, initial=np.inf)
-    res["max_battery_current_a"] = masked(cur, -np.inf).max(axis=1, initial=-np.inf)
-    res["min_battery_current_a"] = masked(cur, np.inf).min(axis=1, initial=np.inf)
-    miss = (
-        (sig["torque_shortfall_nm"] > 1e-9)
-        | (sig["speed_excess_radps"] > 1e-9)
-        | (sig["power_shortfall_w"] > 1e-9)
-    )
-    res["trace_miss_steps"] = (miss & valid).sum(axis=1)
-    res["depleted"] = depleted
-    points = [
-        depletion_point(cycle, soc0[i], soc[i], min_soc[i]) if depleted[i] else None
-        for i in range(n_sims)
-    ]
-    res["depleted_at_s"] = [np.nan if q is None else q[1] for q in points]
-    res["range_m"] = [np.nan if q is None else q[2] for q in points]
-    at_max = (sig["soc_limit_brake_power_w"] > 1e-9) & valid
-    res["time_at_max_soc_s"] = (at_max * dts).sum(axis=1)
-    res["soc_limit_friction_wh"] = energy(sig["soc_limit_brake_power_w"])
-    over = ((sig["battery_power_w"] - sig["battery_max_power_w"]) > 0) & valid
-    res["feasible"] = ~over.any(axis=1)
+    for k in (
+        "final_soc",
+        "soc_drop",
+        "distance_m",
+        "battery_energy_wh",
+        "energy_wh_per_km",
+        "max_battery_power_w",
+        "min_battery_power_w",
+        "max_battery_current_a",
+        "min_battery_current_a",
+        "trace_miss_steps",
+        "depleted",
+        "depleted_at_s",
+        "range_m",
+        "time_at_max_soc_s",
+        "soc_limit_friction_wh",
+    ):
+        res[k] = fig[k]
+    res["feasible"] = fig["first_overload"] < 0
     res["failure"] = ""
-    for i in np.flatnonzero(over.any(axis=1)):
-        k = int(over[i].argmax())
+    for i in np.flatnonzero(fig["first_overload"] >= 0):
+        k = int(fig["first_overload"][i])
         res.loc[i, "failure"] = (
             f"battery cannot deliver the demanded power at t = {cycle.time_s[k + 1]:g} s"
         )
