@@ -19,7 +19,7 @@ import numpy as np
 import evplan
 from evplan.ocp import optimize_lights
 from evplan.ocp.replan import Disturbance, replan
-from evplan.ocp.route import load_route
+from evplan.routes import load_route
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 ROUTE = load_route("three_lights")

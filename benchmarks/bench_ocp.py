@@ -22,8 +22,7 @@ import time
 import evplan
 from evplan.cycles import available_cycles
 from evplan.kernels import kernel_path
-from evplan.ocp import default_pareto_times, optimize, pareto, trip_from_cycle
-from evplan.ocp.eco import minimum_time
+from evplan.ocp import default_pareto_times, minimum_time, optimize, pareto_front, trip_from_cycle
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 
@@ -79,7 +78,7 @@ def main() -> None:
         for name in ("udds", "nedc"):
             cyc = evplan.load_cycle(name)
             (times, t_min), t_def = timed(lambda c=cyc: default_pareto_times(LEAF, c, 10))
-            front, t_front = timed(lambda c=cyc, ts=times: pareto(LEAF, c, ts))
+            front, t_front = timed(lambda c=cyc, ts=times: pareto_front(LEAF, c, ts))
             its = [r.iterations for r in front]
             print(
                 f"10-point Pareto {name} [{path}]: {t_def + t_front:.2f} s ({t_def:.2f} s fastest "

@@ -28,6 +28,7 @@ class InputError(EvplanError, ValueError):
     def __init__(self, message: str, *, source: str | None = None, row: int | None = None):
         self.source = source
         self.row = row
+        self.detail = message
         where = ""
         if source is not None:
             where = f"{source}"

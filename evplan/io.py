@@ -4,7 +4,7 @@ user's file touched.
 Every command that writes results goes through :class:`OutputSet`:
 
 * it is opened **before** any computation, with the names the run will write, so a bad
-  ``--out`` (an existing file, an unwritable folder, an empty string) or a path held by a
+  output folder (an existing file, an unwritable folder, an empty string) or a path held by a
   file evplan did not write fails at once, with nothing computed and nothing written;
 * files are staged under temporary names in their final folder and renamed into place
   together when the run ends without error (an interrupted or failed run leaves the
@@ -222,7 +222,7 @@ class OutputSet:
 
     def __init__(self, out_dir: str | Path, names: Iterable[str]):
         if out_dir is None or not str(out_dir).strip():
-            raise OutputError("--out is empty: give the folder to write into", source="--out")
+            raise OutputError("is empty: give the folder to write into", source="out_dir")
         self.dir = Path(out_dir)
         self.names = list(dict.fromkeys(str(n) for n in names))
         if self.dir.exists() and not self.dir.is_dir():
@@ -234,12 +234,13 @@ class OutputSet:
             base = base.parent
         if not base.is_dir():
             raise OutputError(
-                f"{base} is a file, so the folder cannot be created; choose another --out",
+                f"{base} is a file, so the folder cannot be created; choose another output folder",
                 source=str(self.dir),
             )
         if not os.access(base, os.W_OK | os.X_OK):
             raise OutputError(
-                f"no permission to write in {base}; choose another --out", source=str(self.dir)
+                f"no permission to write in {base}; choose another output folder",
+                source=str(self.dir),
             )
         self._created: list[Path] = []
         self._manifest_path = self.dir / MANIFEST_NAME
@@ -260,7 +261,7 @@ class OutputSet:
         except (ValueError, KeyError, TypeError, AttributeError):
             raise OutputError(
                 "evplan's manifest in this folder is unreadable; remove it (and the files "
-                "you no longer need) or choose another --out",
+                "you no longer need) or choose another output folder",
                 source=str(self._manifest_path),
             ) from None
 
@@ -277,7 +278,7 @@ class OutputSet:
             if p.exists() and not p.is_dir():
                 raise OutputError(
                     f"evplan must write {name} here but {parent} is a file that evplan did "
-                    "not write; move it away or choose another --out",
+                    "not write; move it away or choose another output folder",
                     source=str(p),
                 )
         if not path.exists() and not path.is_symlink():
@@ -292,13 +293,13 @@ class OutputSet:
         if name not in self._owned:
             raise OutputError(
                 "this file was not written by evplan and evplan must write a file of this "
-                "name here; move it away or choose another --out",
+                "name here; move it away or choose another output folder",
                 source=str(path),
             )
         if not self._is_owned(name):
             raise OutputError(
                 "this file was changed since evplan wrote it; move it away (or delete it) "
-                "or choose another --out",
+                "or choose another output folder",
                 source=str(path),
             )
 

@@ -7,9 +7,9 @@ import sys
 from pathlib import Path
 
 import evplan
-from evplan.ocp import optimize, pareto
-from evplan.ocp.route import load_route
+from evplan.ocp import optimize, pareto_front
 from evplan.reports.eco import write_eco_report
+from evplan.routes import load_route
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else "results/eco")
 vehicle = evplan.load_vehicle("nissan_leaf_30kwh")
@@ -31,6 +31,6 @@ print(f"{route.name}: SOC drop {r.predicted_soc_drop * 100:.3f} %-pt in {r.durat
 
 # 3. SOC drop against trip time on the first ECE segment of NEDC
 ece = nedc.microtrips()[2]
-front = pareto(vehicle, ece, [55, 65, 80, 100])
+front = pareto_front(vehicle, ece, [55, 65, 80, 100])
 for p in front:
     print(f"  limit {p.trip_time_limit_s:.0f} s -> {p.predicted_soc_drop * 100:.4f} %-pt")

@@ -220,7 +220,7 @@ def test_replan_carries_the_polarisation_in_plant_and_horizon(rc):
     """The closed loop's plant steps (SOC, u1, u2) like evplan.simulate of its trace, and
     undisturbed it reproduces the plan (as for R-int, tests/test_replan.py)."""
     from evplan.ocp.replan import replan
-    from evplan.ocp.route import load_route
+    from evplan.routes import load_route
 
     res = replan(rc, load_route("three_lights"), 300.0)
     assert res.success and res.summary()["replans_failed"] == 0
@@ -232,7 +232,7 @@ def test_replan_carries_the_polarisation_in_plant_and_horizon(rc):
 @pytest.mark.slow
 def test_the_ocp_carries_the_polarisation_like_the_simulator(rc):
     from evplan.ocp import optimize
-    from evplan.ocp.route import load_route
+    from evplan.routes import load_route
 
     route = load_route("hilly_commute")
     res = optimize(rc, route=route, trip_time_s=600.0)

@@ -8,8 +8,8 @@ import pytest
 
 import evplan
 from evplan.cycles import DriveCycle
-from evplan.ocp import Comfort, TripNLP, trip_from_cycle
-from evplan.ocp.route import read_route_text, trip_from_route
+from evplan.ocp import Comfort, TripNLP, trip_from_cycle, trip_from_route
+from evplan.routes import read_route_text
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 ROUTE = read_route_text(

@@ -17,7 +17,7 @@ from evplan.cycles import DriveCycle, read_csv
 from evplan.errors import EvplanWarning, InputError
 from evplan.model import Vehicle, vehicle_from_dict, vehicle_from_toml
 from evplan.model.simulate import AUDIT_PARTS
-from evplan.ocp.route import Route, read_route_text
+from evplan.routes import Route, read_route_text
 
 FUZZ = settings(
     max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
@@ -104,7 +104,7 @@ def test_vehicle_toml_from_any_bytes(data):
     assert veh is None or isinstance(veh, Vehicle)
 
 
-_ROUTE = (resources.files("evplan.ocp") / "data" / "routes" / "hilly_commute.toml").read_text()
+_ROUTE = (resources.files("evplan.routes") / "data" / "hilly_commute.toml").read_text()
 
 
 @FUZZ

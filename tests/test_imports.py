@@ -18,6 +18,7 @@ LAYERS = (
     ("evplan.validate",),
     ("evplan.io", "evplan.kernels"),
     ("evplan.cycles",),
+    ("evplan.routes",),
     ("evplan.model",),
     ("evplan.driving", "evplan.calibration", "evplan.importers"),
     ("evplan.ocp",),
@@ -111,6 +112,7 @@ def test_matplotlib_only_in_reports():
         assert not any(t.split(".")[0] == "matplotlib" for t, _ in _imports(f)), f
 
 
-def test_cli_holds_no_physics():
-    imps = {t for t, _ in _imports(PKG / "cli.py")}
+@pytest.mark.parametrize("path", sorted((PKG / "cli").glob("*.py")), ids=lambda p: p.name)
+def test_cli_holds_no_physics(path):
+    imps = {t for t, _ in _imports(path)}
     assert not imps & {"casadi", "numpy", "evplan.model.equations"}

@@ -9,15 +9,10 @@ import pytest
 
 import evplan
 from evplan.cli import main
+from evplan.driving.rules import reference_drive, stop_at_red_drive
 from evplan.errors import InputError
-from evplan.ocp.lights import (
-    candidate_windows,
-    crossings,
-    optimize_lights,
-    stop_at_red_drive,
-    window_sequences,
-)
-from evplan.ocp.route import TrafficLight, load_route, read_route_text, reference_drive
+from evplan.ocp.lights import candidate_windows, optimize_lights, window_sequences
+from evplan.routes import TrafficLight, crossings, load_route, read_route_text
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 HEAD = """

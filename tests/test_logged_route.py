@@ -13,8 +13,13 @@ import evplan
 from evplan.cli import main
 from evplan.cycles.gps import GpsLog
 from evplan.errors import InputError
-from evplan.ocp.logged import load_logged_route, read_speed_limits, route_from_log
-from evplan.ocp.route import load_route, read_route_text
+from evplan.routes import (
+    load_logged_route,
+    load_route,
+    read_route_text,
+    read_speed_limits,
+    route_from_log,
+)
 
 sys.path.insert(0, str(Path(__file__).parent))
 from gps_trip import OUT, truth
@@ -143,7 +148,7 @@ def test_cli_refuses_speed_limits_without_a_log(tmp_path, capsys):
         str(tmp_path / "o"),
     ]
     assert main(args) == 2
-    assert "--speed-limits applies to --route with a GPX or CSV log" in capsys.readouterr().err
+    assert "--speed-limits: a speed-limit table applies to a route given as a GPX" in capsys.readouterr().err
 
 
 @pytest.mark.slow

@@ -17,9 +17,9 @@ from evplan.cycles import DriveCycle, available
 from evplan.errors import InputError
 from evplan.model import model_functions
 from evplan.model.equations import POWER_FLOW_OUTPUTS
-from evplan.ocp import Comfort, optimize, pareto
+from evplan.ocp import Comfort, optimize, pareto_front
 from evplan.ocp.dp import dp_microtrip
-from evplan.ocp.route import available_routes, load_route
+from evplan.routes import available_routes, load_route
 
 #: every test here solves NLPs (seconds each): run with -m slow or the README command
 pytestmark = pytest.mark.slow
@@ -111,7 +111,7 @@ def test_flat_road_long_trip_is_near_constant_cruise():
 
 def test_pareto_front_is_monotone_and_above_bounds():
     ece = _rezero(evplan.load_cycle("nedc").microtrips()[2])
-    front = pareto(LEAF, ece, [55, 60, 70, 85, 100])
+    front = pareto_front(LEAF, ece, [55, 60, 70, 85, 100])
     drops = [r.predicted_soc_drop for r in front]
     assert all(r.success for r in front)
     assert all(b <= a + 1e-9 for a, b in itertools.pairwise(drops))

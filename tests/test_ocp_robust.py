@@ -12,8 +12,7 @@ import pytest
 
 import evplan
 from evplan.cycles import available_cycles
-from evplan.ocp import optimize, trip_from_cycle
-from evplan.ocp.eco import minimum_time
+from evplan.ocp import minimum_time, optimize, trip_from_cycle
 
 pytestmark = pytest.mark.slow
 
@@ -77,12 +76,12 @@ def test_quiet_suppresses_progress(tmp_path, capsys):
 def test_route_reference_drive_is_a_typical_legal_drive():
     """The reference a route's saving is quoted against: at most the limit, the stated
     accelerations, every stop held for its dwell, the whole route."""
-    from evplan.ocp.route import (
+    from evplan.driving.rules import (
         REFERENCE_ACCELERATION_MPS2,
         REFERENCE_DECELERATION_MPS2,
-        load_route,
         reference_drive,
     )
+    from evplan.routes import load_route
 
     route = load_route("hilly_commute")
     ref = reference_drive(route)

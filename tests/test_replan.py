@@ -9,9 +9,8 @@ import pytest
 import evplan
 from evplan.cli import main
 from evplan.errors import InputError
-from evplan.ocp.lights import crossings
 from evplan.ocp.replan import Disturbance, parse_disturbance, replan
-from evplan.ocp.route import load_route
+from evplan.routes import crossings, load_route
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 ROUTE = load_route("three_lights")

@@ -448,7 +448,7 @@ def test_bad_vehicle_files_give_one_line_errors(tmp_path, capsys, edit, encoding
     ],
 )
 def test_bad_route_elevation_is_a_located_error(elevation):
-    from evplan.ocp.route import read_route_text
+    from evplan.routes import read_route_text
 
     text = f'[route]\nname = "r"\nlength_m = 1000\n{elevation}\n'
     with pytest.raises(InputError, match="elevation"):

@@ -11,7 +11,7 @@ import numpy as np
 
 import evplan
 from evplan.ocp import optimize
-from evplan.ocp.route import load_route
+from evplan.routes import load_route
 
 VEHICLES = ("nissan_leaf_30kwh", "nissan_leaf_30kwh_2rc")
 

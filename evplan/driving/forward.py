@@ -27,7 +27,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.driving.driver import DriverDesign, DriverGains, design_driver
-from evplan.driving.quality import BANDS, j2951, within_bands
+from evplan.driving.quality import BANDS, J2951_METRICS, j2951, within_bands
 from evplan.errors import InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
@@ -113,6 +113,27 @@ class ForwardResult:
             "j2951": self.metrics,
             "margins": self.design.margins.to_dict(orient="records") if self.design else None,
         }
+
+    def report(self) -> str:
+        """The driven run's figures, the gap to the backward run, tracking, J2951 and the
+        driver's margins, for the console."""
+        s, m = self.summary(), self.metrics
+        lines = [
+            self.result.report(),
+            f"  forward vs backward SOC drop: {s['soc_drop_forward'] * 100:.4f} vs "
+            f"{s['soc_drop_backward'] * 100:.4f} %-pt ({s['soc_gap_percent']:+.3f} % of the drop)",
+            f"  tracking: max error {mps_to_kmh(s['max_speed_error_mps']):.2f} km/h, "
+            f"falls behind in {s['falls_behind_segments']} stretches",
+            "  J2951: " + ", ".join(f"{k} {m[k]:+.3f}" for k in J2951_METRICS),
+        ]
+        if self.design is not None:
+            mg = self.design.margins
+            lines.append(
+                f"  driver: PI + feedforward, phase margin {mg.phase_margin_deg.min():.1f}-"
+                f"{mg.phase_margin_deg.max():.1f} deg over {mg.speed_mps.min():g}-"
+                f"{mg.speed_mps.max():g} m/s, gain margin {mg.gain_margin.min():g}"
+            )
+        return "\n".join(lines)
 
     def files(self) -> dict[str, str]:
         """The result as ``{file name: text}``: the driven run's ``timeseries.csv`` and

@@ -78,6 +78,17 @@ class RangeResult:
             "warnings": s["warnings"],
         }
 
+    def report(self) -> str:
+        """The range and how it ends, for the console."""
+        s = self.summary()
+        tag = " (SURROGATE trace)" if s["cycle_is_surrogate"] else ""
+        return (
+            f"  range on repeated {s['cycle']}{tag}: {s['range_km']:.1f} km\n"
+            f"  {s['cycles_completed']} complete cycles, SOC {s['initial_soc'] * 100:.1f} % -> "
+            f"{s['min_soc_limit'] * 100:.1f} % at t = {s['depleted_at_s']:.0f} s, "
+            f"{s['energy_wh_per_km']:.1f} Wh/km"
+        )
+
     def files(self) -> dict[str, str]:
         """The result as ``{file name: text}`` (see :data:`RANGE_FILES`)."""
         ts = self.run.timeseries

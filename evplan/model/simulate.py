@@ -128,6 +128,56 @@ class SimulationResult:
         """What a user must know about this run, one line each (also in the summary)."""
         return list(self.summary.get("warnings", []))
 
+    def report(self) -> str:
+        """The run's figures, one line each, for the console."""
+        s = self.summary
+        rows = [
+            ("vehicle", s["vehicle"]),
+            (
+                "cycle",
+                s["cycle"] + (" (SURROGATE trace)" if s["cycle_is_surrogate"] else ""),
+            ),
+            ("distance", f"{m_to_km(s['distance_m']):.3f} km in {s['duration_s']:.0f} s"),
+            (
+                "SOC",
+                f"{s['initial_soc'] * 100:.2f} % -> {s['final_soc'] * 100:.2f} % "
+                f"(drop {s['soc_drop'] * 100:.2f} %-points)",
+            ),
+            (
+                "battery energy",
+                f"{s['battery_energy_wh']:.1f} Wh, {s['energy_wh_per_km']:.1f} Wh/km",
+            ),
+            (
+                "battery power",
+                f"max {w_to_kw(s['max_battery_power_w']):.1f} kW, "
+                f"min {w_to_kw(s['min_battery_power_w']):.1f} kW (regen)",
+            ),
+            (
+                "battery current",
+                f"max {s['max_battery_current_a']:.1f} A, min {s['min_battery_current_a']:.1f} A",
+            ),
+            ("regenerated", f"{self.audit['regenerated_wh']:.1f} Wh"),
+            ("trace misses", f"{s['trace_miss_steps']} steps"),
+        ]
+        if s["depleted"]:
+            rows.append(
+                (
+                    "DEPLETED",
+                    f"SOC reached {s['min_soc_limit'] * 100:.1f} % at "
+                    f"t = {s['depleted_at_s']:.1f} s after {m_to_km(s['range_m']):.3f} km",
+                )
+            )
+        if s["time_at_max_soc_s"] > 0:
+            rows.append(
+                (
+                    "battery full",
+                    f"{s['time_at_max_soc_s']:.0f} s at max_soc, "
+                    f"{s['soc_limit_friction_wh']:.1f} Wh to the friction brakes",
+                )
+            )
+        width = max(len(k) for k, _ in rows)
+        return "\n".join(f"  {k:<{width}}  {v}" for k, v in rows)
+
     def to_json_dict(self) -> dict:
         """Summary, audit, trace-miss digest, vehicle parameters and cycle provenance."""
         return {

@@ -24,7 +24,7 @@ from evplan.model.params import Vehicle
 from evplan.units import COULOMB_PER_AH, J_PER_WH
 
 if TYPE_CHECKING:
-    from evplan.ocp.problem import Trip
+    from evplan.ocp.trip import Trip
 
 
 def _ocv(vehicle: Vehicle, soc: float) -> float:

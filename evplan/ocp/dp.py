@@ -26,7 +26,7 @@ from evplan.errors import InfeasibleError
 from evplan.model.equations import BATTERY_OUTPUTS, POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import evaluate, simulate
-from evplan.ocp.problem import Comfort
+from evplan.ocp.trip import Comfort
 
 
 @dataclass(frozen=True)

@@ -30,20 +30,23 @@ import dataclasses
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
+from typing import ClassVar
 
-import casadi as ca
 import numpy as np
 import pandas as pd
 
-from evplan.cycles import DriveCycle
+from evplan.driving.rules import reference_drive, stop_at_red_drive
 from evplan.errors import InputError
-from evplan.io import to_json, write_files
+from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
-from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, solve_trip
-from evplan.ocp.problem import Comfort, TripNLP
-from evplan.ocp.route import Route, TrafficLight, reference_drive, trip_from_route
+from evplan.ocp.problem import TripNLP
+from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
+from evplan.ocp.road import optimize_route, trip_from_route
+from evplan.ocp.strategy import solve_trip
+from evplan.ocp.trip import Comfort
+from evplan.routes.route import Route
+from evplan.routes.signals import crossings, red_light_stops, times_at
 
 #: Margin kept from both ends of a green window [s] (arrive after green onset, leave
 #: before amber: the SUMO GLOSA lesson, see docs/ocp_formulation.md).
@@ -53,116 +56,6 @@ DEFAULT_MAX_SEQUENCES = 12
 #: At most this many partial window sequences are carried from one light to the next
 #: (the nearest to the lights-blind optimum; see :func:`window_sequences`).
 MAX_PARTIAL_SEQUENCES = 2000
-#: Below this speed at a light's position a drive counts as stopped there [m/s].
-STOPPED_MPS = 0.5
-
-
-def _times_at(cycle: DriveCycle, positions_m) -> np.ndarray:
-    """When ``cycle`` first reaches each position [s] (NaN where it never does)."""
-    d, t = cycle.distance_m, cycle.time_s
-    out = []
-    for x in np.atleast_1d(positions_m):
-        k = int(np.searchsorted(d, x - 1e-6))
-        if k >= d.size:
-            out.append(math.nan)
-        elif k == 0 or d[k] == d[k - 1]:
-            out.append(float(t[k]))
-        else:
-            out.append(float(t[k - 1] + (x - d[k - 1]) / (d[k] - d[k - 1]) * (t[k] - t[k - 1])))
-    return np.asarray(out)
-
-
-def _speed_at(cycle: DriveCycle, x: float) -> float:
-    """Speed of ``cycle`` when it reaches position ``x`` [m/s] (the lowest, if it stands)."""
-    d, v = cycle.distance_m, cycle.speed_mps
-    near = np.abs(d - x) < 0.05
-    if near.any():
-        return float(v[near].min())
-    return float(np.interp(x, d, v))
-
-
-def crossings(cycle: DriveCycle, lights: tuple[TrafficLight, ...]) -> pd.DataFrame:
-    """Each light as ``cycle`` passes it: time, speed, green or not, stopped or not.
-
-    The passing time is the *last* time the drive is at the light (it leaves then), so a
-    drive that stands at a red light and leaves on green passes on green.
-    """
-    d, t = cycle.distance_m, cycle.time_s
-    rows = []
-    for lt in lights:
-        at = np.flatnonzero(np.abs(d - lt.position_m) < 0.05)
-        t_pass = float(t[at[-1]]) if at.size else float(_times_at(cycle, lt.position_m)[0])
-        v = _speed_at(cycle, lt.position_m)
-        rows.append(
-            {
-                "light": lt.label(),
-                "position_m": lt.position_m,
-                "passing_time_s": t_pass,
-                "speed_mps": v,
-                "green": _green(lt, t_pass),
-                "stopped": v < STOPPED_MPS,
-            }
-        )
-    return pd.DataFrame(rows, columns=CROSSING_COLUMNS)
-
-
-#: Columns of :func:`crossings`.
-CROSSING_COLUMNS = ("light", "position_m", "passing_time_s", "speed_mps", "green", "stopped")
-
-
-#: A passing time this close after a green onset counts as green (round-off of the
-#: solver and of the stop-and-wait drives, which leave exactly at the onset) [s].
-GREEN_TOLERANCE_S = 1e-4
-
-
-def _green(lt: TrafficLight, t: float) -> bool:
-    return bool(math.isfinite(t) and lt.is_green(t + GREEN_TOLERANCE_S))
-
-
-def _red_stops(cycle: DriveCycle, lights) -> int:
-    c = crossings(cycle, lights)
-    return int(c["stopped"].sum()) if len(c) else 0
-
-
-# ---------------------------------------------------------------- baselines
-def stop_at_red_drive(
-    route: Route,
-    *,
-    acceleration_mps2: float | None = None,
-    deceleration_mps2: float | None = None,
-    grade_fn: ca.Function | None = None,
-) -> tuple[DriveCycle, int]:
-    """The rule driver: at the limit, stopping at each light it would meet on amber/red.
-
-    The driver of :func:`evplan.ocp.route.reference_drive` (the posted limit, a typical
-    driver's accelerations), who looks at each light in turn: when the light is not green
-    at the moment it would arrive at the limit, it brakes to a stop there and leaves
-    when the light turns green. Returns the drive and the number of red-light stops.
-    """
-    kw = {}
-    if acceleration_mps2 is not None:
-        kw["acceleration_mps2"] = acceleration_mps2
-    if deceleration_mps2 is not None:
-        kw["deceleration_mps2"] = deceleration_mps2
-    extra: list[tuple[float, float]] = []
-    for lt in route.lights:
-        trial = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
-        t_arrive = _times_at(reference_drive(trial, **kw), lt.position_m)[0]
-        if lt.is_green(t_arrive):
-            continue
-        # it stops: the arrival at rest is later than the arrival at speed
-        stop_trial = dataclasses.replace(
-            route, stops=tuple(sorted([*route.stops, *extra, (lt.position_m, 0.0)]))
-        )
-        t_rest = _times_at(reference_drive(stop_trial, **kw), lt.position_m)[0]
-        extra.append((lt.position_m, lt.next_green_s(t_rest) - t_rest))
-    final = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
-    cycle = reference_drive(final, grade_fn=grade_fn, **kw)
-    cycle = cycle.replace(
-        name=f"{route.name}_stop_at_red",
-        provenance=cycle.provenance + "; stops at each light met on amber or red until green",
-    )
-    return cycle, len(extra)
 
 
 def lights_blind_drive(
@@ -192,7 +85,7 @@ def lights_blind_drive(
         cyc = res.as_cycle()
         changed = False
         for x, dwell in list(extra.items()):  # the wait from the arrival at rest
-            t_rest = _times_at(cyc, x)[0]
+            t_rest = times_at(cyc, x)[0]
             need = by_pos[x].next_green_s(t_rest) - t_rest
             if abs(need - dwell) > 0.5:
                 extra[x], changed = need, True
@@ -209,11 +102,9 @@ def lights_blind_drive(
 
 
 def _route_optimum(vehicle, route, trip_time_s, comfort, progress) -> OcpResult:
-    trip, grade_fn = trip_from_route(route, trip_time_s)
-    res, _, _ = solve_trip(
-        vehicle, trip, mode="route", comfort=comfort, grade_fn=grade_fn, progress=progress
+    return optimize_route(
+        vehicle, route, trip_time_s, comfort=comfort, baseline=False, progress=progress
     )
-    return res
 
 
 # ---------------------------------------------------------------- the window choice
@@ -236,7 +127,7 @@ def candidate_windows(
         acceleration_mps2=comfort.max_acceleration_mps2,
         deceleration_mps2=comfort.max_deceleration_mps2,
     )
-    t_fast = _times_at(fast, [lt.position_m for lt in route.lights])
+    t_fast = times_at(fast, [lt.position_m for lt in route.lights])
     out = []
     for lt, t_early in zip(route.lights, t_fast, strict=True):
         t_late = trip_time_s - (fast.duration_s - t_early)
@@ -294,7 +185,7 @@ def _distance_to(window: tuple[float, float], t: float) -> float:
 
 
 @dataclass(frozen=True, eq=False)
-class LightsResult:
+class LightsResult(PlanResult):
     """Eco-driving through traffic lights: the optimum, the windows tried, baselines.
 
     Attributes
@@ -332,6 +223,15 @@ class LightsResult:
     blind: OcpResult | None
     blind_stops: int
 
+    FILES: ClassVar[tuple[str, ...]] = (
+        "profile.csv",
+        "timeseries.csv",
+        "comparison.csv",
+        "crossings.csv",
+        "windows.csv",
+        "summary.json",
+    )
+
     @property
     def success(self) -> bool:
         return self.optimum.success
@@ -366,7 +266,7 @@ class LightsResult:
                 continue
             s = sim.summary
             if name == "optimal":
-                stops = _red_stops(sim.cycle, self.route.lights)
+                stops = red_light_stops(sim.cycle, self.route.lights)
             rows[name] = {
                 "trip_time_s": s["duration_s"],
                 "soc_drop": s["soc_drop"],
@@ -407,34 +307,57 @@ class LightsResult:
         if not self.success:
             for k in [k for k in s if k.startswith("saving_vs")]:
                 s[k] = None
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+        if not self.success:  # what was tried, since no windows.csv is written
+            s["window_sequences_tried"] = self.candidates.to_dict(orient="records")
+        return clean(s)
 
     def files(self) -> dict[str, str]:
-        """``summary.json``, ``windows.csv``; on success also the optimum's profile and
-        time series, ``crossings.csv`` and ``comparison.csv``."""
+        """On success the optimum's profile and time series, ``comparison.csv``,
+        ``crossings.csv``, ``windows.csv`` (every sequence tried) and ``summary.json``; a
+        failed plan writes only ``summary.json`` (the sequences tried are in it)."""
         out = {}
         if self.success:
             out.update(self.optimum.files())
             out["comparison.csv"] = self.comparison().to_csv()
             out["crossings.csv"] = self.crossings().to_csv(index=False)
-        out["windows.csv"] = self.candidates.to_csv(index=False)
+            out["windows.csv"] = self.candidates.to_csv(index=False)
         out["summary.json"] = to_json(self.summary())
         return out
 
-    def write(self, out_dir: str | Path) -> Path:
-        """Write :meth:`files` as one :class:`evplan.io.OutputSet`."""
-        return write_files(out_dir, LIGHTS_FILES, self.files())
+    def report(self) -> str:
+        """The windows chosen, the optimum and the two baselines, for the console."""
+        s = self.summary()
+        route = self.route
+        lines = [f"{route.name}: {len(route.lights)} lights, {self.method}"]
+        if self.success:
+            passing = self.crossings().query("drive == 'optimal'")["passing_time_s"]
+            for lt, t in zip(route.lights, passing, strict=True):
+                lo, hi = lt.green_at(t)
+                lines.append(f"  {lt.label()}: passed at {t:.1f} s, green {lo:.0f}-{hi:.0f} s")
+            lines.append(
+                f"  SOC drop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s "
+                f"(predicted {s['predicted_soc_drop'] * 100:.4f})"
+            )
+        else:
+            lines.append(f"  {self.optimum.message}")
+        saving = s["saving_vs_stop_at_red_percent"]
+        lines.append(
+            f"  rule driver (stops at red): {s['stop_at_red_soc_drop'] * 100:.4f} %-pt in "
+            f"{s['stop_at_red_trip_time_s']:.0f} s, {s['stop_at_red_stops']} red-light stops"
+            + (f"; the optimum saves {saving:.1f} %" if saving is not None else "")
+        )
+        if s["lights_blind_soc_drop"] is not None:
+            saving = s["saving_vs_lights_blind_percent"]
+            lines.append(
+                f"  lights-blind optimum: {s['lights_blind_soc_drop'] * 100:.4f} %-pt in "
+                f"{s['lights_blind_trip_time_s']:.0f} s, {s['lights_blind_stops']} red-light "
+                "stops" + (f"; the optimum saves {saving:.1f} %" if saving is not None else "")
+            )
+        return "\n".join(lines)
 
 
 #: Files :meth:`LightsResult.write` may write.
-LIGHTS_FILES: tuple[str, ...] = (
-    "profile.csv",
-    "timeseries.csv",
-    "comparison.csv",
-    "crossings.csv",
-    "windows.csv",
-    "summary.json",
-)
+LIGHTS_FILES: tuple[str, ...] = LightsResult.FILES
 
 
 def optimize_lights(

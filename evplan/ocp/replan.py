@@ -38,22 +38,31 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
 
 from evplan.cycles import DriveCycle
+from evplan.driving.rules import on_road
 from evplan.errors import InputError
-from evplan.io import to_json, write_files
+from evplan.io import to_json
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
-from evplan.ocp.blocks import Linear, StageBlockNLP
-from evplan.ocp.eco import DEFAULT_COMFORT, OcpResult, optimize
-from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, crossings, optimize_lights
-from evplan.ocp.problem import STAGE_OUTPUTS, Comfort, stage_function
-from evplan.ocp.route import Route, TrafficLight, on_road, trip_from_route
+from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
+from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
+from evplan.ocp.road import optimize_route, trip_from_route
+from evplan.ocp.stage import Road, layout_of, stage_function
+from evplan.ocp.transcription import (
+    HORIZON_SETTINGS,
+    Transcription,
+    dynamics_rows,
+    vehicle_rows,
+)
+from evplan.ocp.trip import Comfort
+from evplan.routes.route import Route, TrafficLight
+from evplan.routes.signals import crossings
 from evplan.units import kmh_to_mps, mps_to_kmh, s_to_ms
 
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
@@ -129,10 +138,10 @@ def parse_disturbance(kind: str, text: str) -> Disturbance:
     except ValueError:
         nums = []
     if len(nums) != 3:
-        raise InputError(f"--{kind} must be {what} (three numbers), got {text!r}", source=kind)
+        raise InputError(f"must be {what} (three numbers), got {text!r}", source=kind)
     if kind == "light":
         if nums[0] != int(nums[0]) or nums[0] < 1:
-            raise InputError(f"--light: LIGHT must be 1, 2, ..., got {parts[0]!r}", source=kind)
+            raise InputError(f"LIGHT must be 1, 2, ..., got {parts[0]!r}", source=kind)
         return Disturbance("light", nums[1], nums[1], nums[2], light=int(nums[0]))
     value = kmh_to_mps(nums[2]) if kind == "lead" else nums[2]  # lead speed given in km/h
     return Disturbance(kind, nums[0], nums[1], value)
@@ -195,136 +204,69 @@ class HorizonNLP:
         trip, self.grade_fn = trip_from_route(route, 1.0)  # the route's smooth road
         b = vehicle.battery
         self.p = vehicle.parameter_vector()
-        # layout: v_{-1..N} | s_0..N | soc_0..N | e_s, e_v | u_j,0..N per RC pair
-        self.iv, self.is_, self.isoc = 0, N + 2, 2 * N + 3
-        self.ie = 3 * N + 4
-        self.pairs = pairs = b.rc_pairs
-        self.iu = self.ie + 2
-        n_x = self.iu + pairs * (N + 1)
-        V = lambda k: self.iv + 1 + k  # noqa: E731  (k = -1 … N)
-        S = lambda k: self.is_ + k  # noqa: E731
-        Q = lambda k: self.isoc + k  # noqa: E731
-        U = lambda j, k: self.iu + j * (N + 1) + k  # noqa: E731
+        layout = layout_of(vehicle)
+        self.pairs = len(layout.states)
+        tr = Transcription(layout, N)
+        v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+        # layout: v_{-1..N} | s_0..N | soc_0..N | e_s, e_v | each further state _0..N
+        V = tr.variables(N + 2, 0.0, v_max, 0.0)  # V[k + 1] is v_k
+        S = tr.variables(N + 1, 0.0, route.length_m, 0.0)
+        Q = tr.variables(N + 1, b.min_soc, b.max_soc, 0.0)
+        E = tr.variables(2, 0.0, np.inf, 0.0)
+        X = {"soc": Q} | {st: tr.variables(N + 1, -1e3, 1e3, 0.0) for st in layout.states}
+        self.iv, self.is_, self.isoc, self.ie = int(V[0]), int(S[0]), int(Q[0]), int(E[0])
+        self.iu = int(X[layout.states[0]][0]) if layout.states else self.ie + 2
         k = np.arange(N)
-        rc_cols = [c for j in range(pairs) for c in (U(j, k), U(j, k + 1))]
-        index = np.column_stack(
-            [
-                V(k - 1),
-                V(k),
-                V(k + 1),
-                -np.ones(N),
-                -np.ones(N),
-                Q(k),
-                Q(k + 1),
-                S(k),
-                S(k + 1),
-                *rc_cols,
-            ]
-        )
-        const = np.zeros((N, 9 + 2 * pairs))
-        const[:, 3] = const[:, 4] = h
-        ny = len(STAGE_OUTPUTS)
-        Y = {name: i for i, name in enumerate(STAGE_OUTPUTS)}
-        ay, ax, bb, lbg, ubg = [], [], [], [], []
-        row = 0
-
-        def group(out, lo, hi, x_terms=()):
-            nonlocal row
-            r = row + k
-            if out is not None:
-                ay.append(Linear.of(r, k * ny + Y[out], 1.0))
-            for coef, cols in x_terms:
-                ax.append(Linear.of(r, cols, coef))
-            bb.append(np.zeros(N))
-            lbg.append(np.full(N, lo, dtype=float))
-            ubg.append(np.full(N, hi, dtype=float))
-            row += N
-
-        c = comfort
-        group("soc_residual", 0.0, 0.0)
-        for j in range(pairs):
-            group(f"polarization_residual_{j + 1}", 0.0, 0.0)
-        group("torque_margin", -np.inf, 0.0)
-        group("motor_speed", -np.inf, 1.0)
-        group("battery_power", -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
-        group("acceleration", -c.max_deceleration_mps2, c.max_acceleration_mps2)
-        jerk = c.max_jerk_mps3 if c.max_jerk_mps3 is not None else np.inf
-        group("jerk", -jerk, jerk)
-        # s_{k+1} − s_k − distance_k = 0
-        ay.append(Linear.of(row + k, k * ny + Y["distance"], -1.0))
-        group(None, 0.0, 0.0, ((1.0, S(k + 1)), (-1.0, S(k))))
-        group("limit_excess", -np.inf, 0.0)
+        for name, cols in (("v_prev", V[k]), ("v", V[k + 1]), ("v_next", V[k + 2])):
+            tr.stage_input(name, cols)
+        tr.stage_input("h_prev", -1, h)
+        tr.stage_input("h", -1, h)
+        tr.stage_input("q", S[k])
+        tr.stage_input("q_next", S[k + 1])
+        for st, cols in X.items():
+            tr.stage_input(st, cols[k])
+            tr.stage_input(f"{st}_next", cols[k + 1])
+        dynamics_rows(tr, k)
+        vehicle_rows(tr, k, vehicle, comfort)
+        # s_{k+1} − s_k − distance_k = 0; the speed limit at every sample
+        tr.rows(k, "distance", 0.0, 0.0, coef=-1.0, x_terms=((1.0, S[k + 1]), (-1.0, S[k])))
+        tr.rows(k, "limit_excess", -np.inf, 0.0)
         # terminal, one row triple per sample, only one active per solve (the horizon end,
         # or the plan's arrival when that is earlier):
         # s_k + e_s >= s_ref ; v_k - e_v <= v_ref ; v_k + e_v >= v_ref
+        r = tr.new_rows(3 * (N + 1), -np.inf, np.inf)
         kk = np.arange(N + 1)
-        r = row + 3 * kk
-        ax.append(Linear.of(np.r_[r, r], np.r_[S(kk), np.full(N + 1, self.ie)], 1.0))
-        ax.append(
-            Linear.of(
-                np.r_[r + 1, r + 1],
-                np.r_[V(kk), np.full(N + 1, self.ie + 1)],
-                np.r_[np.ones(N + 1), -np.ones(N + 1)],
-            )
+        e_s, e_v = np.full(N + 1, E[0]), np.full(N + 1, E[1])
+        tr.add_x_terms(np.r_[r[0::3], r[0::3]], ((1.0, np.r_[S[kk], e_s]),))
+        tr.add_x_terms(
+            np.r_[r[1::3], r[1::3]],
+            ((np.r_[np.ones(N + 1), -np.ones(N + 1)], np.r_[V[kk + 1], e_v]),),
         )
-        ax.append(Linear.of(np.r_[r + 2, r + 2], np.r_[V(kk), np.full(N + 1, self.ie + 1)], 1.0))
-        bb.append(np.zeros(3 * (N + 1)))
-        lbg.append(np.full(3 * (N + 1), -np.inf))
-        ubg.append(np.full(3 * (N + 1), np.inf))
-        self.terminal_row0 = row
-        row += 3 * (N + 1)
-        c_x = np.zeros(n_x)
-        c_x[Q(0)], c_x[Q(N)] = 100.0, -100.0  # SOC drop [%-pt]
-        c_x[self.ie], c_x[self.ie + 1] = TERMINAL_WEIGHT_PER_M, TERMINAL_WEIGHT_PER_MPS
-        self.blocks = StageBlockNLP(
-            stage_function(vehicle, trip),
-            index,
-            const,
-            Linear.cat(ay),
-            Linear.cat(ax),
-            np.concatenate(bb),
-            np.zeros((N, ny)),
-            c_x,
-            0.0,
-            n_x,
-            self.p.size,
+        tr.add_x_terms(np.r_[r[2::3], r[2::3]], ((1.0, np.r_[V[kk + 1], e_v]),))
+        self.terminal_row0 = int(r[0])
+        tr.minimise(  # the SOC drop [%-pt] and the terminal slacks
+            x={
+                int(Q[0]): 100.0,
+                int(Q[N]): -100.0,
+                int(E[0]): TERMINAL_WEIGHT_PER_M,
+                int(E[1]): TERMINAL_WEIGHT_PER_MPS,
+            }
         )
-        self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
-        v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
-        self.lbx = np.r_[
-            np.zeros(N + 2),
-            np.zeros(N + 1),
-            np.full(N + 1, b.min_soc),
-            0,
-            0,
-            np.full(pairs * (N + 1), -1e3),
-        ]
-        self.ubx = np.r_[
-            np.full(N + 2, v_max),
-            np.full(N + 1, route.length_m),
-            np.full(N + 1, b.max_soc),
-            np.inf,
-            np.inf,
-            np.full(pairs * (N + 1), 1e3),
-        ]
-        self.solver = self.blocks.solver(
-            "horizon",
-            {
-                "print_time": False,
-                "ipopt.print_level": 0,
-                "ipopt.sb": "yes",
-                "ipopt.tol": 1e-7,
-                "ipopt.acceptable_tol": 1e-5,
-                "ipopt.max_iter": 200,
-                "ipopt.linear_solver": "mumps",
-                "ipopt.mumps_pivot_order": 0,
-                "ipopt.warm_start_init_point": "yes",
-                "ipopt.warm_start_bound_push": 1e-6,
-                "ipopt.warm_start_slack_bound_push": 1e-6,
-                "ipopt.warm_start_mult_bound_push": 1e-6,
-                "ipopt.mu_init": 1e-4,
-            },
+        road = Road(
+            positional=True,
+            grade=trip.phases[0].grade,
+            speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
+        stage, _ = stage_function(vehicle, road)
+        self.nlp = tr.build(stage, self.p.size, HORIZON_SETTINGS, progress=False)
+        self.blocks = self.nlp.blocks
+        self.lbx, self.ubx, self.lbg, self.ubg = (
+            self.nlp.lbx,
+            self.nlp.ubx,
+            self.nlp.lbg,
+            self.nlp.ubg,
+        )
+        self.nlp.solver(warm=True)
         self.build_time_s = time.perf_counter() - t0
         self._last = None
 
@@ -392,27 +334,29 @@ class HorizonNLP:
         r = self.terminal_row0 + 3 * k_end
         lbg[r], ubg[r + 1], lbg[r + 2] = s_ref, v_ref, v_ref
         x0 = self._shifted_start(lbx, ubx, v0, position_m, soc, polarization_v)
-        args = {"x0": x0, "lbx": lbx, "ubx": ubx, "lbg": lbg, "ubg": ubg, "p": self.p}
-        if self._last is not None:
-            args["lam_g0"] = self._last["lam_g"]
-            args["lam_x0"] = self._last["lam_x"]
-        t0 = time.perf_counter()
-        sol = self.solver(**args)
-        dt = time.perf_counter() - t0
-        st = self.solver.stats()
-        x = np.asarray(sol["x"]).ravel()
+        last = self._last
+        raw = self.nlp.run(
+            self.p,
+            x0=x0,
+            lbx=lbx,
+            ubx=ubx,
+            lbg=lbg,
+            ubg=ubg,
+            duals=(last["lam_g"], last["lam_x"]) if last is not None else None,
+        )
+        x = raw.x
         out = {
-            "success": bool(st.get("success", False)),
-            "status": str(st.get("return_status", "")),
-            "iterations": int(st.get("iter_count", 0)),
-            "solve_time_s": dt,
+            "success": raw.success,
+            "status": raw.status,
+            "iterations": raw.iterations,
+            "solve_time_s": raw.solve_time_s,
             "speed_mps": x[self.iv + 1 : self.iv + N + 2].copy(),
             "position_m": x[self.is_ : self.is_ + N + 1].copy(),
             "terminal_slack_m": float(x[self.ie]),
             "terminal_slack_mps": float(x[self.ie + 1]),
             "x": x,
-            "lam_g": np.asarray(sol["lam_g"]).ravel(),
-            "lam_x": np.asarray(sol["lam_x"]).ravel(),
+            "lam_g": raw.lam_g,
+            "lam_x": raw.lam_x,
         }
         if out["success"]:
             self._last = out
@@ -449,7 +393,7 @@ class HorizonNLP:
 
 
 @dataclass(frozen=True, eq=False)
-class ReplanResult:
+class ReplanResult(PlanResult):
     """A closed-loop receding-horizon run.
 
     Attributes
@@ -477,6 +421,8 @@ class ReplanResult:
     plant_soc_drop: float
     arrived: bool
     build_time_s: float
+
+    FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
     @property
     def success(self) -> bool:
@@ -538,7 +484,7 @@ class ReplanResult:
                 self.simulation.summary["trace_miss_steps"] if self.simulation else None
             ),
         }
-        return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in s.items()}
+        return clean(s)
 
     def files(self) -> dict[str, str]:
         out = {"closed_loop.csv": self.trace.to_csv(index=False)}
@@ -547,13 +493,27 @@ class ReplanResult:
         out["summary.json"] = to_json(self.summary())
         return out
 
-    def write(self, out_dir: str | Path) -> Path:
-        """Write :meth:`files` as one :class:`evplan.io.OutputSet`."""
-        return write_files(out_dir, REPLAN_FILES, self.files())
+    def report(self) -> str:
+        """The closed loop against the plan and the replan solve times, for the console."""
+        s = self.summary()
+        lines = [f"{self.route.name}: {s['replans']} replans of {self.horizon_s:g} s"]
+        if self.success:
+            lines.append(
+                f"  closed loop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s; plan "
+                f"{s['plan_soc_drop'] * 100:.4f} %-pt in {s['plan_duration_s']:.0f} s; energy "
+                f"gap {s['energy_gap_percent']:+.2f} %"
+            )
+        if s["solve_time_median_s"] is not None:
+            lines.append(
+                f"  solve time per replan: median {s_to_ms(s['solve_time_median_s']):.1f} ms, "
+                f"max {s_to_ms(s['solve_time_max_s']):.1f} ms; {s['replans_failed']} failed "
+                "replans"
+            )
+        return "\n".join(lines)
 
 
 #: Files :meth:`ReplanResult.write` may write.
-REPLAN_FILES: tuple[str, ...] = ("closed_loop.csv", "timeseries.csv", "summary.json")
+REPLAN_FILES: tuple[str, ...] = ReplanResult.FILES
 
 
 def full_plan(
@@ -577,9 +537,7 @@ def full_plan(
             progress=progress,
         )
         return lights.optimum, lights
-    return optimize(
-        vehicle, route=route, trip_time_s=trip_time_s, comfort=comfort, progress=progress
-    ), None
+    return optimize_route(vehicle, route, trip_time_s, comfort=comfort, progress=progress), None
 
 
 def replan(

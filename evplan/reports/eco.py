@@ -13,8 +13,8 @@ from evplan.reports.pdf import now_text, software_versions
 from evplan.units import m_to_km, mps_to_kmh, w_to_kw
 
 if TYPE_CHECKING:
-    from evplan.ocp.eco import OcpResult
-    from evplan.ocp.route import Route
+    from evplan.ocp import OcpResult, ParetoResult
+    from evplan.routes import Route
 
 
 _SIGNALS = (
@@ -391,17 +391,13 @@ def write_eco_report(res: OcpResult, path: str | Path, *, route: Route | None = 
     )
 
 
-def write_pareto_report(
-    results: list[OcpResult],
-    path: str | Path,
-    *,
-    fastest_trip_time_s: float | None = None,
-    same_schedule: OcpResult | None = None,
-) -> int:
-    """PDF of a Pareto study: the front with bounds (and, when given, the fastest feasible
+def write_pareto_report(front: ParetoResult, path: str | Path) -> int:
+    """PDF of a Pareto study: the front with bounds (and, when known, the fastest feasible
     trip and the same-schedule optimum), then the tightest and loosest solves."""
     from evplan.reports.pdf import write_pdf
 
+    results = front.points
+    fastest_trip_time_s, same_schedule = front.fastest_trip_time_s, front.same_schedule
     ok = [r for r in results if r.success]
 
     def pages():

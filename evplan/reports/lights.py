@@ -16,7 +16,7 @@ from evplan.units import mps_to_kmh, s_to_ms, w_to_kw
 
 if TYPE_CHECKING:
     from evplan.ocp.lights import LightsResult
-    from evplan.ocp.route import Route
+    from evplan.routes import Route
 
 #: Signal colours of the distance-time bands.
 SIGNAL = {"green": "#2ca02c", "amber": "#ffbf00", "red": "#d62728"}

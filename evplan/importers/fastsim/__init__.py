@@ -371,8 +371,8 @@ def import_fastsim(
     if gear_ratio is None or peak_torque_nm is None or max_speed_rpm is None:
         notes.append(
             "FASTSim has no gear ratio or torque/speed limits: the defaults used are "
-            "assumptions; give the motor's published figures with --gear-ratio, "
-            "--peak-torque-nm and --max-speed-rpm"
+            "assumptions; give the motor's published gear ratio, peak torque and maximum "
+            "speed (options gear_ratio, peak_torque_nm, max_speed_rpm)"
         )
     summary = _import_summary(path.name, str(d.get("name")), motor_fit, battery_fit)
     vehicle = dataclasses.replace(vehicle, meta={**vehicle.meta, "import": summary})

@@ -17,9 +17,6 @@ from evplan.importers.fastsim.reader import Curve1D
 from evplan.model.equations import BATTERY_OUTPUTS, POWER_FLOW_OUTPUTS, model_functions
 from evplan.model.params import SI_PARAMETER_NAMES, Motor, Vehicle
 
-#: Where a fit error is blamed (the file being imported).
-SOURCE = "FASTSim file"
-
 
 def _nnls(X: np.ndarray, y: np.ndarray, w: np.ndarray) -> np.ndarray:
     """Weighted least squares with non-negative coefficients (exhaustive active sets)."""
@@ -125,8 +122,8 @@ def fit_motor(vehicle: Vehicle, curve: Curve1D, cycles) -> tuple[Vehicle, dict]:
         if c > hi:
             raise InputError(
                 f"the fitted motor.{f} = {c:.3g} exceeds its range (<= {hi:g}): the gear "
-                "ratio or speed limit given does not suit this motor; try another --gear-ratio",
-                source=SOURCE,
+                "ratio or speed limit given does not suit this motor; try another gear ratio",
+                source="gear_ratio",
             )
     fitted = vehicle.replace(
         **{"motor.loss_scale": 1.0},

@@ -39,7 +39,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike
 
@@ -47,7 +46,6 @@ import evplan.validate as validate
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
-from evplan.ocp.problem import Phase, Trip
 from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
 from evplan.validate import is_finite
 
@@ -206,38 +204,17 @@ class Route:
             lines.append(f"  source: {self.source}")
         return "\n".join(lines)
 
-    # smooth symbolic versions for the NLP ------------------------------------
-    def _breaks(self):
-        """Positions where the posted limit changes, with the values before/after."""
+    def limit_changes(self) -> list[tuple[float, float, float]]:
+        """Positions where the posted limit changes, with the limits before and after
+        ``(position_m, before_mps, after_mps)``."""
         pts = np.unique(np.r_[[a for a, _, _ in self.limits], [b for _, b, _ in self.limits]])
         pts = pts[(pts > 0) & (pts < self.length_m)]
         eps = 1e-6
         return [(x, float(self.limit_at(x - eps)), float(self.limit_at(x + eps))) for x in pts]
 
-    def smooth_limit(self, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
-        """Smooth speed limit never above the posted one (for symbolic ``s``)."""
-        w = self.smoothing_m
-        v = float(self.limit_at(0.0)) + 0 * s
-        for x, before, after in self._breaks():
-            shift = -4 * w if after < before else 4 * w
-            v = v + (after - before) * 0.5 * (1 + ca.tanh((s - x - shift) / w))
-        return v
-
-    def smooth_grade(self, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
-        """Smooth grade profile (for symbolic ``s``)."""
-        d = np.asarray(self.elevation_distance_m)
-        if d.size < 2:
-            return 0 * s
-        g = np.diff(np.asarray(self.elevation_m)) / np.diff(d)
-        w = self.smoothing_m
-        out = g[0] + 0 * s
-        for j in range(1, g.size):
-            out = out + (g[j] - g[j - 1]) * 0.5 * (1 + ca.tanh((s - d[j]) / w))
-        return out
-
 
 def _packaged_routes() -> dict[str, Path]:
-    return packaged_files("evplan.ocp", "data/routes", ".toml")
+    return packaged_files("evplan.routes", "data", ".toml")
 
 
 def available_routes() -> list[str]:
@@ -440,124 +417,3 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         synthetic=bool(head.get("synthetic", False)),
         lights=tuple(lights),
     )
-
-
-#: The route reference drive: accelerations of a typical (not an eco) driver [m/s²].
-REFERENCE_ACCELERATION_MPS2 = 1.2
-REFERENCE_DECELERATION_MPS2 = 1.5
-
-
-def reference_drive(
-    route: Route,
-    *,
-    acceleration_mps2: float = REFERENCE_ACCELERATION_MPS2,
-    deceleration_mps2: float = REFERENCE_DECELERATION_MPS2,
-    grade_fn: ca.Function | None = None,
-):
-    """A typical drive of a route, to quote an eco-driving saving against.
-
-    The driver goes at the posted limit, accelerates at ``acceleration_mps2`` and brakes
-    at ``deceleration_mps2`` for every stop and every lower limit ahead, stops for each
-    dwell time. Built on a 1-m grid (forward pass to the limit, backward pass for the
-    braking), timed by the trapezoidal rule. ``grade_fn`` (position -> grade) is the one
-    the optimiser used, so both drives see the same road.
-
-    Returns
-    -------
-    DriveCycle
-    """
-    from evplan.cycles import DriveCycle
-
-    s = np.linspace(0.0, route.length_m, int(np.ceil(route.length_m)) + 1)
-    ds = np.diff(s)
-    v = route.limit_at(s).astype(float)
-    stops = {int(np.argmin(np.abs(s - x))): dw for x, dw in route.stops}
-    rest = {0, s.size - 1, *stops}
-    for i in rest:
-        v[i] = 0.0
-    for i in range(s.size - 1):  # accelerate to the limit
-        if i + 1 not in rest:
-            v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * acceleration_mps2 * ds[i]))
-    for i in range(s.size - 2, -1, -1):  # brake for what lies ahead
-        if i not in rest:
-            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * deceleration_mps2 * ds[i]))
-    dt = 2 * ds / np.maximum(v[1:] + v[:-1], 1e-9)
-    t = np.concatenate([[0.0], np.cumsum(dt)])
-    times, speeds = [t], [v]
-    for i, dwell in sorted(stops.items()):  # hold at the stop: shift everything after it
-        if dwell > 0:
-            times.append(np.array([t[i] + dwell]))
-            speeds.append(np.array([0.0]))
-            t = np.where(np.arange(t.size) > i, t + dwell, t)
-    times[0] = t
-    order = np.argsort(np.concatenate(times), kind="stable")
-    tt, vv = np.concatenate(times)[order], np.concatenate(speeds)[order]
-    cycle = DriveCycle(
-        name=f"{route.name}_reference",
-        time_s=tt,
-        speed_mps=vv,
-        provenance=(
-            f"reference drive of route {route.name}: at the posted limit, accelerating at "
-            f"{acceleration_mps2:g} m/s² and braking at {deceleration_mps2:g} m/s², "
-            "stopping for each dwell"
-        ),
-    )
-    return cycle if grade_fn is None else on_road(cycle, grade_fn)
-
-
-def on_road(cycle: DriveCycle, grade_fn: ca.Function) -> DriveCycle:
-    """``cycle`` with the grade ``grade_fn`` (position -> grade) gives at its distances:
-    a drive on the road the optimiser sees (elevation data of the cycle replaced)."""
-    d = cycle.distance_m
-    g = np.asarray(grade_fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
-    return cycle.replace(elevation_m=None, grade=g)
-
-
-def trip_from_route(
-    route: Route, trip_time_s: float, *, spacing_m: float = 15.0
-) -> tuple[Trip, ca.Function]:
-    """Phases of a route and the numeric grade function.
-
-    One phase per leg between stop signs and lights: a leg ends at rest at a stop sign
-    (then dwells) and at speed at a light (its passing time is one of ``Trip.crossings``,
-    windowed by :func:`evplan.ocp.lights.optimize_lights`). Without windows the lights are
-    ignored.
-    """
-    if not trip_time_s > 0:
-        raise InputError(f"trip_time_s must be positive, got {trip_time_s}", source="trip_time_s")
-    # phase ends: stop signs (at rest, then dwell), lights (passed at speed), the end
-    ends = sorted(
-        [(x, True, dw, "") for x, dw in route.stops]
-        + [(lt.position_m, False, 0.0, lt.label()) for lt in route.lights]
-        + [(route.length_m, True, 0.0, "")]
-    )
-    phases, start = [], 0.0
-    for x, at_rest, dwell, _ in ends:
-        dist = x - start
-        n = int(np.clip(round(dist / spacing_m), 20, 400))
-        phases.append(
-            Phase(
-                distance_m=dist,
-                n_intervals=n,
-                duration_s=None,
-                dwell_s=dwell,
-                dwell_intervals=1 if dwell > 0 else 0,
-                start_m=start,
-                speed_limit_mps=route.smooth_limit,
-                grade=route.smooth_grade,
-                end_at_rest=at_rest,
-            )
-        )
-        start = x
-    trip = Trip(
-        phases=phases,
-        name=route.name,
-        trip_time_limit_s=float(trip_time_s),
-        position_dependent=True,
-        net_elevation_change_m=route.net_elevation_change_m,
-        max_abs_grade=route.max_abs_grade,
-        crossings=tuple(label for _, at_rest, _, label in ends if not at_rest),
-    )
-    s = ca.SX.sym("s")
-    grade_fn = ca.Function("route_grade", [s], [route.smooth_grade(s)])
-    return trip, grade_fn

@@ -35,7 +35,7 @@ from evplan.cycles import DriveCycle
 from evplan.cycles.gps import GpsLog, read_gps_log
 from evplan.errors import InputError
 from evplan.io import read_text_file
-from evplan.ocp.route import Route, read_route_text
+from evplan.routes.route import Route, read_route_text
 from evplan.units import mps_to_kmh
 from evplan.validate import read_table
 

@@ -1,0 +1,247 @@
+"""What every command shares: the output set, progress and warnings, the option groups,
+checked numbers, and the command skeleton (:func:`deliver`).
+
+No physics and no formatting of results here: results give their own ``report()`` text.
+"""
+
+from __future__ import annotations
+
+import argparse
+import inspect
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+
+from evplan.errors import EXIT_FAILED, OutputError
+
+
+# ------------------------------------------------------------ output and console
+def warn(lines) -> None:
+    """One ``evplan: warning: …`` line on stderr per item."""
+    for line in lines:
+        print(f"evplan: warning: {line}", file=sys.stderr)
+
+
+def progress(msg: str) -> None:
+    """A progress line on stderr."""
+    print(f"  {msg}", file=sys.stderr, flush=True)
+
+
+def say(args) -> Callable[[str], None]:
+    """The progress reporter of a command: stderr lines, or silence with ``--quiet``."""
+    return (lambda _msg: None) if getattr(args, "quiet", False) else progress
+
+
+def outputs(args, names):
+    """The run's :class:`~evplan.io.OutputSet`, checked now (before computing), or None."""
+    from evplan.io import OutputSet
+
+    if getattr(args, "out", None) is None:
+        return None
+    return OutputSet(args.out, names)
+
+
+def commit(out, files: dict[str, str], pdf=None) -> None:
+    """Write ``files`` (and the report ``pdf = (name, writer(path))``) as the output set
+    ``out``, and say exactly what was written."""
+    if out is None:
+        return
+    with out:
+        for name, text in files.items():
+            out.write(name, text)
+        if pdf is not None:
+            pdf[1](out.path(pdf[0]))
+    print(f"  {out.describe()}")
+
+
+def file_output(out: str | None, suffix: str):
+    """``(OutputSet, path)`` of a one-file output (``--out FILE``), checked now, or None."""
+    from evplan.io import OutputSet
+
+    if out is None:
+        return None
+    path = Path(out)
+    if not out.strip() or path.is_dir() or out.endswith(("/", "\\")):
+        raise OutputError(f"give the path of the {suffix} file to write", source="out_dir")
+    return OutputSet(path.parent, [path.name]), path
+
+
+def commit_file(target, text: str) -> None:
+    """Write the one file of ``target`` (from :func:`file_output`) and say so."""
+    out_set, path = target
+    with out_set:
+        out_set.write(path.name, text)
+    print(f"wrote {path}")
+
+
+def plan_outputs(args, result_type, report: str | None = None):
+    """The output set of a planning command (its result type's files and its report),
+    checked before anything is computed; None without ``--out``."""
+    return outputs(args, [*result_type.FILES, *([report] if report else [])])
+
+
+def deliver(out, result, report: tuple[str, Callable] | None = None) -> int:
+    """The end of every planning command: print the result's report, write its files (and
+    the PDF, on success) as one set; exit code 1 with the reason when it failed."""
+    print(result.report())
+    commit(out, result.files(), pdf=report if result.success else None)
+    if not result.success:
+        print(f"evplan: error: {failure_reason(result)}", file=sys.stderr)
+        return EXIT_FAILED
+    return 0
+
+
+def failure_reason(result) -> str:
+    """Why a result is not a success, in one line."""
+    s = result.summary()
+    why = s.get("message") or s.get("failure") or s.get("status") or "the run failed"
+    return " ".join(str(why).split())
+
+
+# ---------------------------------------------------------------- numbers
+def number_type(
+    *,
+    lo: float | None = None,
+    hi: float | None = None,
+    lo_open: bool = False,
+    integer: bool = False,
+    zero_means: str = "",
+):
+    """An argparse ``type``: a finite number within bounds (argparse names the option in
+    its one-line error). ``zero_means``: 0 is allowed and means this (e.g. "no bound")."""
+
+    def parse(text: str) -> float | int:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+        if not math.isfinite(x):
+            raise argparse.ArgumentTypeError(f"must be a finite number, got {text!r}")
+        if zero_means and x == 0:
+            return 0
+        if integer and x != int(x):
+            raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}")
+        below = lo is not None and (x <= lo if lo_open else x < lo)
+        above = hi is not None and x > hi
+        if below or above:
+            if lo is not None and hi is not None:
+                rng = f"in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+            elif lo is not None:
+                rng = f"{'>' if lo_open else '≥'} {lo:g}"
+            else:
+                rng = f"≤ {hi:g}"
+            extra = f" (0: {zero_means})" if zero_means else ""
+            raise argparse.ArgumentTypeError(f"must be {rng}{extra}, got {text!r}")
+        return int(x) if integer else x
+
+    return parse
+
+
+#: A positive, finite number.
+POSITIVE = number_type(lo=0.0, lo_open=True)
+#: Zero or a positive finite number.
+NON_NEGATIVE = number_type(lo=0.0)
+#: A trip time [s]: positive, at most a week (no plan needs more).
+TRIP_TIME_S = number_type(lo=0.0, lo_open=True, hi=7 * 86400.0)
+#: A SOC: 0 to 1.
+SOC = number_type(lo=0.0, hi=1.0)
+
+
+def defaults(fn) -> dict:
+    """Keyword defaults of a library function: the CLI shows them, never restates them."""
+    return {
+        k: v.default
+        for k, v in inspect.signature(fn).parameters.items()
+        if v.default is not inspect.Parameter.empty
+    }
+
+
+# ---------------------------------------------------------------- option groups
+def add_run_inputs(p, *, cycle_required: bool = True) -> None:
+    """Vehicle, cycle, start SOC and elevation smoothing: the inputs of one run."""
+    from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M
+
+    p.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
+    p.add_argument("--cycle", required=cycle_required, help="packaged cycle name or CSV path")
+    p.add_argument(
+        "--initial-soc",
+        type=SOC,
+        default=None,
+        help="SOC at the start, 0-1 (default: from the vehicle file)",
+    )
+    p.add_argument(
+        "--elevation-window-m",
+        type=number_type(lo=0.0, hi=100000.0),
+        default=None,
+        help="smoothing window for an elevation column [m]; 0: none "
+        f"(default: {DEFAULT_ELEVATION_WINDOW_M:g})",
+    )
+
+
+def add_ocp_options(p) -> None:
+    """Solver, comfort bounds, output folder and --quiet of the planning commands."""
+    from evplan.ocp import Comfort, optimize
+    from evplan.ocp.problem import SOLVERS
+
+    c = Comfort()
+    p.add_argument(
+        "--solver",
+        choices=SOLVERS,
+        default=defaults(optimize)["solver"],
+        help="NLP solver (default: %(default)s)",
+    )
+    p.add_argument(
+        "--max-acceleration-mps2",
+        type=number_type(lo=0.0, lo_open=True, hi=10.0),
+        default=c.max_acceleration_mps2,
+        help="comfort bound on acceleration [m/s²] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--max-deceleration-mps2",
+        type=number_type(lo=0.0, lo_open=True, hi=10.0),
+        default=c.max_deceleration_mps2,
+        help="comfort bound on deceleration, positive [m/s²] (default: %(default)s)",
+    )
+    p.add_argument(
+        "--max-jerk-mps3",
+        type=number_type(lo=0.0, lo_open=True, hi=100.0, zero_means="no bound"),
+        default=c.max_jerk_mps3 or 0.0,
+        help="bound on the change of acceleration [m/s³]; 0: no bound (default: %(default)s)",
+    )
+    p.add_argument(
+        "--comfort-weight",
+        type=number_type(lo=0.0, hi=1e6),
+        default=c.weight,
+        help="weight on the integral of acceleration squared; 0: off (default: %(default)s)",
+    )
+    p.add_argument("--out", help="output folder")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr while solving")
+
+
+def comfort(args):
+    """The :class:`~evplan.ocp.Comfort` of the options of :func:`add_ocp_options`."""
+    from evplan.ocp import Comfort
+
+    return Comfort(
+        max_acceleration_mps2=args.max_acceleration_mps2,
+        max_deceleration_mps2=args.max_deceleration_mps2,
+        max_jerk_mps3=None if args.max_jerk_mps3 <= 0 else args.max_jerk_mps3,
+        weight=args.comfort_weight,
+    )
+
+
+#: Library argument names that are not the option's own name.
+ALIASES = {"weight": "comfort_weight", "horizon": "horizon_s", "out_dir": "out"}
+
+
+def flag_of(parser: argparse.ArgumentParser, source: str | None) -> str | None:
+    """The command-line option a library argument name stands for, e.g. ``trip_time_s`` ->
+    ``--trip-time-s``; None when the command has no such option."""
+    if not source:
+        return None
+    dest = ALIASES.get(source, source)
+    for action in parser._actions:
+        if action.dest == dest and action.option_strings:
+            return max(action.option_strings, key=len)
+    return None

@@ -1,0 +1,108 @@
+"""``evplan optimize``: the least-SOC drive of a cycle, a route (with its traffic lights) or
+a logged trip; the same call as :func:`evplan.optimize`."""
+
+from __future__ import annotations
+
+from evplan.cli.common import (
+    TRIP_TIME_S,
+    add_ocp_options,
+    comfort,
+    defaults,
+    deliver,
+    number_type,
+    plan_outputs,
+    say,
+)
+
+
+def add_parsers(sub) -> None:
+    from evplan.ocp import optimize_lights
+
+    opt = sub.add_parser(
+        "optimize",
+        help="eco-driving: the speed profile with the smallest SOC drop",
+        description="Find the speed profile with the smallest SOC drop for a cycle "
+        "(same-schedule: every micro-trip keeps distance and duration; same-stops: stops and "
+        "dwell times stay, total time at most --trip-time-s), a route file (through its "
+        "traffic lights) or a logged trip.",
+    )
+    opt.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
+    opt.add_argument("--cycle", help="packaged cycle name or CSV path")
+    opt.add_argument(
+        "--route",
+        help="packaged route name, route TOML path, or a GPX/CSV log of a trip (its stops, "
+        "dwell times and grade; trip time default: the logged one)",
+    )
+    opt.add_argument(
+        "--speed-limits",
+        help="with a logged --route: CSV of posted limits (start_m, end_m, limit_kmh); "
+        "default: a speed_limit_kmh column of the log, else each stretch's top logged "
+        "speed rounded up to 10 km/h",
+    )
+    opt.add_argument(
+        "--mode",
+        choices=["same-schedule", "same-stops"],
+        help="for --cycle (default: same-schedule)",
+    )
+    opt.add_argument(
+        "--trip-time-s",
+        type=TRIP_TIME_S,
+        help="trip-time limit [s] (same-stops default: the cycle's duration; a logged "
+        "--route: the logged time; needed for other routes)",
+    )
+    lights = defaults(optimize_lights)
+    opt.add_argument(
+        "--margin-s",
+        type=number_type(lo=0.0, hi=59.0),
+        default=lights["margin_s"],
+        help="routes with traffic lights: pass this far inside every green window [s] "
+        "(default: %(default)s)",
+    )
+    opt.add_argument(
+        "--max-sequences",
+        type=number_type(lo=1, hi=10000, integer=True),
+        default=lights["max_sequences"],
+        help="routes with traffic lights: solve every green-window sequence up to this "
+        "count, else the nearest ones (default: %(default)s)",
+    )
+    add_ocp_options(opt)
+    opt.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from evplan.errors import InputError
+    from evplan.ocp import LightsResult, OcpResult, optimize
+    from evplan.ocp.api import as_route, as_vehicle
+
+    if (args.cycle is None) == (args.route is None):
+        raise InputError("give exactly one of --cycle or --route")
+    vehicle = as_vehicle(args.vehicle)
+    route = as_route(args.route, args.speed_limits) if args.route else None
+    if route is not None and route.lights:
+        from evplan.reports.lights import write_lights_report
+
+        out = plan_outputs(args, LightsResult, "traffic_lights.pdf")
+        what = f"{route.name} ({len(route.lights)} traffic lights)"
+        name, writer = "traffic_lights.pdf", write_lights_report
+    else:
+        from evplan.reports.eco import write_eco_report
+
+        out = plan_outputs(args, OcpResult, "eco_driving.pdf")
+        what = route.name if route is not None else f"{args.cycle} ({args.mode or 'same-schedule'})"
+        name, writer = "eco_driving.pdf", lambda res, p: write_eco_report(res, p, route=route)
+    if route is not None and route.logged is not None:
+        say(args)(f"{route.name}: {route.description}")
+    say(args)(f"optimising {what} for {vehicle.name}")
+    res = optimize(
+        vehicle,
+        cycle=args.cycle,
+        route=route,
+        mode=args.mode,
+        trip_time_s=args.trip_time_s,
+        comfort=comfort(args),
+        solver=args.solver,
+        margin_s=args.margin_s,
+        max_sequences=args.max_sequences,
+        progress=say(args),
+    )
+    return deliver(out, res, (name, lambda p: writer(res, p)))

@@ -1,0 +1,106 @@
+"""``evplan replan``: a route driven in closed loop, a moving horizon re-solved every step;
+the same call as :func:`evplan.replan`."""
+
+from __future__ import annotations
+
+from evplan.cli.common import (
+    TRIP_TIME_S,
+    add_ocp_options,
+    comfort,
+    defaults,
+    deliver,
+    number_type,
+    plan_outputs,
+    say,
+)
+
+
+def add_parsers(sub) -> None:
+    from evplan.ocp.replan import replan
+
+    rp = sub.add_parser(
+        "replan",
+        help="receding-horizon replanning along a route, with optional disturbances",
+        description="Plan the whole route (through its traffic lights), then drive it in "
+        "closed loop: every --step-s re-solve a --horizon-s horizon from the measured state "
+        "(terminal condition on the full plan), apply its first step to the plant, repeat. "
+        "Writes closed_loop.csv (state, command and solve time per step), timeseries.csv, "
+        "summary.json and replan.pdf.",
+    )
+    rp.add_argument(
+        "--vehicle",
+        default="nissan_leaf_30kwh",
+        help="packaged vehicle name or TOML path (default: %(default)s)",
+    )
+    rp.add_argument("--route", required=True, help="packaged route name or route TOML path")
+    rp.add_argument("--trip-time-s", type=TRIP_TIME_S, required=True, help="trip-time limit [s]")
+    rdef = defaults(replan)
+    rp.add_argument(
+        "--horizon-s",
+        type=number_type(lo=0.0, lo_open=True, hi=3600.0),
+        default=rdef["horizon_s"],
+        help="length of the moving horizon [s] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--step-s",
+        type=number_type(lo=0.05, hi=10.0),
+        default=rdef["step_s"],
+        help="replanning period and horizon interval [s] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--margin-s",
+        type=number_type(lo=0.0, hi=59.0),
+        default=rdef["margin_s"],
+        help="the plan passes this far inside every green window [s] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--gust",
+        action="append",
+        metavar="START_S,END_S,WIND_MPS",
+        help="head-wind gust unknown to the planner (repeatable)",
+    )
+    rp.add_argument(
+        "--lead",
+        action="append",
+        metavar="START_S,END_S,SPEED_KMH",
+        help="a slower vehicle ahead caps the speed (repeatable)",
+    )
+    rp.add_argument(
+        "--light",
+        action="append",
+        metavar="LIGHT,AT_S,SHIFT_S",
+        help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (repeatable)",
+    )
+    add_ocp_options(rp)
+    rp.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from evplan.ocp import ReplanResult, replan
+    from evplan.ocp.api import as_route, as_vehicle
+    from evplan.ocp.replan import parse_disturbance
+    from evplan.reports.lights import write_replan_report
+
+    vehicle, route = as_vehicle(args.vehicle), as_route(args.route)
+    disturbances = [
+        parse_disturbance(kind, text)
+        for kind in ("gust", "lead", "light")
+        for text in getattr(args, kind) or []
+    ]
+    out = plan_outputs(args, ReplanResult, "replan.pdf")
+    say(args)(
+        f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "
+        f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s"
+    )
+    res = replan(
+        vehicle,
+        route,
+        args.trip_time_s,
+        horizon_s=args.horizon_s,
+        step_s=args.step_s,
+        disturbances=disturbances,
+        comfort=comfort(args),
+        margin_s=args.margin_s,
+        progress=say(args),
+    )
+    return deliver(out, res, ("replan.pdf", lambda p: write_replan_report(res, p)))

@@ -1,0 +1,132 @@
+"""Rule drivers: how a typical driver drives a route, to quote a plan's saving against.
+
+* :func:`reference_drive`: at the posted limit, a typical driver's accelerations, stopping
+  for every stop sign and every lower limit ahead;
+* :func:`stop_at_red_drive`: the same driver, who stops at each traffic light it would
+  meet on amber or red and leaves when it turns green.
+
+:func:`on_road` puts a drive on the road the optimiser sees (its grade function), so a
+baseline and a plan are simulated on the same road.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Callable
+
+import numpy as np
+
+from evplan.cycles import DriveCycle
+from evplan.routes.route import Route
+from evplan.routes.signals import times_at
+
+#: The route reference drive: accelerations of a typical (not an eco) driver [m/s²].
+REFERENCE_ACCELERATION_MPS2 = 1.2
+REFERENCE_DECELERATION_MPS2 = 1.5
+
+
+def reference_drive(
+    route: Route,
+    *,
+    acceleration_mps2: float = REFERENCE_ACCELERATION_MPS2,
+    deceleration_mps2: float = REFERENCE_DECELERATION_MPS2,
+    grade_fn: Callable | None = None,
+) -> DriveCycle:
+    """A typical drive of a route, to quote an eco-driving saving against.
+
+    The driver goes at the posted limit, accelerates at ``acceleration_mps2`` and brakes
+    at ``deceleration_mps2`` for every stop and every lower limit ahead, stops for each
+    dwell time. Built on a 1-m grid (forward pass to the limit, backward pass for the
+    braking), timed by the trapezoidal rule. ``grade_fn`` (position -> grade) is the one
+    the optimiser used, so both drives see the same road.
+
+    Returns
+    -------
+    DriveCycle
+    """
+    s = np.linspace(0.0, route.length_m, int(np.ceil(route.length_m)) + 1)
+    ds = np.diff(s)
+    v = route.limit_at(s).astype(float)
+    stops = {int(np.argmin(np.abs(s - x))): dw for x, dw in route.stops}
+    rest = {0, s.size - 1, *stops}
+    for i in rest:
+        v[i] = 0.0
+    for i in range(s.size - 1):  # accelerate to the limit
+        if i + 1 not in rest:
+            v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * acceleration_mps2 * ds[i]))
+    for i in range(s.size - 2, -1, -1):  # brake for what lies ahead
+        if i not in rest:
+            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * deceleration_mps2 * ds[i]))
+    dt = 2 * ds / np.maximum(v[1:] + v[:-1], 1e-9)
+    t = np.concatenate([[0.0], np.cumsum(dt)])
+    times, speeds = [t], [v]
+    for i, dwell in sorted(stops.items()):  # hold at the stop: shift everything after it
+        if dwell > 0:
+            times.append(np.array([t[i] + dwell]))
+            speeds.append(np.array([0.0]))
+            t = np.where(np.arange(t.size) > i, t + dwell, t)
+    times[0] = t
+    order = np.argsort(np.concatenate(times), kind="stable")
+    tt, vv = np.concatenate(times)[order], np.concatenate(speeds)[order]
+    cycle = DriveCycle(
+        name=f"{route.name}_reference",
+        time_s=tt,
+        speed_mps=vv,
+        provenance=(
+            f"reference drive of route {route.name}: at the posted limit, accelerating at "
+            f"{acceleration_mps2:g} m/s² and braking at {deceleration_mps2:g} m/s², "
+            "stopping for each dwell"
+        ),
+    )
+    return cycle if grade_fn is None else on_road(cycle, grade_fn)
+
+
+def on_road(cycle: DriveCycle, grade_fn: Callable) -> DriveCycle:
+    """``cycle`` with the grade ``grade_fn`` (position -> grade) gives at its distances:
+    a drive on the road the optimiser sees (elevation data of the cycle replaced)."""
+    d = cycle.distance_m
+    if hasattr(grade_fn, "map"):  # a casadi.Function: one mapped call
+        g = np.asarray(grade_fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
+    else:
+        g = np.asarray(grade_fn(d), dtype=float).ravel()
+    return cycle.replace(elevation_m=None, grade=g)
+
+
+def stop_at_red_drive(
+    route: Route,
+    *,
+    acceleration_mps2: float | None = None,
+    deceleration_mps2: float | None = None,
+    grade_fn: Callable | None = None,
+) -> tuple[DriveCycle, int]:
+    """The rule driver: at the limit, stopping at each light it would meet on amber/red.
+
+    The driver of :func:`reference_drive` (the posted limit, a typical
+    driver's accelerations), who looks at each light in turn: when the light is not green
+    at the moment it would arrive at the limit, it brakes to a stop there and leaves
+    when the light turns green. Returns the drive and the number of red-light stops.
+    """
+    kw = {}
+    if acceleration_mps2 is not None:
+        kw["acceleration_mps2"] = acceleration_mps2
+    if deceleration_mps2 is not None:
+        kw["deceleration_mps2"] = deceleration_mps2
+    extra: list[tuple[float, float]] = []
+    for lt in route.lights:
+        trial = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
+        t_arrive = times_at(reference_drive(trial, **kw), lt.position_m)[0]
+        if lt.is_green(t_arrive):
+            continue
+        # it stops: the arrival at rest is later than the arrival at speed
+        stop_trial = dataclasses.replace(
+            route, stops=tuple(sorted([*route.stops, *extra, (lt.position_m, 0.0)]))
+        )
+        t_rest = times_at(reference_drive(stop_trial, **kw), lt.position_m)[0]
+        extra.append((lt.position_m, lt.next_green_s(t_rest) - t_rest))
+    final = dataclasses.replace(route, stops=tuple(sorted([*route.stops, *extra])))
+    cycle = reference_drive(final, grade_fn=grade_fn, **kw)
+    cycle = cycle.replace(
+        name=f"{route.name}_stop_at_red",
+        provenance=cycle.provenance + "; stops at each light met on amber or red until green",
+    )
+    return cycle, len(extra)

@@ -1,0 +1,284 @@
+"""Results of plans: one base for every OCP result, and the eco-driving result.
+
+Every plan result (:class:`OcpResult`, :class:`evplan.ocp.lights.LightsResult`,
+:class:`evplan.ocp.pareto.ParetoResult`, :class:`evplan.ocp.replan.ReplanResult`) is a
+:class:`PlanResult`: ``success``, ``summary()`` (JSON-ready: NaN written as null),
+``files()`` (``{name: text}``), ``write(folder)`` (one :class:`~evplan.io.OutputSet` of
+its ``FILES``) and ``report()`` (the console text). The CLI and the library hand out the
+same objects.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar, Literal
+
+import pandas as pd
+
+from evplan.cycles import DriveCycle
+from evplan.errors import InputError
+from evplan.io import to_json, write_files
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult
+from evplan.ocp.trip import Comfort
+from evplan.units import m_to_km
+
+DEFAULT_COMFORT = Comfort()
+
+
+def clean(summary: dict) -> dict:
+    """A summary with NaN figures as None (JSON null)."""
+    return {k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in summary.items()}
+
+
+class PlanResult:
+    """What every plan result gives (see the module docstring); each also has ``success``
+    (a field or a property: whether the plan meets every constraint asked for)."""
+
+    #: The files :meth:`write` may write (a file of an earlier run among them that this
+    #: run does not write is removed, so the folder holds one run's set).
+    FILES: ClassVar[tuple[str, ...]] = ()
+
+    def summary(self) -> dict:  # pragma: no cover
+        raise NotImplementedError
+
+    def files(self) -> dict[str, str]:  # pragma: no cover
+        raise NotImplementedError
+
+    def report(self) -> str:  # pragma: no cover
+        raise NotImplementedError
+
+    def write(self, out_dir: str | Path) -> Path:
+        """Write :meth:`files` as one :class:`evplan.io.OutputSet` of :attr:`FILES`: a
+        failed plan writes only ``summary.json`` and removes the files of an earlier run."""
+        return write_files(out_dir, self.FILES, self.files())
+
+
+#: Why a solve failed: the limit is below the fastest feasible trip, or the solver stalled.
+Failure = Literal["infeasible", "stalled"]
+
+
+@dataclass(frozen=True, eq=False)
+class OcpResult(PlanResult):
+    """An eco-driving solution, checked by re-simulation (frozen).
+
+    Attributes
+    ----------
+    success : bool
+        True when the solver converged and the profile is usable.
+    status : str
+        Solver return status.
+    message : str
+        Why it failed (empty on success), in words.
+    failure : {"infeasible", "stalled"} or None
+        Why it failed, as a kind: ``infeasible`` (the trip-time limit is below
+        ``fastest_trip_time_s``) or ``stalled`` (the solver did not converge).
+    mode : str
+        ``same-schedule``, ``same-stops`` or ``route``.
+    duration_s : float
+        Trip time of the optimal profile, dwell included [s].
+    trip_time_limit_s : float or None
+        The limit the trip was solved for (None for same-schedule: fixed timing) [s].
+    fastest_trip_time_s : float or None
+        The minimum trip time, when it was computed (after an infeasible solve) [s].
+    distance_m : float
+        Trip distance [m].
+    predicted_soc_drop : float
+        SOC drop the optimiser predicts [-]; the re-simulated one is
+        :attr:`resimulated_soc_drop` (``soc_drop`` in :meth:`summary`).
+    simulation : SimulationResult or None
+        :func:`evplan.simulate` of the optimal profile (the check).
+    baseline : SimulationResult or None
+        The reference cycle, for cycle-based modes.
+    bounds : dict
+        Lower bounds on the SOC drop (see :mod:`evplan.ocp.bounds`).
+    iterations, solve_time_s, build_time_s, solver
+        Solver statistics (all attempts together).
+    initial_guess : str
+        Where the accepted solve started from (and whether it was polished).
+    smoothing_scale : float
+        The smoothing widths of the accepted solve relative to the model's: 1, or
+        :data:`POLISH_SCALE` when the optimum was polished because the exact model
+        disagreed with the smoothed one by more than :data:`POLISH_MISMATCH_PERCENT`.
+    comfort_weight, comfort_term : float
+        The comfort weight and its value in the objective (0 when off).
+    """
+
+    success: bool
+    status: str
+    message: str
+    mode: str
+    vehicle: Vehicle
+    profile: DriveCycle | None
+    duration_s: float
+    distance_m: float
+    predicted_soc_drop: float
+    simulation: SimulationResult | None
+    baseline: SimulationResult | None
+    bounds: dict
+    iterations: int
+    solve_time_s: float
+    build_time_s: float
+    solver: str
+    failure: Failure | None = None
+    trip_time_limit_s: float | None = None
+    fastest_trip_time_s: float | None = None
+    initial_guess: str = "reference cycle"
+    smoothing_scale: float = 1.0
+    comfort: Comfort = DEFAULT_COMFORT
+    comfort_weight: float = 0.0
+    comfort_term: float = 0.0
+    name: str = ""
+    #: what the baseline is ("logged drive" for a route from a log; "" = by the mode)
+    baseline_label: str = ""
+    #: the route file of a route derived from a log (written as ``route.toml``), or ""
+    route_toml: str = ""
+
+    #: Files :meth:`write` may write.
+    FILES: ClassVar[tuple[str, ...]] = (
+        "profile.csv",
+        "timeseries.csv",
+        "comparison.csv",
+        "route.toml",
+        "summary.json",
+    )
+
+    @property
+    def resimulated_soc_drop(self) -> float:
+        """SOC drop of the optimal profile under :func:`evplan.simulate` [-]."""
+        return self.simulation.summary["soc_drop"] if self.simulation else math.nan
+
+    @property
+    def mismatch_percent(self) -> float:
+        """(re-simulated − predicted)/predicted SOC drop [%]."""
+        if not self.simulation:
+            return math.nan
+        return 100 * (self.resimulated_soc_drop - self.predicted_soc_drop) / self.predicted_soc_drop
+
+    @property
+    def saving_percent(self) -> float:
+        """Saving in SOC drop against the baseline cycle [%] (NaN without a baseline)."""
+        if not (self.baseline and self.simulation):
+            return math.nan
+        b = self.baseline.summary["soc_drop"]
+        return 100 * (b - self.resimulated_soc_drop) / b
+
+    @property
+    def baseline_name(self) -> str:
+        """What the optimum is compared with: the reference cycle, a route's reference
+        drive, or the logged drive of a route derived from a log."""
+        return self.baseline_label or (
+            "reference drive" if self.mode == "route" else "reference cycle"
+        )
+
+    def as_cycle(self) -> DriveCycle:
+        """The optimal speed profile as a :class:`DriveCycle`."""
+        if self.profile is None:
+            raise InputError(f"no profile: the solve failed ({self.message or self.status})")
+        return self.profile
+
+    def summary(self) -> dict:
+        """The JSON summary (see the CLI contract)."""
+        s = {
+            "success": self.success,
+            "status": self.status,
+            "message": self.message,
+            "mode": self.mode,
+            "name": self.name,
+            "vehicle": self.vehicle.name,
+            "failure": self.failure,
+            "duration_s": self.duration_s,
+            "trip_time_limit_s": self.trip_time_limit_s,
+            "fastest_trip_time_s": self.fastest_trip_time_s,
+            "distance_m": self.distance_m,
+            "predicted_soc_drop": self.predicted_soc_drop,
+            "soc_drop": self.resimulated_soc_drop,
+            "mismatch_percent": self.mismatch_percent,
+            "baseline": self.baseline_name if self.baseline else None,
+            "baseline_soc_drop": self.baseline.summary["soc_drop"] if self.baseline else None,
+            "saving_percent": self.saving_percent,
+            "solve_time_s": self.solve_time_s,
+            "build_time_s": self.build_time_s,
+            "iterations": self.iterations,
+            "solver": self.solver,
+            "initial_guess": self.initial_guess,
+            "smoothing_scale": self.smoothing_scale,
+            "comfort_weight": self.comfort_weight,
+            "comfort_term": self.comfort_term,
+            "bounds": self.bounds,
+        }
+        if not self.success:  # the solver's last iterate is no result: no SOC figures
+            for k in ("predicted_soc_drop", "soc_drop", "mismatch_percent", "saving_percent"):
+                s[k] = None
+        return clean(s)
+
+    def comparison(self) -> pd.DataFrame:
+        """Baseline vs optimal: trip time, distance, SOC drop, Wh/km, peak/min current and
+        power, and ``change_percent`` = (optimal − baseline)/|baseline| (negative: less)."""
+        rows = {}
+        for label, res in (("baseline", self.baseline), ("optimal", self.simulation)):
+            if res is None:
+                continue
+            s = res.summary
+            rows[label] = {
+                "trip_time_s": s["duration_s"],
+                "distance_m": s["distance_m"],
+                "soc_drop": s["soc_drop"],
+                "energy_wh_per_km": s["energy_wh_per_km"],
+                "max_battery_current_a": s["max_battery_current_a"],
+                "min_battery_current_a": s["min_battery_current_a"],
+                "max_battery_power_w": s["max_battery_power_w"],
+            }
+        df = pd.DataFrame(rows).T
+        if "baseline" in rows and "optimal" in rows:
+            df.loc["change_percent"] = (
+                100 * (df.loc["optimal"] - df.loc["baseline"]) / df.loc["baseline"].abs()
+            )
+        return df
+
+    def files(self) -> dict[str, str]:
+        """The result as ``{file name: text}`` (see :meth:`write`); only ``summary.json``
+        when the solve failed."""
+        out = {}
+        if self.success and self.simulation is not None:
+            ts = self.simulation.timeseries
+            out["profile.csv"] = ts[["time_s", "speed_mps", "grade"]].to_csv(index=False)
+            out["timeseries.csv"] = ts.to_csv(index=False)
+            out["comparison.csv"] = self.comparison().to_csv()
+            if self.route_toml:
+                out["route.toml"] = self.route_toml
+        out["summary.json"] = to_json(self.summary())
+        return out
+
+    def report(self) -> str:
+        """A few lines for the console: trip, SOC drop, the baseline, bounds, the solver."""
+        s = self.summary()
+        if not self.success:
+            return f"{self.name} ({self.mode}): {self.message or self.status}"
+        lines = [
+            f"{self.name} ({self.mode}): trip {s['duration_s']:.0f} s, "
+            f"{m_to_km(s['distance_m']):.3f} km",
+            f"SOC drop: optimal {s['predicted_soc_drop'] * 100:.4f} %-pt (re-simulated "
+            f"{s['soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)",
+        ]
+        if s["baseline_soc_drop"] is not None:
+            lines.append(
+                f"{s['baseline']} {s['baseline_soc_drop'] * 100:.4f} %-pt, saving "
+                f"{s['saving_percent']:.2f} %"
+            )
+        b = s["bounds"]
+        lines.append(
+            f"lower bounds: same-stops {b['same_stops_soc_drop'] * 100:.4f}, no-stop "
+            f"{b['no_stop_soc_drop'] * 100:.4f} %-pt"
+        )
+        lines.append(
+            f"solver {s['solver']}: {s['status']}, {s['iterations']} iterations, "
+            f"{s['solve_time_s']:.2f} s (+ {s['build_time_s']:.2f} s to build the NLP)"
+        )
+        return "\n".join(lines)
+
+
+#: Files :meth:`OcpResult.write` may write.
+OCP_FILES: tuple[str, ...] = OcpResult.FILES

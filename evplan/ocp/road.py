@@ -1,0 +1,133 @@
+"""A route as the optimiser sees it: smooth speed limit and grade, and its phases.
+
+The posted limit is piecewise constant and the elevation profile piecewise linear; the NLP
+needs C¹ functions of position, so both become sums of ``tanh`` steps of width
+``route.smoothing_m``. A limit *drop* is shifted ahead by four widths so that the smooth
+limit never exceeds the posted one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from evplan.driving.rules import on_road, reference_drive
+from evplan.errors import InputError
+from evplan.model.params import Vehicle
+from evplan.model.simulate import simulate
+from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
+from evplan.ocp.strategy import solve_trip
+from evplan.ocp.trip import Comfort, Phase, Trip
+from evplan.routes.route import Route
+
+
+def smooth_limit(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """Smooth speed limit never above the posted one, at symbolic positions ``s`` [m/s]."""
+    w = route.smoothing_m
+    v = float(route.limit_at(0.0)) + 0 * s
+    for x, before, after in route.limit_changes():
+        shift = -4 * w if after < before else 4 * w
+        v = v + (after - before) * 0.5 * (1 + ca.tanh((s - x - shift) / w))
+    return v
+
+
+def smooth_grade(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """Smooth grade of the elevation profile at symbolic positions ``s`` [-]."""
+    d = np.asarray(route.elevation_distance_m)
+    if d.size < 2:
+        return 0 * s
+    g = np.diff(np.asarray(route.elevation_m)) / np.diff(d)
+    w = route.smoothing_m
+    out = g[0] + 0 * s
+    for j in range(1, g.size):
+        out = out + (g[j] - g[j - 1]) * 0.5 * (1 + ca.tanh((s - d[j]) / w))
+    return out
+
+
+def trip_from_route(
+    route: Route, trip_time_s: float, *, spacing_m: float = 15.0
+) -> tuple[Trip, ca.Function]:
+    """Phases of a route and the numeric grade function.
+
+    One phase per leg between stop signs and lights: a leg ends at rest at a stop sign
+    (then dwells) and at speed at a light (its passing time is one of ``Trip.crossings``,
+    windowed by :func:`evplan.ocp.lights.optimize_lights`). Without windows the lights are
+    ignored.
+    """
+    if not trip_time_s > 0:
+        raise InputError(f"trip_time_s must be positive, got {trip_time_s}", source="trip_time_s")
+    # phase ends: stop signs (at rest, then dwell), lights (passed at speed), the end
+    ends = sorted(
+        [(x, True, dw, "") for x, dw in route.stops]
+        + [(lt.position_m, False, 0.0, lt.label()) for lt in route.lights]
+        + [(route.length_m, True, 0.0, "")]
+    )
+    phases, start = [], 0.0
+    for x, at_rest, dwell, _ in ends:
+        dist = x - start
+        n = int(np.clip(round(dist / spacing_m), 20, 400))
+        phases.append(
+            Phase(
+                distance_m=dist,
+                n_intervals=n,
+                duration_s=None,
+                dwell_s=dwell,
+                dwell_intervals=1 if dwell > 0 else 0,
+                start_m=start,
+                speed_limit_mps=functools.partial(smooth_limit, route),
+                grade=functools.partial(smooth_grade, route),
+                end_at_rest=at_rest,
+            )
+        )
+        start = x
+    trip = Trip(
+        phases=phases,
+        name=route.name,
+        trip_time_limit_s=float(trip_time_s),
+        position_dependent=True,
+        net_elevation_change_m=route.net_elevation_change_m,
+        max_abs_grade=route.max_abs_grade,
+        crossings=tuple(label for _, at_rest, _, label in ends if not at_rest),
+    )
+    s = ca.SX.sym("s")
+    grade_fn = ca.Function("route_grade", [s], [smooth_grade(route, s)])
+    return trip, grade_fn
+
+
+def optimize_route(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    solver: str = "ipopt",
+    baseline: bool = True,
+    progress: Callable[[str], None] | None = None,
+) -> OcpResult:
+    """The least-SOC drive of a route within ``trip_time_s``, ignoring its traffic lights
+    (:func:`evplan.optimize` takes them into account). The baseline is the logged drive of
+    a route derived from a log, else the rule driver's :func:`reference_drive`, both on the
+    road the optimiser sees."""
+    trip, grade_fn = trip_from_route(route, trip_time_s)
+    reference = None
+    if baseline and route.logged is not None:
+        reference = simulate(vehicle, on_road(route.logged, grade_fn))
+    elif baseline:
+        reference = simulate(vehicle, reference_drive(route, grade_fn=grade_fn))
+    res, _, _ = solve_trip(
+        vehicle,
+        trip,
+        mode="route",
+        comfort=comfort,
+        solver=solver,
+        grade_fn=grade_fn,
+        progress=progress,
+        baseline=reference,
+    )
+    if route.logged is not None:
+        res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
+    return res

@@ -1,0 +1,157 @@
+"""The OCP's stage: one interval of a trip, with *named* inputs and outputs.
+
+Every interval ``k`` of every eco-driving NLP (the full trip, the receding horizon) is one
+call of the ``stage`` Function ``y_k = stage(z_k, p)``. Its inputs ``z_k`` are named by a
+:class:`StageLayout`:
+
+* ``v_prev, v, v_next``: the speeds at samples ``k − 1``, ``k``, ``k + 1`` [m/s];
+* ``h_prev, h``: the lengths of intervals ``k − 1`` and ``k`` [s];
+* ``soc, soc_next`` and, per further state of the model (the polarisation voltages of an
+  RC battery), ``<state>, <state>_next``: the model state at samples ``k`` and ``k + 1``;
+* ``q, q_next``: the position along the trip [m] on position-dependent trips (routes,
+  graded cycles), else the grade [-].
+
+Its outputs are :data:`STAGE_OUTPUTS`; every constraint and the objective of the NLPs is
+linear in them (:mod:`evplan.ocp.transcription`). The physics is the catalogue's ``step``
+(smoothed), nowhere else: a new model state adds a pair of inputs and a residual output
+here and nothing else.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import casadi as ca
+
+from evplan.model.equations import POWER_FLOW_OUTPUTS, Params, model_functions
+from evplan.model.params import Vehicle
+
+_OUT = {n: i for i, n in enumerate(POWER_FLOW_OUTPUTS)}
+
+#: The inputs every stage has, in order (the model states follow as pairs).
+BASE_INPUTS = ("v_prev", "v", "v_next", "h_prev", "h", "soc", "soc_next", "q", "q_next")
+
+
+@dataclass(frozen=True)
+class StageLayout:
+    """The named inputs of the stage (see the module docstring).
+
+    Parameters
+    ----------
+    states : tuple of str
+        The model's states after the SOC (e.g. ``("polarization_1_v",)``), each an input
+        pair ``(name, name_next)`` and a residual output ``<name>_residual``.
+    """
+
+    states: tuple[str, ...] = ()
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        """Every input, in the order of ``z``."""
+        return BASE_INPUTS + tuple(n for s in self.states for n in (s, f"{s}_next"))
+
+    @property
+    def size(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, name: str) -> int:
+        """The position of input ``name`` in ``z``."""
+        return self.names.index(name)
+
+    @property
+    def state_names(self) -> tuple[str, ...]:
+        """The model state at a sample: the SOC, then :attr:`states`."""
+        return ("soc", *self.states)
+
+    @property
+    def outputs(self) -> tuple[str, ...]:
+        """The stage outputs: :data:`STAGE_OUTPUTS`, then one residual per further state."""
+        return STAGE_OUTPUTS + tuple(residual_output(s) for s in self.states)
+
+    def output(self, name: str) -> int:
+        """The position of output ``name`` in ``y``."""
+        return self.outputs.index(name)
+
+
+def layout_of(vehicle: Vehicle) -> StageLayout:
+    """The stage layout of a vehicle: one polarisation voltage per RC pair [V]."""
+    pairs = vehicle.battery.rc_pairs
+    return StageLayout(tuple(f"polarization_{j + 1}_v" for j in range(pairs)))
+
+
+#: The outputs every stage has, in order (see :attr:`StageLayout.outputs`).
+STAGE_OUTPUTS: tuple[str, ...] = (
+    "soc_residual",  # 100 (soc_{k+1} - step(soc_k, ...)) [%-pt]
+    "acceleration",  # (v_{k+1} - v_k)/h_k [m/s²]
+    "torque_margin",  # (T_m - T_lim(ω))/T_peak: the model's torque curve, <= 0 [-]
+    "motor_speed",  # ω_m/ω_max, <= 1 [-]
+    "battery_power",  # P_b/P_discharge_max [-]
+    "distance",  # v̄ h [m]
+    "comfort",  # a² h [m²/s³]
+    "jerk",  # (a_k - a_{k-1})/h_k [m/s³]
+    "limit_excess",  # v_{k+1} - limit(s_{k+1}) (positional trips) [m/s]
+)  # then <state>_residual per further state: <state>_{k+1} - step(...) [its unit]
+
+
+def residual_output(state: str) -> str:
+    """The stage output that is the recurrence residual of a model state."""
+    return f"{state}_residual"
+
+
+def _const_or_call(f, s):
+    return f(s) if callable(f) else f + 0 * s
+
+
+@dataclass(frozen=True)
+class Road:
+    """What the stage knows of the road: the grade and speed limit as functions of the
+    position [m] (``positional``), or the grade given per sample (``q`` is the grade)."""
+
+    positional: bool
+    grade: float | Callable = 0.0
+    speed_limit_mps: float | Callable = 40.0
+
+
+def stage_function(
+    vehicle: Vehicle, road: Road, smoothing_scale: float = 1.0
+) -> tuple[ca.Function, StageLayout]:
+    """The stage Function ``(z, p) -> y`` of a vehicle on a road, and its layout."""
+    fns = model_functions(vehicle, smooth=True, smoothing_scale=smoothing_scale)
+    layout = layout_of(vehicle)
+    z = ca.SX.sym("z", layout.size)
+    p = ca.SX.sym("p", vehicle.parameter_vector().size)
+    P = Params(p)
+    at = {name: z[layout[name]] for name in layout.names}
+    vp, vn, hn = at["v"], at["v_next"], at["h"]
+    vbar, acc = 0.5 * (vp + vn), (vn - vp) / hn
+    acc_prev = (vp - at["v_prev"]) / at["h_prev"]
+    if road.positional:  # q is the position along the trip
+        gp, gn = _const_or_call(road.grade, at["q"]), _const_or_call(road.grade, at["q_next"])
+        excess = vn - _const_or_call(road.speed_limit_mps, at["q_next"])
+    else:  # q is the grade itself
+        gp, gn, excess = at["q"], at["q_next"], 0.0 * vn
+    # the simulator's step: power flow with the SOC-dependent charge acceptance (a full
+    # battery takes no regeneration) and the coulomb-counting SOC update
+    x = ca.vertcat(*[at[s] for s in layout.state_names])
+    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), 0, hn, p)
+    out = st[1:].__getitem__
+    residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}
+    y = {
+        "soc_residual": 100 * residual["soc"],
+        "acceleration": acc,
+        "torque_margin": (out(_OUT["motor_torque_nm"]) - out(_OUT["motor_torque_limit_nm"]))
+        / P["motor.peak_torque_nm"],
+        "motor_speed": out(_OUT["motor_speed_radps"]) / P["motor.max_speed_radps"],
+        "battery_power": out(_OUT["battery_power_w"]) / P["battery.max_discharge_power_w"],
+        "distance": vbar * hn,
+        "comfort": acc**2 * hn,
+        "jerk": (acc - acc_prev) / hn,
+        "limit_excess": excess,
+    }
+    for s in layout.states:
+        y[residual_output(s)] = residual[s]
+    f = ca.Function(
+        "stage", [z, p], [ca.vertcat(*[y[n] for n in layout.outputs])], ["z", "p"], ["y"]
+    )
+    return f, layout

@@ -1,0 +1,246 @@
+"""How a trip NLP is solved: the starts, polishing against the exact model, minimum time.
+
+:func:`solve_trip` is what every planner calls: it solves a built :class:`TripNLP` with
+the start strategy of :func:`solve_with_starts`, re-simulates the optimum with
+:func:`evplan.simulate` (the check), polishes it when the smoothed and the exact model
+disagree, and explains a failure (infeasible limit, or a stalled solver).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Callable
+
+import casadi as ca
+import numpy as np
+
+from evplan.cycles import DriveCycle
+from evplan.driving.rules import on_road
+from evplan.errors import InputError
+from evplan.model.params import Vehicle
+from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.bounds import lower_bounds
+from evplan.ocp.problem import Solution, TripNLP
+from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
+from evplan.ocp.trip import Comfort, Trip
+
+
+def profile_cycle(sol: Solution, trip: Trip, vehicle_name: str, grade_fn=None) -> DriveCycle:
+    """The optimal speed profile of a solution as a drive cycle (on the optimiser's road,
+    ``grade_fn``, when the trip is position-dependent)."""
+    profile = DriveCycle(
+        name=f"{trip.name}_eco",
+        time_s=sol.time_s,
+        speed_mps=np.where(sol.speed_mps < 1e-7, 0.0, sol.speed_mps),
+        provenance=f"evplan eco-driving optimum for {vehicle_name} on {trip.name}",
+    )
+    return profile if grade_fn is None else on_road(profile, grade_fn)
+
+
+def solve_trip(
+    vehicle: Vehicle,
+    trip: Trip,
+    *,
+    mode: str,
+    comfort: Comfort = DEFAULT_COMFORT,
+    solver: str = "ipopt",
+    guesses: list[np.ndarray] | None = None,
+    baseline: SimulationResult | None = None,
+    grade_fn: ca.Function | None = None,
+    nlp: TripNLP | None = None,
+    warm: Solution | None = None,
+    trip_time_s: float | None = None,
+    progress: Callable[[str], None] | None = None,
+    windows: list[tuple[float, float]] | None = None,
+) -> tuple[OcpResult, TripNLP, Solution]:
+    """Solve a built trip (see :func:`solve_with_starts`); re-simulate the optimum;
+    explain a failure. ``windows``: passing-time windows of the trip's crossings
+    (see :meth:`TripNLP.solve`)."""
+    nlp = nlp or TripNLP(vehicle, trip, comfort, solver=solver)
+    if guesses is not None and warm is None:
+        nlp.set_initial_speeds(
+            guesses,
+            [
+                ph.duration_s or float(len(g) - 1)
+                for ph, g in zip(trip.phases, guesses, strict=True)
+            ],
+            soc=None,
+        )
+    limit = trip_time_s if trip_time_s is not None else trip.trip_time_limit_s
+    sol, start = solve_with_starts(nlp, limit, warm=warm, progress=progress, windows=windows)
+    message, failure, t_min = "", None, None
+    profile = sim = None
+    scale = 1.0
+    if sol.success:
+        sol, start, profile, sim, scale = _polish(
+            nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows
+        )
+    else:
+        message, failure, t_min = _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit)
+    total = float(sol.time_s[-1])
+    bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
+    res = OcpResult(
+        success=sol.success,
+        status=sol.status,
+        message=message,
+        mode=mode,
+        vehicle=vehicle,
+        profile=profile,
+        duration_s=total,
+        distance_m=trip.distance_m,
+        failure=failure,
+        trip_time_limit_s=limit if nlp.free_timing else None,
+        fastest_trip_time_s=t_min,
+        predicted_soc_drop=sol.predicted_soc_drop,
+        simulation=sim,
+        baseline=baseline,
+        bounds=bounds,
+        iterations=sol.iterations,
+        solve_time_s=sol.solve_time_s,
+        build_time_s=nlp.build_time_s,
+        solver=solver,
+        comfort_weight=comfort.weight,
+        comfort_term=sol.comfort_term,
+        name=trip.name,
+        initial_guess=start,
+        smoothing_scale=scale,
+        comfort=comfort,
+    )
+    return res, nlp, sol
+
+
+def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
+    """Re-simulate the optimum; when the exact model disagrees with the smoothed one by more
+    than :data:`POLISH_MISMATCH_PERCENT`, solve again with :data:`POLISH_SCALE` x the
+    smoothing widths (warm-started) and keep that when it agrees better."""
+    profile = profile_cycle(sol, trip, vehicle.name, grade_fn)
+    sim = simulate(vehicle, profile)
+    scale = 1.0
+    if abs(_mismatch(sol, sim)) > POLISH_MISMATCH_PERCENT:  # closer to the exact model
+        polished = nlp.refined(POLISH_SCALE).solve(
+            limit if nlp.free_timing else None,
+            warm=sol,
+            max_iter=FIRST_ATTEMPT_MAX_ITER,
+            progress=progress,
+            windows=windows,
+        )
+        if polished.success:
+            p_profile = profile_cycle(polished, trip, vehicle.name, grade_fn)
+            p_sim = simulate(vehicle, p_profile)
+            if abs(_mismatch(polished, p_sim)) < abs(_mismatch(sol, sim)):
+                profile, sim, scale = p_profile, p_sim, POLISH_SCALE
+                start += f"; polished with {POLISH_SCALE:g} x the smoothing widths"
+                sol = dataclasses.replace(
+                    polished,
+                    iterations=sol.iterations + polished.iterations,
+                    solve_time_s=sol.solve_time_s + polished.solve_time_s,
+                )
+    return sol, start, profile, sim, scale
+
+
+def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
+    """Why a solve failed: the limit is below the fastest trip (infeasible), or the
+    solver stalled. Returns the message, the kind and the fastest trip time (or None)."""
+    message, failure, t_min = f"solver did not converge: {sol.status}", "stalled", None
+    if nlp.free_timing:
+        t_min = minimum_time(vehicle, trip, comfort, guesses)
+        if limit is not None and t_min > limit:
+            failure = "infeasible"
+            message = (
+                f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
+                f"(asked for at most {limit:.0f} s)"
+            )
+    return message, failure, t_min
+
+
+#: Above this |re-simulated − predicted| SOC drop [% of the drop] an optimum is polished.
+POLISH_MISMATCH_PERCENT = 0.25
+#: The smoothing widths of the polishing solve, relative to the model's (see Switches).
+POLISH_SCALE = 0.3
+
+
+def _mismatch(sol: Solution, sim: SimulationResult) -> float:
+    """(re-simulated − predicted)/predicted SOC drop [%]."""
+    return 100 * (sim.summary["soc_drop"] - sol.predicted_soc_drop) / sol.predicted_soc_drop
+
+
+#: Iteration cap of the first attempts, so that a stalling start costs seconds.
+FIRST_ATTEMPT_MAX_ITER = 150
+
+
+def solve_with_starts(
+    nlp: TripNLP,
+    trip_time_limit_s: float | None,
+    *,
+    warm: Solution | None = None,
+    progress: Callable[[str], None] | None = None,
+    windows: list[tuple[float, float]] | None = None,
+) -> tuple[Solution, str]:
+    """Solve ``nlp`` with the start strategy that converges, and say which start it was.
+
+    1. With ``warm`` (e.g. the neighbouring Pareto point): warm-start primal and dual.
+    2. From the guess (the reference cycle, or the route's trapezoids) stretched in time
+       to the limit, IPOPT with the monotone barrier strategy.
+    3. The same start with the adaptive strategy.
+    4. The same start, monotone, with the full iteration budget.
+
+    Every attempt but the last is capped at :data:`FIRST_ATTEMPT_MAX_ITER` iterations, so
+    a start that stalls costs seconds. The returned solution counts the iterations and the
+    solve time of all attempts.
+    """
+    attempts: list[Solution] = []
+
+    def run(**kw) -> Solution:
+        sol = nlp.solve(
+            trip_time_limit_s=trip_time_limit_s, progress=progress, windows=windows, **kw
+        )
+        attempts.append(sol)
+        return sol
+
+    def done(sol: Solution, start: str) -> tuple[Solution, str]:
+        tries = f" (attempt {len(attempts)})" if len(attempts) > 1 else ""
+        return dataclasses.replace(
+            sol,
+            iterations=sum(a.iterations for a in attempts),
+            solve_time_s=sum(a.solve_time_s for a in attempts),
+        ), start + tries
+
+    cap = FIRST_ATTEMPT_MAX_ITER
+    if warm is not None:
+        sol = run(warm=warm, max_iter=cap)
+        if sol.success:
+            return done(sol, "the previous solution (warm start, primal and dual)")
+    limit = trip_time_limit_s
+    stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
+    x0 = nlp.scaled_start(limit) if stretched else None
+    start = "the reference stretched to the time limit" if stretched else "the reference"
+    for mu, max_iter in (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None)):
+        sol = run(x0=x0, mu=mu, max_iter=max_iter)
+        if sol.success:
+            break
+    return done(sol, f"{start}, IPOPT {mu} barrier")
+
+
+def minimum_time(
+    vehicle: Vehicle,
+    trip: Trip,
+    comfort: Comfort = DEFAULT_COMFORT,
+    guesses: list[np.ndarray] | None = None,
+) -> float:
+    """The shortest trip time (dwell included) the vehicle can achieve [s].
+
+    ``guesses``: speed samples per phase to start from (e.g. the reference cycle's).
+    """
+    free = dataclasses.replace(
+        trip,
+        phases=[dataclasses.replace(ph, duration_s=None) for ph in trip.phases],
+        trip_time_limit_s=None,
+    )
+    nlp = TripNLP(vehicle, free, comfort, objective="time")
+    if guesses is not None:
+        nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
+    sol = nlp.solve()
+    if not sol.success:
+        raise InputError(f"cannot find the minimum trip time ({sol.status})")
+    return float(sol.time_s[-1])

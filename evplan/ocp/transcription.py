@@ -1,0 +1,452 @@
+"""One transcription for every eco-driving NLP: variables, stage inputs, rows, objective,
+solver options and warm starts.
+
+Every NLP evplan solves (the full trip, :class:`evplan.ocp.problem.TripNLP`; the receding
+horizon, :class:`evplan.ocp.replan.HorizonNLP`) is built with a :class:`Transcription`:
+
+1. declare the decision variables (:meth:`Transcription.variables`) with bounds and guess;
+2. say where each named stage input of every interval comes from
+   (:meth:`Transcription.stage_input`): a variable, or a constant;
+3. add constraint rows, each linear in the stage outputs and the variables
+   (:meth:`Transcription.rows`, :meth:`Transcription.sum_row`, :meth:`Transcription.x_row`);
+   the rows every NLP has in common are :func:`dynamics_rows` and :func:`vehicle_rows`;
+4. set the objective (linear as well) and :meth:`Transcription.build` it into a
+   :class:`BuiltNLP`, which solves it with IPOPT (cold, or warm-started primal and dual).
+
+Adding a model state is a change of the stage (:mod:`evplan.ocp.stage`): its rows come
+with :func:`dynamics_rows`. Adding a phase type or a decision is a change of the builder
+that declares its variables and rows; the assembly and the solver stay as they are.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import signal
+import threading
+import time
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from evplan.model.params import Vehicle
+from evplan.ocp.blocks import Linear, StageBlockNLP
+from evplan.ocp.stage import StageLayout, residual_output
+from evplan.ocp.trip import Comfort
+
+
+class Transcription:
+    """An NLP in stage-block form, being built (see the module docstring).
+
+    Parameters
+    ----------
+    layout : StageLayout
+        The stage's named inputs and outputs.
+    n_intervals : int
+        Number of stage calls (intervals) ``N``.
+    """
+
+    def __init__(self, layout: StageLayout, n_intervals: int):
+        self.layout, self.N = layout, int(n_intervals)
+        self._lbx: list[np.ndarray] = []
+        self._ubx: list[np.ndarray] = []
+        self._x0: list[np.ndarray] = []
+        self.n_x = 0
+        self.index = np.full((self.N, layout.size), -1, dtype=np.int64)
+        self.const = np.zeros((self.N, layout.size))
+        self._ay: list[Linear] = []
+        self._ax: list[Linear] = []
+        self._b: list[np.ndarray] = []
+        self._lbg: list[np.ndarray] = []
+        self._ubg: list[np.ndarray] = []
+        self.n_g = 0
+        self.c_y = np.zeros((self.N, len(layout.outputs)))
+        self._c_x: list[tuple[np.ndarray, np.ndarray]] = []
+        self.f0 = 0.0
+
+    # ------------------------------------------------------------- variables
+    def variables(self, n: int, lo, hi, guess) -> np.ndarray:
+        """Declare ``n`` variables with bounds and guess (scalars broadcast); their indices."""
+        out = np.arange(self.n_x, self.n_x + n)
+        for store, v in ((self._lbx, lo), (self._ubx, hi), (self._x0, guess)):
+            store.append(np.broadcast_to(np.asarray(v, float), (n,)).copy())
+        self.n_x += n
+        return out
+
+    def stage_input(self, name: str, index: np.ndarray, const=0.0) -> None:
+        """Where stage input ``name`` of every interval comes from: variable ``index[k]``,
+        or the constant ``const[k]`` where ``index[k]`` is −1."""
+        col = self.layout[name]
+        index = np.broadcast_to(np.asarray(index, dtype=np.int64), (self.N,))
+        self.index[:, col] = index
+        self.const[:, col] = np.where(
+            index >= 0, 0.0, np.broadcast_to(np.asarray(const, float), (self.N,))
+        )
+
+    # ------------------------------------------------------------------ rows
+    def new_rows(self, n: int, lo, hi, b=0.0) -> np.ndarray:
+        """``n`` rows with bounds and constants and no terms yet (add them with
+        :meth:`add_x_terms`); their indices."""
+        return self._add(n, lo, hi, b)
+
+    def add_x_terms(self, rows, x_terms: Iterable) -> None:
+        """Terms ``Σ c·x[j]`` on existing ``rows`` (pairs ``(c, indices)``, one per row)."""
+        self._x_terms(np.asarray(rows, dtype=np.int64), x_terms)
+
+    def _add(self, n: int, lo, hi, b) -> np.ndarray:
+        r = self.n_g + np.arange(n)
+        for store, v in ((self._b, b), (self._lbg, lo), (self._ubg, hi)):
+            store.append(np.broadcast_to(np.asarray(v, float), (n,)).copy())
+        self.n_g += n
+        return r
+
+    def _x_terms(self, r: np.ndarray, x_terms: Iterable) -> None:
+        for coef, cols in x_terms:
+            cols = np.broadcast_to(np.asarray(cols, dtype=np.int64), r.shape)
+            ok = cols >= 0
+            self._ax.append(Linear.of(r[ok], cols[ok], coef))
+
+    def rows(
+        self,
+        ks,
+        output: str | None,
+        lo,
+        hi,
+        *,
+        coef: float = 1.0,
+        x_terms: Iterable = (),
+        b=0.0,
+    ) -> np.ndarray:
+        """One row per interval ``k`` of ``ks``: ``coef·y_k[output] + Σ c·x[j] + b`` within
+        ``[lo, hi]``; returns the row indices. ``x_terms``: pairs ``(c, indices)`` with one
+        index per row (−1: no term)."""
+        ks = np.asarray(ks, dtype=np.int64)
+        r = self._add(ks.size, lo, hi, b)
+        if output is not None:
+            self._ay.append(Linear.of(r, ks * len(self.layout.outputs) + self._out(output), coef))
+        self._x_terms(r, x_terms)
+        return r
+
+    def sum_row(self, ks, output: str, lo: float, hi: float, *, b: float = 0.0) -> int:
+        """One row: ``Σ_k y_k[output] + b`` over ``ks`` within ``[lo, hi]``."""
+        ks = np.asarray(ks, dtype=np.int64)
+        r = self._add(1, lo, hi, b)
+        cols = ks * len(self.layout.outputs) + self._out(output)
+        self._ay.append(Linear.of(np.full(ks.size, r[0]), cols, 1.0))
+        return int(r[0])
+
+    def x_row(self, cols, lo: float, hi: float, *, coef=1.0, b: float = 0.0) -> int:
+        """One row linear in the variables only: ``Σ coef·x[cols] + b`` within ``[lo, hi]``."""
+        cols = np.asarray(cols, dtype=np.int64)
+        r = self._add(1, lo, hi, b)
+        self._ax.append(Linear.of(np.full(cols.size, r[0]), cols, coef))
+        return int(r[0])
+
+    def _out(self, name: str) -> int:
+        return self.layout.output(name)
+
+    # ------------------------------------------------------------- objective
+    def minimise(self, *, x: dict[int, float] | None = None, f0: float = 0.0) -> None:
+        """Objective terms linear in the variables (``{index: coefficient}``) and a constant;
+        stage-output terms go into :attr:`c_y` (``N × n_y``)."""
+        for j, c in (x or {}).items():
+            self._c_x.append((np.atleast_1d(j), np.atleast_1d(c)))
+        self.f0 += f0
+
+    def minimise_output(self, output: str, weight: float) -> None:
+        """Add ``weight · Σ_k y_k[output]`` to the objective."""
+        self.c_y[:, self._out(output)] += weight
+
+    # ----------------------------------------------------------------- build
+    def build(self, stage: ca.Function, n_p: int, settings: SolverSettings, *, progress=True):
+        """The assembled NLP (:class:`BuiltNLP`)."""
+        c_x = np.zeros(self.n_x)
+        for j, c in self._c_x:
+            np.add.at(c_x, j, c)
+        blocks = StageBlockNLP(
+            stage,
+            self.index,
+            self.const,
+            Linear.cat(self._ay),
+            Linear.cat(self._ax),
+            np.concatenate(self._b) if self._b else np.zeros(0),
+            self.c_y,
+            c_x,
+            self.f0,
+            self.n_x,
+            n_p,
+        )
+        cat = np.concatenate
+        return BuiltNLP(
+            blocks,
+            cat(self._lbx),
+            cat(self._ubx),
+            cat(self._x0),
+            cat(self._lbg),
+            cat(self._ubg),
+            settings,
+            progress=progress,
+        )
+
+
+# ---------------------------------------------------------------- common rows
+def dynamics_rows(tr: Transcription, ks) -> None:
+    """The model-state recurrences: every state's residual is zero on every interval."""
+    for s in tr.layout.state_names:
+        tr.rows(ks, residual_output(s), 0.0, 0.0)
+
+
+def vehicle_rows(
+    tr: Transcription, ks, vehicle: Vehicle, comfort: Comfort, *, jerk_ks=None
+) -> None:
+    """The vehicle's limits on intervals ``ks``: the motor's torque curve and speed, the
+    battery's power in both directions, the comfort bounds on acceleration, and on jerk
+    over ``jerk_ks`` (default ``ks``)."""
+    b = vehicle.battery
+    tr.rows(ks, "torque_margin", -np.inf, 0.0)
+    tr.rows(ks, "motor_speed", -np.inf, 1.0)
+    tr.rows(ks, "battery_power", -b.max_charge_power_w / b.max_discharge_power_w, 1.0)
+    tr.rows(ks, "acceleration", -comfort.max_deceleration_mps2, comfort.max_acceleration_mps2)
+    jk = ks if jerk_ks is None else np.asarray(jerk_ks)
+    if comfort.max_jerk_mps3 is not None and np.size(jk):
+        tr.rows(jk, "jerk", -comfort.max_jerk_mps3, comfort.max_jerk_mps3)
+
+
+# --------------------------------------------------------------------- solving
+@dataclass(frozen=True)
+class SolverSettings:
+    """IPOPT's tolerances and budget for one kind of NLP.
+
+    ``warm_mu_init`` is the barrier parameter a warm start begins with (a small value: the
+    start is near the optimum); ``always_warm`` solves every call warm-started (the
+    receding horizon, whose previous plan is always a good start).
+    """
+
+    tol: float
+    acceptable_tol: float
+    max_iter: int
+    warm_mu_init: float
+    always_warm: bool = False
+
+
+#: The full-trip NLP: tight tolerance (optima are compared to 1e-6), a generous budget.
+TRIP_SETTINGS = SolverSettings(tol=1e-9, acceptable_tol=1e-6, max_iter=3000, warm_mu_init=1e-5)
+#: The receding horizon: a short budget, always warm-started from the previous plan.
+HORIZON_SETTINGS = SolverSettings(
+    tol=1e-7, acceptable_tol=1e-5, max_iter=200, warm_mu_init=1e-4, always_warm=True
+)
+
+
+def ipopt_options(
+    settings: SolverSettings,
+    *,
+    warm: bool,
+    max_iter: int | None = None,
+    mu: str = "monotone",
+    callback: ca.Callback | None = None,
+) -> dict:
+    """The IPOPT options of a solve: MUMPS with AMD ordering (about 25 % less per iteration
+    here than METIS); a warm start uses the duals it is given (IPOPT ignores them unless
+    told) and pushes bounds only slightly."""
+    opts = {
+        "print_time": False,
+        "ipopt.print_level": 0,
+        "ipopt.sb": "yes",
+        "ipopt.max_iter": max_iter or settings.max_iter,
+        "ipopt.tol": settings.tol,
+        "ipopt.acceptable_tol": settings.acceptable_tol,
+        # monotone converges on every packaged cycle and trip time tried; adaptive is the
+        # fallback (see docs/ocp_formulation.md)
+        "ipopt.mu_strategy": mu,
+        "ipopt.linear_solver": "mumps",
+        "ipopt.mumps_pivot_order": 0,
+    }
+    if callback is not None:
+        opts["iteration_callback"] = callback
+    if warm or settings.always_warm:
+        opts.update(
+            {
+                "ipopt.warm_start_init_point": "yes",
+                "ipopt.warm_start_bound_push": 1e-6,
+                "ipopt.warm_start_slack_bound_push": 1e-6,
+                "ipopt.warm_start_mult_bound_push": 1e-6,
+                "ipopt.mu_init": settings.warm_mu_init,
+            }
+        )
+    return opts
+
+
+@dataclass(frozen=True)
+class RawSolve:
+    """What one IPOPT call returned: primal and dual point, objective, statistics."""
+
+    x: np.ndarray
+    lam_g: np.ndarray
+    lam_x: np.ndarray
+    objective: float
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+
+
+class BuiltNLP:
+    """An assembled NLP (:class:`~evplan.ocp.blocks.StageBlockNLP`) with its bounds and
+    guess, and the IPOPT solvers for it (built once per setting).
+
+    Attributes
+    ----------
+    lbx, ubx, x0, lbg, ubg : numpy.ndarray
+        Variable bounds, the guess, constraint bounds (change them per solve by passing
+        copies to :meth:`run`).
+    """
+
+    def __init__(self, blocks, lbx, ubx, x0, lbg, ubg, settings: SolverSettings, *, progress):
+        self.blocks, self.settings = blocks, settings
+        self.lbx, self.ubx, self.x0, self.lbg, self.ubg = lbx, ubx, x0, lbg, ubg
+        self._solvers: dict = {}
+        self._progress: Callable[[str], None] | None = None
+        self._callback = _IterationCallback(self, blocks.n_x, blocks.n_g) if progress else None
+
+    def solver(self, *, warm: bool, max_iter: int | None = None, mu: str = "monotone"):
+        """IPOPT for a cold or a warm start, built once per setting."""
+        key = (warm, max_iter, mu)
+        if key not in self._solvers:
+            opts = ipopt_options(
+                self.settings, warm=warm, max_iter=max_iter, mu=mu, callback=self._callback
+            )
+            self._solvers[key] = self.blocks.solver("eco", opts)
+        return self._solvers[key]
+
+    def run(
+        self,
+        p: np.ndarray,
+        *,
+        x0: np.ndarray | None = None,
+        lbx: np.ndarray | None = None,
+        ubx: np.ndarray | None = None,
+        lbg: np.ndarray | None = None,
+        ubg: np.ndarray | None = None,
+        duals: tuple[np.ndarray, np.ndarray] | None = None,
+        max_iter: int | None = None,
+        mu: str = "monotone",
+        progress: Callable[[str], None] | None = None,
+    ) -> RawSolve:
+        """Solve once from ``x0`` (default the guess), warm-started with ``duals =
+        (lam_g, lam_x)`` when given. Ctrl-C stops IPOPT at its next iteration and raises
+        ``KeyboardInterrupt``."""
+        args = {
+            "x0": self.x0 if x0 is None else x0,
+            "lbx": self.lbx if lbx is None else lbx,
+            "ubx": self.ubx if ubx is None else ubx,
+            "lbg": self.lbg if lbg is None else lbg,
+            "ubg": self.ubg if ubg is None else ubg,
+            "p": p,
+        }
+        if duals is not None:
+            args.update(lam_g0=duals[0], lam_x0=duals[1])
+        warm = duals is not None or self.settings.always_warm
+        solver = self.solver(warm=warm, max_iter=max_iter, mu=mu)
+        self._progress = progress
+        t0 = time.perf_counter()
+        if self._callback is None:
+            sol = solver(**args)
+        else:
+            self._callback.reset()
+            with _interruptible(self._callback):
+                sol = solver(**args)
+        dt = time.perf_counter() - t0
+        self._progress = None
+        st = solver.stats()
+        return RawSolve(
+            x=np.asarray(sol["x"]).ravel(),
+            lam_g=np.asarray(sol["lam_g"]).ravel(),
+            lam_x=np.asarray(sol["lam_x"]).ravel(),
+            objective=float(sol["f"]),
+            success=bool(st.get("success", False)),
+            status=str(st.get("return_status", "unknown")),
+            iterations=int(st.get("iter_count", 0)),
+            solve_time_s=dt,
+        )
+
+
+class _IterationCallback(ca.Callback):
+    """Reports IPOPT's progress (iteration, objective) about once a second; stops IPOPT
+    when interrupted."""
+
+    def __init__(self, nlp: BuiltNLP, n_x: int, n_g: int):
+        ca.Callback.__init__(self)
+        self.nlp, self.n_x, self.n_g = nlp, n_x, n_g
+        self.reset()
+        self.construct("iteration_callback", {})
+
+    def reset(self) -> None:
+        self.iteration, self.last, self.t0 = 0, time.perf_counter(), time.perf_counter()
+        self.interrupted = False
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = ca.nlpsol_out(i)
+        if n in ("f",):
+            return ca.Sparsity.dense(1)
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.n_x)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.n_g)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        self.iteration += 1
+        now = time.perf_counter()
+        report = self.nlp._progress
+        if report is not None and now - self.last >= 1.0:
+            self.last = now
+            report(
+                f"iteration {self.iteration}, objective {float(arg[1]):.6g} ({now - self.t0:.0f} s)"
+            )
+        return [1 if self.interrupted else 0]  # non-zero: IPOPT stops (User_Requested_Stop)
+
+
+@contextlib.contextmanager
+def _interruptible(callback: _IterationCallback):
+    """Ctrl-C during a solve stops IPOPT at its next iteration, then raises
+    ``KeyboardInterrupt`` (IPOPT itself never sees the signal)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def stop(_signum, _frame):
+        callback.interrupted = True
+
+    previous = signal.signal(signal.SIGINT, stop)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+    if callback.interrupted:
+        raise KeyboardInterrupt
+
+
+__all__ = [
+    "HORIZON_SETTINGS",
+    "TRIP_SETTINGS",
+    "BuiltNLP",
+    "RawSolve",
+    "SolverSettings",
+    "Transcription",
+    "dynamics_rows",
+    "ipopt_options",
+    "vehicle_rows",
+]

@@ -1,0 +1,97 @@
+"""The statement of an eco-driving problem: what is driven, not how it is transcribed.
+
+A :class:`Trip` is a sequence of :class:`Phase` s (drive a distance, then dwell) with an
+optional trip-time limit; :class:`Comfort` bounds acceleration and jerk. The cycle modes
+(:mod:`evplan.ocp.cycles`) and routes (:mod:`evplan.ocp.road`) build trips; the NLPs
+(:mod:`evplan.ocp.problem`, :mod:`evplan.ocp.replan`) transcribe them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+from evplan.validate import number
+
+
+@dataclass(frozen=True, kw_only=True)
+class Comfort:
+    """Comfort bounds and the optional comfort weight.
+
+    Parameters
+    ----------
+    max_acceleration_mps2 : float
+        Upper bound on acceleration [m/s²].
+    max_deceleration_mps2 : float
+        Upper bound on deceleration (positive number) [m/s²].
+    max_jerk_mps3 : float or None
+        Bound on the change of acceleration between intervals [m/s³]; None: no bound.
+    weight : float
+        Weight on ``Σ a² h`` added to the objective (SOC drop in %-points), off (0) by
+        default; reported when on [%-pt·s³/m²].
+    """
+
+    max_acceleration_mps2: float = 2.0
+    max_deceleration_mps2: float = 2.5
+    max_jerk_mps3: float | None = 2.5
+    weight: float = 0.0
+
+    def __post_init__(self) -> None:
+        for name in ("max_acceleration_mps2", "max_deceleration_mps2"):
+            number(getattr(self, name), name, lo=0.0, lo_open=True, hi=10.0, unit="m/s²")
+        if self.max_jerk_mps3 is not None:
+            number(self.max_jerk_mps3, "max_jerk_mps3", lo=0.0, lo_open=True, hi=100.0, unit="m/s³")
+        number(self.weight, "weight", lo=0.0, hi=1e6, hi_open=True)
+
+
+@dataclass(frozen=True)
+class Phase:
+    """Drive ``distance_m`` in ``n_intervals`` steps, then dwell.
+
+    A phase starts where the previous one ended (at rest for the first) and ends at rest,
+    or, with ``end_at_rest=False``, at speed (a traffic light passed on green: the next
+    phase continues from the speed reached; no dwell). ``duration_s`` fixed
+    (same-schedule) or None (free). ``speed_limit_mps`` and ``grade`` are callables of
+    position within the whole trip [m] (``np``/``ca`` generic), or constants.
+    ``start_m`` is the phase's start position along the trip.
+    """
+
+    distance_m: float
+    n_intervals: int
+    duration_s: float | None
+    dwell_s: float
+    start_m: float = 0.0
+    speed_limit_mps: float | Callable = 40.0
+    grade: float | Callable = 0.0
+    dwell_intervals: int = 1
+    end_at_rest: bool = True
+
+
+@dataclass
+class Trip:
+    """A sequence of phases and the overall time limit."""
+
+    phases: list[Phase]
+    name: str
+    trip_time_limit_s: float | None = None
+    initial_dwell_s: float = 0.0
+    initial_dwell_intervals: int = 1
+    position_dependent: bool = False
+    #: end minus start elevation along the trip [m] (negative: net descent)
+    net_elevation_change_m: float = 0.0
+    #: steepest |grade| of the trip (rise over run) [-]
+    max_abs_grade: float = 0.0
+    #: names of the crossings (traffic lights), one per phase that ends at speed, in
+    #: order; their passing times get a row each (see :meth:`TripNLP.solve`)
+    crossings: tuple[str, ...] = ()
+
+    @property
+    def distance_m(self) -> float:
+        return float(sum(p.distance_m for p in self.phases))
+
+    @property
+    def dwell_total_s(self) -> float:
+        return float(self.initial_dwell_s + sum(p.dwell_s for p in self.phases))
+
+
+__all__ = ["Comfort", "Phase", "Trip"]
