@@ -236,6 +236,13 @@ class LightsResult(PlanResult):
     def success(self) -> bool:
         return self.optimum.success
 
+    def __getattr__(self, name: str):
+        """The optimum's figures (``simulation``, ``as_cycle()``, ``mismatch_percent``,
+        ...): a lights plan answers what an :class:`OcpResult` answers."""
+        if name.startswith("_") or name == "optimum":
+            raise AttributeError(name)
+        return getattr(self.optimum, name)
+
     def crossings(self) -> pd.DataFrame:
         """Every light as each drive passes it (``drive`` column: optimal, rule, blind)."""
         parts = []

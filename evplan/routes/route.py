@@ -42,12 +42,11 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike
 
-import evplan.validate as validate
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
-from evplan.validate import is_finite
+from evplan.validate import did_you_mean, is_finite
 
 _KEYS = {
     "route": {
@@ -233,10 +232,19 @@ def load_route(name_or_path: str | Path) -> Route:
 def read_route_text(text: str, source: str = "<route>") -> Route:
     """Parse and validate route TOML text; errors name the table, entry and key."""
     data = parse_toml(text, source)
-    validate.check_keys(data, _KEYS, "table", source=source)
+    for table in data:
+        if table not in _KEYS:
+            raise InputError(
+                f"unknown table [{table}].{did_you_mean(table, _KEYS)} Valid: "
+                + ", ".join(f"[{t}]" for t in _KEYS),
+                source=source,
+            )
 
     def check_keys(table, entry, where):
-        validate.check_keys(entry, sorted(_KEYS[table]), f"key in {where}", source=source)
+        for k in entry:
+            if k not in _KEYS[table]:
+                hint = did_you_mean(k, sorted(_KEYS[table]))
+                raise InputError(f"{where}: unknown key {k!r}.{hint}", source=source)
 
     def num(entry, key, where, *, positive=False, nonneg=False):
         if key not in entry:
