@@ -36,7 +36,6 @@ import numpy as np
 import pandas as pd
 
 from evplan.driving.rules import reference_drive, stop_at_red_drive
-from evplan.errors import InputError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
@@ -47,6 +46,7 @@ from evplan.ocp.strategy import solve_trip
 from evplan.ocp.trip import Comfort
 from evplan.routes.route import Route
 from evplan.routes.signals import crossings, red_light_stops, times_at
+from evplan.validate import number, positive
 
 #: Margin kept from both ends of a green window [s] (arrive after green onset, leave
 #: before amber: the SUMO GLOSA lesson, see docs/ocp_formulation.md).
@@ -398,14 +398,9 @@ def optimize_lights(
     progress : callable, optional
         Called with a short line per sequence and while IPOPT iterates.
     """
-    if not (isinstance(trip_time_s, int | float) and 0 < trip_time_s < math.inf):
-        raise InputError(f"must be a positive number, got {trip_time_s!r}", source="trip_time_s")
-    if not (isinstance(margin_s, int | float) and 0 <= margin_s < 60):
-        raise InputError(f"must be a number in [0, 60), got {margin_s!r}", source="margin_s")
-    if not (isinstance(max_sequences, int) and max_sequences >= 1):
-        raise InputError(
-            f"must be a positive integer, got {max_sequences!r}", source="max_sequences"
-        )
+    positive(trip_time_s, "trip_time_s", unit="s")
+    number(margin_s, "margin_s", lo=0.0, hi=60.0, hi_open=True, unit="s")
+    number(max_sequences, "max_sequences", lo=1, integer=True)
     say = progress or (lambda _m: None)
     trip, grade_fn = trip_from_route(route, trip_time_s)
     nlp = TripNLP(vehicle, trip, comfort)
@@ -421,32 +416,18 @@ def optimize_lights(
     )
     rule_cycle, rule_stops = stop_at_red_drive(route, grade_fn=grade_fn)
     rule = simulate(vehicle, rule_cycle)
-
-    windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    t_star = None
     if blind_plan.success:
         t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
-    else:  # rank by the drive at the limit instead
-        t_star = t_fast
-    seqs, cut = window_sequences(windows, t_fast, t_star, keep=MAX_PARTIAL_SEQUENCES)
-    n_all = len(seqs)
-    if n_all > max_sequences or cut:
-        seqs = sorted(
-            seqs,
-            key=lambda q: sum(_distance_to(windows[i][k], t_star[i]) ** 2 for i, k in enumerate(q)),
-        )[:max_sequences]
-        of = f"more than {MAX_PARTIAL_SEQUENCES}" if cut else f"{n_all}"
-        method = (
-            f"the {len(seqs)} of {of} feasible window sequences nearest the "
-            "lights-blind optimum's passing times, each solved"
-        )
-    else:
-        method = f"all {n_all} feasible window sequences solved (exhaustive)"
-
-    rows, best, best_w = [], None, None
+    windows, seqs, n_all, method = _choose_sequences(
+        route, trip_time_s, comfort, margin_s, max_sequences, t_star
+    )
+    rows, best, best_w = [], None, ()
     for j, q in enumerate(seqs):
         w = [windows[i][k] for i, k in enumerate(q)]
-        spans = ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
-        say(f"window sequence {j + 1}/{len(seqs)}: {spans}")
+        say(
+            f"window sequence {j + 1}/{len(seqs)}: " + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
+        )
         res, _, _ = solve_trip(
             vehicle,
             trip,
@@ -460,28 +441,16 @@ def optimize_lights(
             baseline=rule,
         )
         ok = res.success and _passes_on_green(res, route.lights)
-        row = {f"window_{i + 1}_s": f"{a:.2f}-{b:.2f}" for i, (a, b) in enumerate(w)}
-        row.update(
-            {
-                "success": ok,
-                "status": res.status if res.success else res.message or res.status,
-                "predicted_soc_drop": res.predicted_soc_drop if res.success else math.nan,
-                "soc_drop": res.resimulated_soc_drop if res.success else math.nan,
-                "iterations": res.iterations,
-                "solve_time_s": res.solve_time_s,
-            }
-        )
-        rows.append(row)
+        rows.append(_sequence_row(w, res, ok))
         if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
             best, best_w = res, tuple(w)
-    table = pd.DataFrame(rows)
     if best is None:
+        kind = "infeasible" if not seqs else "stalled"
         why = (
             "no green window sequence fits the trip-time limit"
             if not seqs
             else f"none of the {len(seqs)} window sequences tried could be solved"
         )
-        kind = "infeasible" if not seqs else "stalled"
         best = dataclasses.replace(
             blind_plan,
             success=False,
@@ -490,16 +459,12 @@ def optimize_lights(
             profile=None,
             simulation=None,
         )
-        best_w = ()
     blind, blind_stops = None, 0
     if baselines:
         say("baseline: the lights-blind optimum, stopping where it meets red")
         blind, blind_stops = lights_blind_drive(vehicle, route, trip_time_s, comfort=comfort)
     best = dataclasses.replace(
-        best,
-        baseline=rule,
-        initial_guess=best.initial_guess + "; " + method,
-        name=route.name,
+        best, baseline=rule, initial_guess=best.initial_guess + "; " + method, name=route.name
     )
     return LightsResult(
         route=route,
@@ -507,7 +472,7 @@ def optimize_lights(
         trip_time_limit_s=float(trip_time_s),
         optimum=best,
         windows=best_w,
-        candidates=table,
+        candidates=pd.DataFrame(rows),
         method=method,
         n_sequences=n_all,
         margin_s=margin_s,
@@ -516,6 +481,46 @@ def optimize_lights(
         blind=blind,
         blind_stops=blind_stops,
     )
+
+
+def _choose_sequences(route, trip_time_s, comfort, margin_s, max_sequences, t_star):
+    """The window sequences to solve: every feasible one up to ``max_sequences``, else
+    those nearest ``t_star`` (the lights-blind optimum's passing times, or the fastest
+    drive's); returns the windows per light, the sequences, how many were feasible and how
+    they were chosen (in words)."""
+    windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    t_star = t_fast if t_star is None else t_star
+    seqs, cut = window_sequences(windows, t_fast, t_star, keep=MAX_PARTIAL_SEQUENCES)
+    n_all = len(seqs)
+    if n_all <= max_sequences and not cut:
+        return windows, seqs, n_all, f"all {n_all} feasible window sequences solved (exhaustive)"
+
+    def distance(q):
+        return sum(_distance_to(windows[i][k], t_star[i]) ** 2 for i, k in enumerate(q))
+
+    seqs = sorted(seqs, key=distance)[:max_sequences]
+    of = f"more than {MAX_PARTIAL_SEQUENCES}" if cut else f"{n_all}"
+    method = (
+        f"the {len(seqs)} of {of} feasible window sequences nearest the lights-blind "
+        "optimum's passing times, each solved"
+    )
+    return windows, seqs, n_all, method
+
+
+def _sequence_row(windows, res: OcpResult, ok: bool) -> dict:
+    """One row of ``windows.csv``: the windows, and how the solve went."""
+    row = {f"window_{i + 1}_s": f"{a:.2f}-{b:.2f}" for i, (a, b) in enumerate(windows)}
+    row.update(
+        {
+            "success": ok,
+            "status": res.status if res.success else res.message or res.status,
+            "predicted_soc_drop": res.predicted_soc_drop if res.success else math.nan,
+            "soc_drop": res.resimulated_soc_drop if res.success else math.nan,
+            "iterations": res.iterations,
+            "solve_time_s": res.solve_time_s,
+        }
+    )
+    return row
 
 
 def _passes_on_green(res: OcpResult, lights) -> bool:

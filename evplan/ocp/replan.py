@@ -45,7 +45,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.driving.rules import on_road
-from evplan.errors import InputError
+from evplan.errors import InfeasibleError, InputError
 from evplan.io import to_json
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
@@ -64,6 +64,7 @@ from evplan.ocp.trip import Comfort
 from evplan.routes.route import Route, TrafficLight
 from evplan.routes.signals import crossings
 from evplan.units import kmh_to_mps, mps_to_kmh, s_to_ms
+from evplan.validate import number
 
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
@@ -576,8 +577,76 @@ def replan(
         ``success`` False when the vehicle did not reach the end within the plan's trip
         time plus five minutes.
     """
-    if not (isinstance(horizon_s, int | float) and isinstance(step_s, int | float)):
-        raise InputError("horizon_s and step_s must be numbers", source="horizon_s")
+    n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, comfort)
+    say = progress or (lambda _m: None)
+    if plan is None:
+        say("full-horizon plan")
+        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    if not plan.success:
+        raise InfeasibleError(f"no full-horizon plan to track: {plan.message or plan.status}")
+    nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
+    prof = plan.as_cycle()
+    pt, pd_, pv = prof.time_s, prof.distance_m, prof.speed_mps
+
+    def reference(t):
+        if t >= pt[-1]:
+            return route.length_m, 0.0
+        return float(np.interp(t, pt, pd_)), float(np.interp(t, pt, pv))
+
+    passing = crossings(prof, route.lights)["passing_time_s"].to_numpy() if route.lights else []
+    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+    plant = _Plant(vehicle, nlp.grade_fn, disturbances, step_s)
+    rows, held, since = [], None, 0
+    while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
+        windows = _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort)
+        sol = nlp.solve(
+            t_s=plant.t,
+            position_m=plant.s,
+            speed_mps=plant.v,
+            acceleration_mps2=plant.a,
+            soc=plant.soc,
+            reference=reference,
+            windows=windows,
+            arrival_s=pt[-1],
+            polarization_v=tuple(plant.pol),
+        )
+        if sol["success"]:
+            held, since = sol["speed_mps"], 1
+        else:  # fall back on the last successful plan, one step further on
+            since += 1
+        plan_v = float(held[since]) if held is not None and since < held.size else None
+        rows.append({**plant.row(), "plan_position_m": reference(plant.t)[0]})
+        rows[-1]["command_mps"] = plant.advance(plan_v, comfort, route.length_m)
+        rows[-1].update({k: sol[k] for k in _SOLVE_COLUMNS})
+        if len(rows) % 30 == 0:
+            ms = s_to_ms(sol["solve_time_s"])
+            where = f"{plant.s:.0f} of {route.length_m:.0f} m"
+            say(f"t = {plant.t:.0f} s, {where}, last replan {ms:.0f} ms")
+    arrived = plant.arrived(route.length_m)
+    return ReplanResult(
+        route=route,
+        vehicle=vehicle,
+        trip_time_limit_s=float(trip_time_s),
+        horizon_s=float(horizon_s),
+        step_s=float(step_s),
+        disturbances=disturbances,
+        plan=plan,
+        trace=pd.DataFrame(rows),
+        simulation=simulate(vehicle, plant.cycle(route.name)) if arrived else None,
+        plant_soc_drop=vehicle.battery.initial_soc - plant.soc,
+        arrived=arrived,
+        build_time_s=nlp.build_time_s,
+    )
+
+
+#: The replan figures recorded per step of the closed loop.
+_SOLVE_COLUMNS = ("solve_time_s", "iterations", "success", "status", "terminal_slack_m")
+
+
+def _check_replan(route, horizon_s, step_s, disturbances, comfort):
+    """The horizon's interval count and the disturbances, or a located error."""
+    number(step_s, "step_s", lo=0.05, hi=10.0, unit="s")
+    number(horizon_s, "horizon_s", lo=0.0, lo_open=True, unit="s")
     n = round(horizon_s / step_s)
     if n < 2 or abs(n * step_s - horizon_s) > 1e-6 * horizon_s:
         raise InputError(
@@ -604,136 +673,91 @@ def replan(
                 f"{len(route.lights)} lights",
                 source="disturbance",
             )
-    say = progress or (lambda _m: None)
-    if plan is None:
-        say("full-horizon plan")
-        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=margin_s)
-    if not plan.success:
-        raise InputError(f"no full-horizon plan to track: {plan.message or plan.status}")
-    nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
-    prof = plan.as_cycle()
-    pt, pd_, pv = prof.time_s, prof.distance_m, prof.speed_mps
+    return n, disturbances
 
-    def reference(t):
-        if t >= pt[-1]:
-            return route.length_m, 0.0
-        return float(np.interp(t, pt, pd_)), float(np.interp(t, pt, pv))
 
-    passing = crossings(prof, route.lights)["passing_time_s"].to_numpy() if route.lights else []
-    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
-    fns = model_functions(vehicle)
-    p = vehicle.parameter_vector()
-    t, s, v, a, soc = 0.0, 0.0, 0.0, 0.0, vehicle.battery.initial_soc
-    pol = np.zeros(vehicle.battery.rc_pairs)  # polarisation voltages of an RC battery [V]
-    t_end = plan.duration_s + 300.0
-    rows, speeds, times = [], [0.0], [0.0]
-    winds = [_wind_at(disturbances, 0.0)]  # at the samples
-    held, since = None, 0
-    arrived = False
-    while t < t_end:
-        known = _known_lights(route, disturbances, t)
-        windows = []
-        for lt, t_plan in zip(known, passing, strict=True):
-            if s >= lt.position_m:
-                continue
-            lo, hi = lt.green_at(t_plan)
-            if not lo + margin_s <= t_plan <= hi - margin_s:  # the timing moved: next green
-                lo = lt.next_green_s(t_plan)
-                hi = lo + lt.green_s
-            # the plan's window out of reach (the vehicle was held up): the next reachable
-            t_e = t + _earliest_arrival_s(lt.position_m - s, v, v_top, comfort)
-            while t_e > hi:
-                lo = lt.next_green_s(hi + 1e-6)
-                hi = lo + lt.green_s
-            windows.append((lt, lo, hi))
-        sol = nlp.solve(
-            t_s=t,
-            position_m=s,
-            speed_mps=v,
-            acceleration_mps2=a,
-            soc=soc,
-            reference=reference,
-            windows=windows,
-            arrival_s=pt[-1],
-            polarization_v=tuple(pol),
-        )
-        if sol["success"]:
-            held, since = sol["speed_mps"], 1
-        else:  # fall back on the last successful plan, one step further on
-            since += 1
-        if held is not None and since < held.size:
-            v_cmd = float(held[since])
-        else:  # no plan left: brake gently
-            v_cmd = max(v - comfort.max_deceleration_mps2 * step_s, 0.0)
-        v_cmd = max(v_cmd, 0.0)
-        for d in disturbances:
+def _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort):
+    """``(light, green onset, green end)`` of every light not yet passed: the plan's green
+    phase, re-read from the signal plan known now, or the next one the vehicle can reach."""
+    out = []
+    for lt, t_plan in zip(_known_lights(route, disturbances, plant.t), passing, strict=True):
+        if plant.s >= lt.position_m:
+            continue
+        lo, hi = lt.green_at(t_plan)
+        if not lo + margin_s <= t_plan <= hi - margin_s:  # the timing moved: next green
+            lo = lt.next_green_s(t_plan)
+            hi = lo + lt.green_s
+        # the plan's window out of reach (the vehicle was held up): the next reachable
+        t_e = plant.t + _earliest_arrival_s(lt.position_m - plant.s, plant.v, v_top, comfort)
+        while t_e > hi:
+            lo = lt.next_green_s(hi + 1e-6)
+            hi = lo + lt.green_s
+        out.append((lt, lo, hi))
+    return out
+
+
+class _Plant:
+    """The vehicle the loop drives: the model's exact ``step`` with the disturbances the
+    planner does not know (gusts as wind, a slower vehicle ahead as a speed cap)."""
+
+    def __init__(self, vehicle: Vehicle, grade_fn, disturbances, step_s: float):
+        self.fns, self.p = model_functions(vehicle), vehicle.parameter_vector()
+        self.grade_fn, self.disturbances, self.h = grade_fn, disturbances, step_s
+        self.t = self.s = self.v = self.a = 0.0
+        self.soc = vehicle.battery.initial_soc
+        self.pol = np.zeros(vehicle.battery.rc_pairs)  # polarisation voltages [V]
+        self.times, self.speeds = [0.0], [0.0]
+        self.winds = [_wind_at(disturbances, 0.0)]  # at the samples
+
+    def arrived(self, length_m: float) -> bool:
+        return self.s >= length_m - 0.05 and self.v < 0.05
+
+    def row(self) -> dict:
+        """The state at the step's start."""
+        return {
+            "time_s": self.t,
+            "position_m": self.s,
+            "speed_mps": self.v,
+            "acceleration_mps2": self.a,
+            "soc": self.soc,
+            "wind_speed_mps": _wind_at(self.disturbances, self.t),
+        }
+
+    def advance(self, plan_v: float | None, comfort: Comfort, length_m: float) -> float:
+        """Apply one step: the plan's speed (or gentle braking without a plan), capped by a
+        slower vehicle ahead and by the end of the route; returns the command [m/s]."""
+        h, v, t = self.h, self.v, self.t
+        v_cmd = max(plan_v if plan_v is not None else v - comfort.max_deceleration_mps2 * h, 0)
+        for d in self.disturbances:
             if d.kind == "lead" and d.active(t):
-                v_cmd = min(v_cmd, max(d.value, v - comfort.max_deceleration_mps2 * step_s))
-        # never past the end of the route
-        v_cmd = min(v_cmd, max(2 * (route.length_m - s) / step_s - v, 0.0))
+                v_cmd = min(v_cmd, max(d.value, v - comfort.max_deceleration_mps2 * h))
+        v_cmd = min(v_cmd, max(2 * (length_m - self.s) / h - v, 0.0))  # not past the end
         # the wind at the samples, its interval mean on the interval (as evplan.simulate)
-        wind = 0.5 * (_wind_at(disturbances, t) + _wind_at(disturbances, t + step_s))
-        s_next = s + 0.5 * (v + v_cmd) * step_s
-        grade = 0.5 * (float(nlp.grade_fn(s)) + float(nlp.grade_fn(s_next)))
-        a_new = (v_cmd - v) / step_s
-        state = np.r_[soc, pol] if pol.size else soc
+        wind = 0.5 * (_wind_at(self.disturbances, t) + _wind_at(self.disturbances, t + h))
+        s_next = self.s + 0.5 * (v + v_cmd) * h
+        grade = 0.5 * (float(self.grade_fn(self.s)) + float(self.grade_fn(s_next)))
+        a_new = (v_cmd - v) / h
+        state = np.r_[self.soc, self.pol] if self.pol.size else self.soc
         x_next = np.asarray(
-            fns.step(state, 0.5 * (v + v_cmd), a_new, grade, wind, step_s, p)[0], dtype=float
+            self.fns.step(state, 0.5 * (v + v_cmd), a_new, grade, wind, h, self.p)[0], float
         ).ravel()
-        soc_next, pol = float(x_next[0]), x_next[1:]
-        rows.append(
-            {
-                "time_s": t,
-                "position_m": s,
-                "speed_mps": v,
-                "acceleration_mps2": a,
-                "soc": soc,
-                "plan_position_m": reference(t)[0],
-                "command_mps": v_cmd,
-                "wind_speed_mps": _wind_at(disturbances, t),
-                "solve_time_s": sol["solve_time_s"],
-                "iterations": sol["iterations"],
-                "success": sol["success"],
-                "status": sol["status"],
-                "terminal_slack_m": sol["terminal_slack_m"],
-            }
-        )
-        s = s_next
-        v, a, soc, t = v_cmd, a_new, soc_next, t + step_s
-        times.append(t)
-        speeds.append(v)
-        winds.append(_wind_at(disturbances, t))
-        if len(rows) % 30 == 0:
-            ms = s_to_ms(sol["solve_time_s"])
-            say(f"t = {t:.0f} s, {s:.0f} of {route.length_m:.0f} m, last replan {ms:.0f} ms")
-        if s >= route.length_m - 0.05 and v < 0.05:
-            arrived = True
-            break
-    trace = pd.DataFrame(rows)
-    sim = None
-    if arrived:
+        self.soc, self.pol = float(x_next[0]), x_next[1:]
+        self.s, self.v, self.a, self.t = s_next, v_cmd, a_new, t + h
+        self.times.append(self.t)
+        self.speeds.append(self.v)
+        self.winds.append(_wind_at(self.disturbances, self.t))
+        return v_cmd
+
+    def cycle(self, route_name: str) -> DriveCycle:
+        """The closed-loop trace on the planner's road, with the gusts as wind."""
+        speeds = np.asarray(self.speeds)
         cyc = DriveCycle(
-            name=f"{route.name}_closed_loop",
-            time_s=np.asarray(times),
-            speed_mps=np.where(np.asarray(speeds) < 1e-9, 0.0, speeds),
-            provenance=f"evplan receding-horizon closed loop on {route.name}",
+            name=f"{route_name}_closed_loop",
+            time_s=np.asarray(self.times),
+            speed_mps=np.where(speeds < 1e-9, 0.0, speeds),
+            provenance=f"evplan receding-horizon closed loop on {route_name}",
         )
-        cyc = on_road(cyc, nlp.grade_fn).replace(wind_speed_mps=np.asarray(winds))
-        sim = simulate(vehicle, cyc)
-    return ReplanResult(
-        route=route,
-        vehicle=vehicle,
-        trip_time_limit_s=float(trip_time_s),
-        horizon_s=float(horizon_s),
-        step_s=float(step_s),
-        disturbances=disturbances,
-        plan=plan,
-        trace=trace,
-        simulation=sim,
-        plant_soc_drop=vehicle.battery.initial_soc - soc,
-        arrived=arrived,
-        build_time_s=nlp.build_time_s,
-    )
+        return on_road(cyc, self.grade_fn).replace(wind_speed_mps=np.asarray(self.winds))
 
 
 __all__ = ["Disturbance", "HorizonNLP", "ReplanResult", "full_plan", "parse_disturbance", "replan"]

@@ -229,192 +229,231 @@ def load_route(name_or_path: str | Path) -> Route:
     return read_route_text(read_text_file(path), source=source)
 
 
-def read_route_text(text: str, source: str = "<route>") -> Route:
-    """Parse and validate route TOML text; errors name the table, entry and key."""
-    data = parse_toml(text, source)
-    for table in data:
-        if table not in _KEYS:
-            raise InputError(
-                f"unknown table [{table}].{did_you_mean(table, _KEYS)} Valid: "
-                + ", ".join(f"[{t}]" for t in _KEYS),
-                source=source,
-            )
+class _RouteReader:
+    """Route TOML being read: the checks every table's entries go through, with the file
+    and the entry in every message."""
 
-    def check_keys(table, entry, where):
+    def __init__(self, text: str, source: str):
+        self.source = source
+        self.data = parse_toml(text, source)
+        for table in self.data:
+            if table not in _KEYS:
+                raise InputError(
+                    f"unknown table [{table}].{did_you_mean(table, _KEYS)} Valid: "
+                    + ", ".join(f"[{t}]" for t in _KEYS),
+                    source=source,
+                )
+
+    def check_keys(self, table, entry, where):
         for k in entry:
             if k not in _KEYS[table]:
                 hint = did_you_mean(k, sorted(_KEYS[table]))
-                raise InputError(f"{where}: unknown key {k!r}.{hint}", source=source)
+                raise InputError(f"{where}: unknown key {k!r}.{hint}", source=self.source)
 
-    def num(entry, key, where, *, positive=False, nonneg=False):
+    def num(self, entry, key, where, *, positive=False, nonneg=False):
         if key not in entry:
-            raise InputError(f"{where}: missing {key}", source=source)
+            raise InputError(f"{where}: missing {key}", source=self.source)
         v = entry[key]
         if not is_finite(v):
-            raise InputError(f"{where}: {key} must be a number, got {v!r}", source=source)
+            raise InputError(f"{where}: {key} must be a number, got {v!r}", source=self.source)
         if positive and v <= 0:
-            raise InputError(f"{where}: {key} must be positive, got {v}", source=source)
+            raise InputError(f"{where}: {key} must be positive, got {v}", source=self.source)
         if nonneg and v < 0:
-            raise InputError(f"{where}: {key} must not be negative, got {v}", source=source)
+            raise InputError(f"{where}: {key} must not be negative, got {v}", source=self.source)
         return float(v)
 
-    def after_previous(x, prev, where, what):
+    def after_previous(self, x, prev, where, what):
         """``x`` if it lies more than 1 m after the previous entry's position."""
         if x <= prev + 1.0:
             raise InputError(
                 f"{where}: position_m ({x:g}) must be more than 1 m after the previous "
                 f"{what} ({prev:g} m); {what}s must be sorted",
-                source=source,
+                source=self.source,
             )
         return x
 
-    def entries(name):
-        items = data.get(name, [])
+    def entries(self, name):
+        items = self.data.get(name, [])
         if not isinstance(items, list) or not all(isinstance(x, dict) for x in items):
             raise InputError(
                 f"[[{name}]] must be an array of tables ([[{name}]] headers), got {items!r}"[:300],
-                source=source,
+                source=self.source,
             )
         return items
 
-    head = data.get("route", {})
-    if not isinstance(head, dict):
-        raise InputError("[route] must be a table (a [route] header)", source=source)
-    check_keys("route", head, "[route]")
-    length = num(head, "length_m", "[route]", positive=True)
-    default = (
-        kmh_to_mps(num(head, "default_speed_limit_kmh", "[route]", positive=True))
-        if "default_speed_limit_kmh" in head
-        else kmh_to_mps(50.0)
-    )
-    smoothing = (
-        num(head, "smoothing_m", "[route]", positive=True) if "smoothing_m" in head else 15.0
-    )
+    def head(self) -> tuple[dict, float, float, float]:
+        """``[route]``: the table, the length [m], the default limit [m/s], the smoothing [m]."""
+        head = self.data.get("route", {})
+        if not isinstance(head, dict):
+            raise InputError("[route] must be a table (a [route] header)", source=self.source)
+        self.check_keys("route", head, "[route]")
+        length = self.num(head, "length_m", "[route]", positive=True)
+        default = (
+            kmh_to_mps(self.num(head, "default_speed_limit_kmh", "[route]", positive=True))
+            if "default_speed_limit_kmh" in head
+            else kmh_to_mps(50.0)
+        )
+        smoothing = (
+            self.num(head, "smoothing_m", "[route]", positive=True)
+            if "smoothing_m" in head
+            else 15.0
+        )
+        return head, length, default, smoothing
 
-    limits = []
-    prev_end = None
-    for i, seg in enumerate(entries("speed_limit")):
-        where = f"[[speed_limit]] #{i + 1}"
-        check_keys("speed_limit", seg, where)
-        a = num(seg, "start_m", where, nonneg=True)
-        b = num(seg, "end_m", where, positive=True)
-        v = num(seg, "limit_kmh", where)
-        if v <= 0:
-            raise InputError(f"{where}: limit_kmh must be positive, got {v}", source=source)
-        if b <= a:
-            raise InputError(
-                f"{where}: end_m ({b:g}) must be greater than start_m ({a:g})", source=source
-            )
-        if b > length + 1e-9:
-            raise InputError(
-                f"{where}: end_m ({b:g}) is beyond the route end ({length:g} m)", source=source
-            )
-        if prev_end is not None and a < prev_end - 1e-9:
-            raise InputError(
-                f"{where}: starts at {a:g} m, before the previous segment ends ({prev_end:g} m); "
-                "segments must be sorted and must not overlap",
-                source=source,
-            )
-        prev_end = b
-        limits.append((a, b, kmh_to_mps(v)))
-
-    stops = []
-    prev = 0.0
-    for i, st in enumerate(entries("stop")):
-        where = f"[[stop]] #{i + 1}"
-        check_keys("stop", st, where)
-        x = num(st, "position_m", where, positive=True)
-        dwell = num(st, "dwell_s", where, nonneg=True) if "dwell_s" in st else 0.0
-        if x >= length - 1e-9:
-            raise InputError(
-                f"{where}: position_m ({x:g}) is at or beyond the route end "
-                f"({length:g} m); the trip ends at rest anyway",
-                source=source,
-            )
-        prev = after_previous(x, prev, where, "stop")
-        stops.append((x, dwell))
-
-    lights = []
-    prev = 0.0
-    for i, lt in enumerate(entries("light")):
-        where = f"[[light]] #{i + 1}"
-        check_keys("light", lt, where)
-        x = num(lt, "position_m", where, positive=True)
-        green = num(lt, "green_s", where, positive=True)
-        amber = num(lt, "amber_s", where, nonneg=True) if "amber_s" in lt else 3.0
-        red = num(lt, "red_s", where, nonneg=True)
-        offset = num(lt, "offset_s", where) if "offset_s" in lt else 0.0
-        if "cycle_s" in lt:
-            c = num(lt, "cycle_s", where, positive=True)
-            if abs(c - (green + amber + red)) > 1e-6 * c:
+    def limits(self, length: float) -> list[tuple[float, float, float]]:
+        """``[[speed_limit]]``: sorted, non-overlapping segments ``(start_m, end_m, mps)``."""
+        limits = []
+        prev_end = None
+        for i, seg in enumerate(self.entries("speed_limit")):
+            where = f"[[speed_limit]] #{i + 1}"
+            self.check_keys("speed_limit", seg, where)
+            a = self.num(seg, "start_m", where, nonneg=True)
+            b = self.num(seg, "end_m", where, positive=True)
+            v = self.num(seg, "limit_kmh", where)
+            if v <= 0:
                 raise InputError(
-                    f"{where}: cycle_s ({c:g}) must equal green_s + amber_s + red_s "
-                    f"({green + amber + red:g}); fix one of them or drop cycle_s",
-                    source=source,
+                    f"{where}: limit_kmh must be positive, got {v}", source=self.source
                 )
-        if not 1.0 < x < length - 1.0:
-            raise InputError(
-                f"{where}: position_m ({x:g}) must lie inside the route, more than 1 m from "
-                f"its ends (0 and {length:g} m)",
-                source=source,
-            )
-        prev = after_previous(x, prev, where, "light")
-        near = [p for p, _ in stops if abs(p - x) <= 1.0]
-        if near:
-            raise InputError(
-                f"{where}: position_m ({x:g}) is within 1 m of the stop sign at {near[0]:g} m; "
-                "a light and a stop sign cannot share a position",
-                source=source,
-            )
-        name = lt.get("name", "")
-        if not isinstance(name, str):
-            raise InputError(f"{where}: name must be a string, got {name!r}", source=source)
-        lights.append(TrafficLight(x, green, amber, red, offset, name))
+            if b <= a:
+                raise InputError(
+                    f"{where}: end_m ({b:g}) must be greater than start_m ({a:g})",
+                    source=self.source,
+                )
+            if b > length + 1e-9:
+                raise InputError(
+                    f"{where}: end_m ({b:g}) is beyond the route end ({length:g} m)",
+                    source=self.source,
+                )
+            if prev_end is not None and a < prev_end - 1e-9:
+                raise InputError(
+                    f"{where}: starts at {a:g} m, before the previous segment ends "
+                    f"({prev_end:g} m); segments must be sorted and must not overlap",
+                    source=self.source,
+                )
+            prev_end = b
+            limits.append((a, b, kmh_to_mps(v)))
+        return limits
 
-    elev = data.get("elevation", {})
-    if not isinstance(elev, dict):
-        raise InputError(
-            "[elevation] must be a table with distance_m = [...] and elevation_m = [...]",
-            source=source,
-        )
-    check_keys("elevation", elev, "[elevation]")
+    def stops(self, length: float) -> list[tuple[float, float]]:
+        """``[[stop]]``: ``(position_m, dwell_s)``, sorted, inside the route."""
+        stops = []
+        prev = 0.0
+        for i, st in enumerate(self.entries("stop")):
+            where = f"[[stop]] #{i + 1}"
+            self.check_keys("stop", st, where)
+            x = self.num(st, "position_m", where, positive=True)
+            dwell = self.num(st, "dwell_s", where, nonneg=True) if "dwell_s" in st else 0.0
+            if x >= length - 1e-9:
+                raise InputError(
+                    f"{where}: position_m ({x:g}) is at or beyond the route end "
+                    f"({length:g} m); the trip ends at rest anyway",
+                    source=self.source,
+                )
+            prev = self.after_previous(x, prev, where, "stop")
+            stops.append((x, dwell))
+        return stops
 
-    def numbers(key):
-        values = elev.get(key, [])
-        if not isinstance(values, list) or not all(is_finite(x) for x in values):
-            raise InputError(
-                f"[elevation]: {key} must be a list of numbers, got {values!r}", source=source
-            )
-        return tuple(float(x) for x in values)
+    def lights(self, length: float, stops) -> list[TrafficLight]:
+        """``[[light]]``: sorted, inside the route, not at a stop sign."""
+        lights = []
+        prev = 0.0
+        for i, lt in enumerate(self.entries("light")):
+            where = f"[[light]] #{i + 1}"
+            self.check_keys("light", lt, where)
+            x = self.num(lt, "position_m", where, positive=True)
+            green = self.num(lt, "green_s", where, positive=True)
+            amber = self.num(lt, "amber_s", where, nonneg=True) if "amber_s" in lt else 3.0
+            red = self.num(lt, "red_s", where, nonneg=True)
+            offset = self.num(lt, "offset_s", where) if "offset_s" in lt else 0.0
+            if "cycle_s" in lt:
+                c = self.num(lt, "cycle_s", where, positive=True)
+                if abs(c - (green + amber + red)) > 1e-6 * c:
+                    raise InputError(
+                        f"{where}: cycle_s ({c:g}) must equal green_s + amber_s + red_s "
+                        f"({green + amber + red:g}); fix one of them or drop cycle_s",
+                        source=self.source,
+                    )
+            if not 1.0 < x < length - 1.0:
+                raise InputError(
+                    f"{where}: position_m ({x:g}) must lie inside the route, more than 1 m from "
+                    f"its ends (0 and {length:g} m)",
+                    source=self.source,
+                )
+            prev = self.after_previous(x, prev, where, "light")
+            near = [p for p, _ in stops if abs(p - x) <= 1.0]
+            if near:
+                raise InputError(
+                    f"{where}: position_m ({x:g}) is within 1 m of the stop sign at {near[0]:g} m; "
+                    "a light and a stop sign cannot share a position",
+                    source=self.source,
+                )
+            name = lt.get("name", "")
+            if not isinstance(name, str):
+                raise InputError(
+                    f"{where}: name must be a string, got {name!r}", source=self.source
+                )
+            lights.append(TrafficLight(x, green, amber, red, offset, name))
+        return lights
 
-    d = numbers("distance_m")
-    e = numbers("elevation_m")
-    if len(d) != len(e):
-        raise InputError(
-            f"[elevation]: distance_m has {len(d)} values, elevation_m {len(e)}", source=source
-        )
-    if d:
-        if len(d) < 2 or np.any(np.diff(d) <= 0):
+    def elevation(self, length: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """``[elevation]``: distances and elevations covering the route, grades ≤ 30 %."""
+        elev = self.data.get("elevation", {})
+        if not isinstance(elev, dict):
             raise InputError(
-                "[elevation]: distance_m must have ≥ 2 strictly increasing values", source=source
+                "[elevation] must be a table with distance_m = [...] and elevation_m = [...]",
+                source=self.source,
             )
-        if d[0] > 0 or d[-1] < length:
+        self.check_keys("elevation", elev, "[elevation]")
+
+        def numbers(key):
+            values = elev.get(key, [])
+            if not isinstance(values, list) or not all(is_finite(x) for x in values):
+                raise InputError(
+                    f"[elevation]: {key} must be a list of numbers, got {values!r}",
+                    source=self.source,
+                )
+            return tuple(float(x) for x in values)
+
+        d = numbers("distance_m")
+        e = numbers("elevation_m")
+        if len(d) != len(e):
             raise InputError(
-                f"[elevation]: distance_m must cover 0 to {length:g} m (got {d[0]:g} to {d[-1]:g})",
-                source=source,
+                f"[elevation]: distance_m has {len(d)} values, elevation_m {len(e)}",
+                source=self.source,
             )
-        g = np.abs(np.diff(e) / np.diff(d))
-        if g.max() > 0.3:
-            k = int(g.argmax())
-            raise InputError(
-                f"[elevation]: grade {g[k] * 100:.0f} % between {d[k]:g} and "
-                f"{d[k + 1]:g} m is beyond 30 %; check the units",
-                source=source,
-            )
+        if d:
+            if len(d) < 2 or np.any(np.diff(d) <= 0):
+                raise InputError(
+                    "[elevation]: distance_m must have ≥ 2 strictly increasing values",
+                    source=self.source,
+                )
+            if d[0] > 0 or d[-1] < length:
+                raise InputError(
+                    f"[elevation]: distance_m must cover 0 to {length:g} m "
+                    f"(got {d[0]:g} to {d[-1]:g})",
+                    source=self.source,
+                )
+            g = np.abs(np.diff(e) / np.diff(d))
+            if g.max() > 0.3:
+                k = int(g.argmax())
+                raise InputError(
+                    f"[elevation]: grade {g[k] * 100:.0f} % between {d[k]:g} and "
+                    f"{d[k + 1]:g} m is beyond 30 %; check the units",
+                    source=self.source,
+                )
+        return d, e
+
+
+def read_route_text(text: str, source: str = "<route>") -> Route:
+    """Parse and validate route TOML text; errors name the table, entry and key."""
+    r = _RouteReader(text, source)
+    head, length, default, smoothing = r.head()
+    stops = r.stops(length)
+    d, e = r.elevation(length)
     return Route(
         name=str(head.get("name", Path(source).stem)),
         length_m=length,
-        limits=tuple(limits),
+        limits=tuple(r.limits(length)),
         default_limit_mps=default,
         stops=tuple(stops),
         elevation_distance_m=d,
@@ -423,5 +462,5 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         source=source,
         description=str(head.get("description", "")),
         synthetic=bool(head.get("synthetic", False)),
-        lights=tuple(lights),
+        lights=tuple(r.lights(length, stops)),
     )
