@@ -218,7 +218,7 @@ def test_cli_simulate_forward(tmp_path):
 @pytest.mark.slow
 def test_replan_carries_the_polarisation_in_plant_and_horizon(rc):
     """The closed loop's plant steps (SOC, u1, u2) like evplan.simulate of its trace, and
-    undisturbed it reproduces the plan (as for R-int, tests/test_replan.py)."""
+    undisturbed it reproduces the plan (as for R-int, tests/test_ocp_replan.py)."""
     from evplan.ocp.replan import replan
     from evplan.routes import load_route
 

@@ -3,10 +3,14 @@
 from __future__ import annotations
 
 import json
+import subprocess
+import sys
+from pathlib import Path
 
 import pandas as pd
 import pytest
 
+import evplan
 from evplan.cli import main
 from evplan.cycles import available
 from evplan.model import available_vehicles
@@ -62,3 +66,105 @@ def test_bad_input_one_line_error_nothing_written(tmp_path, capsys, args):
     assert err.startswith("evplan: error: ") and err.count("\n") == 1
     assert "Traceback" not in err
     assert not out.exists()
+
+
+def test_cli_prints_one_depletion_warning(tmp_path, capsys):
+    from conftest import vehicle_dict
+
+    from evplan.model import vehicle_from_dict, vehicle_to_toml
+
+    d = vehicle_dict(**{"battery.cell_capacity_ah": 0.9})
+    path = tmp_path / "small.toml"
+    path.write_text(vehicle_to_toml(vehicle_from_dict(d)))
+    code = main(["simulate", "--vehicle", str(path), "--cycle", "udds"])
+    err = capsys.readouterr().err
+    assert code == 0
+    assert sum("warning: battery depleted" in line for line in err.splitlines()) == 1
+
+
+@pytest.mark.parametrize(
+    "argv",
+    [
+        ["pareto", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--points", "0"],
+        ["pareto", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--points", "-3"],
+        [
+            "optimize",
+            "--vehicle",
+            "nissan_leaf_30kwh",
+            "--cycle",
+            "nedc",
+            "--max-acceleration-mps2",
+            "0",
+        ],
+        [
+            "optimize",
+            "--vehicle",
+            "nissan_leaf_30kwh",
+            "--cycle",
+            "udds",
+            "--mode",
+            "same-stops",
+            "--trip-time-s",
+            "-5",
+        ],
+    ],
+)
+def test_bad_planner_arguments_fail_at_once(argv, capsys):
+    import time
+
+    t0 = time.perf_counter()
+    assert main(argv) == 2
+    assert time.perf_counter() - t0 < 5  # refused before solving anything
+    assert capsys.readouterr().err.startswith("evplan: error:")
+
+
+def test_version_and_exit_code_documentation():
+    out = subprocess.run(
+        [sys.executable, "-m", "evplan", "--version"], capture_output=True, text=True, check=True
+    )
+    assert out.stdout.strip() == f"evplan {evplan.__version__}"
+    helptext = subprocess.run(
+        [sys.executable, "-m", "evplan", "--help"], capture_output=True, text=True, check=True
+    ).stdout
+    assert "Exit codes" in helptext
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_cli_optimize_writes_the_contract(tmp_path):
+    out = tmp_path / "opt"
+    assert (
+        main(["optimize", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out", str(out)])
+        == 0
+    )
+    prof = evplan.load_cycle(str(out / "profile.csv"))
+    assert prof.duration_s == pytest.approx(1180)
+    s = json.loads((out / "summary.json").read_text())
+    for k in (
+        "success",
+        "status",
+        "duration_s",
+        "distance_m",
+        "predicted_soc_drop",
+        "soc_drop",
+        "baseline_soc_drop",
+        "saving_percent",
+        "solve_time_s",
+    ):
+        assert k in s
+    assert s["success"] and s["saving_percent"] > 0
+    assert (out / "eco_driving.pdf").stat().st_size > 10_000
+
+
+@pytest.mark.slow
+def test_example_script_runs(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(ROOT / "examples" / "eco_driving.py"), str(tmp_path / "eco")],
+        capture_output=True,
+        text=True,
+        timeout=900,
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "NEDC saving" in proc.stdout

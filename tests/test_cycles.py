@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import dataclasses
+import warnings
 
 import numpy as np
 import pytest
+from conftest import make_vehicle
 
+import evplan
 from evplan.cycles import (
     NREL_CLASS3_TARGETS,
     DriveCycle,
@@ -21,7 +24,7 @@ from evplan.cycles import (
     synthesize,
 )
 from evplan.cycles.io import sha256
-from evplan.errors import InputError
+from evplan.errors import EvplanWarning, InputError
 from evplan.units import kmh_to_mps, mph_to_mps
 
 PACKAGED = available()
@@ -251,3 +254,69 @@ def test_synthesiser_matches_targets_and_is_drivable(targets):
 def test_synthesiser_rejects_infeasible_targets():
     with pytest.raises(InputError, match="infeasible"):
         synthesize(SynthesisTargets(duration_s=600, distance_m=20_000, max_speed_mps=20))
+
+
+G = 9.8066
+
+
+def _elevation_csv(tmp_path, t, v, z, name="trip.csv"):
+    rows = "\n".join(f"{a:.3f},{b:.6f},{c:.6f}" for a, b, c in zip(t, v, z, strict=True))
+    p = tmp_path / name
+    p.write_text("time_s,speed_mps,elevation_m\n" + rows + "\n")
+    return p
+
+
+def test_grade_work_equals_m_g_dz_for_an_elevation_cycle(tmp_path):
+    """Was: tan instead of sin, and the slope averaged twice (smeared, halved at stops)."""
+    t = np.arange(0, 301.0)
+    # accelerate, cruise, a stop around t = 110 s in the middle of the climb, cruise, brake
+    v = np.clip(np.minimum.reduce([t / 4, (300 - t) / 4, np.abs(t - 110) / 2 - 5]), 0, 12.0)
+    d = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))])
+    z = 200 + 30 * np.sin(d / d[-1] * 2.5) + 0.002 * d  # hilly, net climb
+    veh = make_vehicle()
+    for window in (0.0, 100.0):
+        cyc = read_csv(_elevation_csv(tmp_path, t, v, z), elevation_window_m=window)
+        res = evplan.simulate(veh, cyc)
+        dz = cyc.elevation_m[-1] - cyc.elevation_m[0]
+        assert dz == pytest.approx(z[-1] - z[0], abs=2e-6)  # net climb kept (CSV: 6 decimals)
+        assert res.audit["grade_wh"] == pytest.approx(1234.5 * G * dz / 3600, rel=1e-9)
+
+
+def test_noisy_gps_elevation_is_accepted_and_smoothed(tmp_path):
+    """Was: refused with 'use a *_percent column'."""
+    rng = np.random.default_rng(7)
+    t = np.arange(0, 601.0)
+    v = np.full(t.size, 1.4)
+    v[0] = 0
+    d = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))])
+    z = 50 + 0.03 * d + rng.normal(0, 0.3, t.size)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        cyc = read_csv(_elevation_csv(tmp_path, t, v, z))
+    assert np.abs(cyc.interval_grade).max() < 0.1  # the raw noise is ±40 % grade
+    assert any("smoothed" in n for n in cyc.notes)
+    assert all(issubclass(w.category, EvplanWarning) for w in caught)
+
+
+def test_climb_at_rest_is_removed_with_a_warning(tmp_path):
+    t = np.arange(0, 41.0)
+    v = np.where((t > 10) & (t < 30), 0.0, 5.0)
+    v[0] = 0
+    z = np.where(t >= 20, 150.0, 100.0)  # a 50 m lift while standing
+    with pytest.warns(EvplanWarning, match="50.00 m of change while standing still"):
+        cyc = read_csv(_elevation_csv(tmp_path, t, v, z))
+    assert cyc.elevation_m[-1] - cyc.elevation_m[0] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_impossible_elevation_names_the_column(tmp_path):
+    t = np.arange(0, 5.0)
+    p = _elevation_csv(tmp_path, t, [0, 1, 1, 1, 0], [0, 0, 30, 60, 60])
+    with pytest.raises(InputError, match=r"elevation_m.*no road is that steep"):
+        read_csv(p, elevation_window_m=0)
+
+
+def test_absurd_wind_is_an_input_error(tmp_path):
+    p = tmp_path / "wind.csv"
+    p.write_text("time_s,speed_mps,wind_speed_mps\n0,0,0\n1,1,1000\n")
+    with pytest.raises(InputError, match=r"line 3.*wind speed 1000"):
+        read_csv(p)

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from conftest import make_vehicle, vehicle_dict
 
+from evplan.cli import main
 from evplan.errors import InputError
 from evplan.model import (
     PARAMETER_NAMES,
@@ -130,3 +131,41 @@ def test_load_vehicle_by_path_and_bad_name(tmp_path):
         load_vehicle("nissan_leaf")
     with pytest.raises(InputError, match="no such file"):
         load_vehicle(str(tmp_path / "missing.toml"))
+
+
+def _toml(tmp_path, text, name="v.toml", encoding="utf-8"):
+    p = tmp_path / name
+    p.write_bytes(text.encode(encoding))
+    return str(p)
+
+
+def _leaf_text():
+    from importlib import resources
+
+    return (
+        resources.files("evplan.model") / "data" / "vehicles" / "nissan_leaf_30kwh.toml"
+    ).read_text()
+
+
+@pytest.mark.parametrize(
+    ("edit", "encoding", "match"),
+    [
+        (lambda s: s.replace("Nissan", "Nißan"), "latin-1", "not UTF-8"),
+        (lambda s: s.replace("3.30, 3.45", '"3.30", 3.45'), "utf-8", r"cell_ocv_v\[0\]"),
+        (
+            lambda s: s.replace("loss_scale = 1.0", "loss_scale = 1.0\nmap_torque_points = 2.5"),
+            "utf-8",
+            "whole number",
+        ),
+        (lambda s: s.replace("min_soc = 0.0", "min_soc = 1.0"), "utf-8", "must be below max_soc"),
+    ],
+)
+def test_bad_vehicle_files_give_one_line_errors(tmp_path, capsys, edit, encoding, match):
+    path = _toml(tmp_path, edit(_leaf_text()), encoding=encoding)
+    code = main(["simulate", "--vehicle", path, "--cycle", "udds"])
+    err = capsys.readouterr().err
+    assert code == 2
+    assert len(err.strip().splitlines()) == 1
+    assert err.startswith("evplan: error:")
+    assert path in err
+    assert __import__("re").search(match, err)

@@ -1,4 +1,4 @@
-"""Regenerate the FASTSim reference data that ``tests/test_fastsim_import.py`` compares with.
+"""Regenerate the FASTSim reference data that ``tests/test_importers_fastsim.py`` compares with.
 
 Run (needs ``pip install fastsim==3.1.0``; evplan itself never imports fastsim)::
 

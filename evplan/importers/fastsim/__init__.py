@@ -6,7 +6,7 @@ gear ratio and a battery with an energy-based SOC and a one-way efficiency. evpl
 not need FASTSim installed: the file is YAML and PyYAML reads it.
 
 What maps **exactly** (wheel and motor-shaft power then agree with FASTSim's at every
-step of a cycle, to round-off; see ``tests/test_fastsim_import.py``):
+step of a cycle, to round-off; see ``tests/test_importers_fastsim.py``):
 
 * ``mass_kilograms``, ``chassis.drag_coef``, ``frontal_area_square_meters``,
   ``wheel_rr_coef``, ``wheel_radius_meters``, ``wheel_inertia × num_wheels``;

@@ -148,7 +148,10 @@ def test_cli_refuses_speed_limits_without_a_log(tmp_path, capsys):
         str(tmp_path / "o"),
     ]
     assert main(args) == 2
-    assert "--speed-limits: a speed-limit table applies to a route given as a GPX" in capsys.readouterr().err
+    assert (
+        "--speed-limits: a speed-limit table applies to a route given as a GPX"
+        in capsys.readouterr().err
+    )
 
 
 @pytest.mark.slow

@@ -1,148 +1,28 @@
-"""The symbolic model and the simulator: analytic cases, closure, consistency."""
+"""The simulator (evplan.model.simulate): coulomb counting, energy closure, battery limits,
+depletion, batches equal single runs, the public contract."""
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 from conftest import FLAT_OCV, constant_cycle, make_vehicle
 
 import evplan
 from evplan.cycles import DriveCycle, available, load
-from evplan.errors import BatteryPowerError
+from evplan.errors import BatteryPowerError, InputError
 from evplan.model import model_functions, simulate, simulate_batch
-from evplan.model.equations import BATTERY_OUTPUTS, POWER_FLOW_OUTPUTS
+from evplan.model.equations import (
+    BATTERY_OUTPUTS,
+    POWER_FLOW_OUTPUTS,
+)
+from evplan.model.params import PARAMETER_NAMES
 from evplan.model.simulate import AUDIT_PARTS
-
-G = 9.8066
-RHO = 1.187
-
-
-def flow(vehicle, v, a=0.0, grade=0.0, wind=0.0) -> dict:
-    fns = model_functions(vehicle)
-    out = fns.power_flow(v, a, grade, wind, vehicle.parameter_vector())
-    return {n: float(x) for n, x in zip(POWER_FLOW_OUTPUTS, out, strict=True)}
 
 
 def battery(vehicle, soc, p_w) -> dict:
     fns = model_functions(vehicle)
     out = fns.battery(soc, p_w, vehicle.parameter_vector())
     return {n: float(x) for n, x in zip(BATTERY_OUTPUTS, out, strict=True)}
-
-
-def physics_loss(vehicle, torque, omega):
-    m = vehicle.motor
-    return (
-        m.copper_loss_coefficient_w_per_nm2 * torque**2
-        + m.iron_loss_coefficient_w_per_radps * omega
-        + m.windage_loss_coefficient_w_per_radps3 * omega**3
-    )
-
-
-# ------------------------------------------------------------ road and driveline
-def test_constant_speed_flat_road_matches_closed_form(vehicle):
-    v = 23.7
-    f = flow(vehicle, v)
-    b = vehicle.body
-    force = (
-        b.rolling_resistance_coefficient * b.mass_kg * G
-        + 0.5 * RHO * b.drag_coefficient * b.frontal_area_m2 * v**2
-    )
-    assert f["tractive_force_n"] == pytest.approx(force, rel=1e-12)
-    assert f["wheel_power_w"] == pytest.approx(force * v, rel=1e-12)
-    ratio = 7.31 * 1.13
-    assert f["motor_speed_radps"] == pytest.approx(v / 0.3123 * ratio, rel=1e-12)
-    assert f["motor_torque_nm"] == pytest.approx(force * 0.3123 / (ratio * 0.953), rel=1e-12)
-    assert f["motor_mechanical_power_w"] == pytest.approx(force * v / 0.953, rel=1e-12)
-    # the 2-D B-spline lookup reproduces the tabulated physics loss model closely
-    expected_loss = physics_loss(vehicle, f["motor_torque_nm"], f["motor_speed_radps"])
-    assert f["motor_loss_w"] == pytest.approx(expected_loss, rel=2e-3)
-    assert f["battery_power_w"] == pytest.approx(
-        f["motor_mechanical_power_w"] + f["motor_loss_w"] + 333.0, rel=1e-12
-    )
-
-
-def test_pure_grade_force():
-    veh = make_vehicle(
-        **{"body.drag_coefficient": 1e-12, "body.rolling_resistance_coefficient": 0.0}
-    )
-    grade = 0.083
-    f = flow(veh, 4.0, grade=grade)
-    assert f["grade_force_n"] == pytest.approx(1234.5 * G * np.sin(np.arctan(grade)), rel=1e-12)
-    assert f["tractive_force_n"] == pytest.approx(f["grade_force_n"], rel=1e-6)
-    veh2 = make_vehicle()
-    f2 = flow(veh2, 4.0, grade=grade)
-    assert f2["rolling_force_n"] == pytest.approx(
-        0.0097 * 1234.5 * G * np.cos(np.arctan(grade)), rel=1e-12
-    )
-
-
-def test_wind_adds_to_airspeed(vehicle):
-    k = 0.5 * RHO * 0.291 * 2.17
-    assert flow(vehicle, 10.0, wind=5.0)["aero_force_n"] == pytest.approx(k * 15**2, rel=1e-12)
-    assert flow(vehicle, 10.0, wind=-14.0)["aero_force_n"] == pytest.approx(-k * 4**2, rel=1e-12)
-
-
-def test_effective_mass_includes_rotating_inertia(vehicle):
-    a = 1.3
-    f = flow(vehicle, 10.0, a=a)
-    ratio = 7.31 * 1.13
-    m_eff = 1234.5 + 2.9 / 0.3123**2 + 0.047 * ratio**2 / 0.3123**2
-    assert f["inertia_force_n"] == pytest.approx(m_eff * a, rel=1e-12)
-
-
-def test_driveline_losses_point_the_right_way(vehicle):
-    trac = flow(vehicle, 15.0, a=0.8)
-    assert trac["motor_mechanical_power_w"] == pytest.approx(trac["wheel_power_w"] / 0.953)
-    assert trac["driveline_loss_w"] > 0
-    brake = flow(vehicle, 15.0, a=-0.8)
-    assert brake["wheel_power_w"] < 0
-    assert brake["motor_mechanical_power_w"] == pytest.approx(0.953 * brake["wheel_power_w"])
-    assert brake["driveline_loss_w"] > 0
-    assert brake["friction_brake_power_w"] == pytest.approx(0, abs=1e-6)  # round-off only
-
-
-def test_regen_gain_splits_braking_with_friction():
-    veh = make_vehicle(**{"driveline.regen_gain": 0.4})
-    f = flow(veh, 12.0, a=-0.7)
-    assert f["friction_brake_power_w"] == pytest.approx(-0.6 * f["wheel_power_w"], rel=1e-12)
-    assert f["motor_mechanical_power_w"] == pytest.approx(
-        0.4 * 0.953 * f["wheel_power_w"], rel=1e-12
-    )
-
-
-def test_regen_beyond_motor_torque_goes_to_friction(vehicle):
-    f = flow(vehicle, 5.0, a=-9.0)  # hard braking at low speed: torque-limited regen
-    assert f["motor_torque_nm"] == pytest.approx(-f["motor_torque_limit_nm"])
-    assert f["friction_brake_power_w"] > 0
-    assert f["torque_shortfall_nm"] == 0  # braking is never a trace miss
-
-
-def test_motor_torque_limit_is_min_of_torque_and_power(vehicle):
-    low = flow(vehicle, 3.0)
-    assert low["motor_torque_limit_nm"] == pytest.approx(271.0)
-    high = flow(vehicle, 35.0)
-    assert high["motor_torque_limit_nm"] == pytest.approx(83000.0 / high["motor_speed_radps"])
-
-
-def test_standstill_draws_only_auxiliaries(vehicle):
-    f = flow(vehicle, 0.0, grade=0.1)
-    assert f["battery_power_w"] == pytest.approx(333.0)
-    assert f["motor_loss_w"] == pytest.approx(0.0, abs=1e-9)
-
-
-# ----------------------------------------------------------------- battery
-@pytest.mark.parametrize("p_w", [-60e3, -5e3, 0.0, 1e3, 42e3, 150e3])
-@pytest.mark.parametrize("soc", [0.0, 0.37, 1.0])
-def test_current_satisfies_the_power_equation(vehicle, p_w, soc):
-    b = battery(vehicle, soc, p_w)
-    r = 97 / 3 * 0.00213
-    i = b["battery_current_a"]
-    assert b["ocv_v"] * i == pytest.approx(i**2 * r + p_w, abs=1e-6 * max(abs(p_w), 1.0))
-    assert b["terminal_voltage_v"] == pytest.approx(b["ocv_v"] - i * r, rel=1e-12)
-    assert b["battery_loss_w"] == pytest.approx(i**2 * r, rel=1e-12)
-    ocv_expected = 97 * np.interp(soc, [0, 0.5, 1], [3.41, 3.72, 4.11])
-    assert b["ocv_v"] == pytest.approx(ocv_expected, rel=1e-12)
 
 
 def test_constant_current_soc_drop_by_coulomb_counting():
@@ -210,7 +90,6 @@ def test_weak_motor_reports_trace_misses_without_clipping():
     assert simulate(make_vehicle(), load("udds")).summary["trace_miss_steps"] == 0
 
 
-# --------------------------------------------------------------- simulation
 @pytest.mark.parametrize("name", available())
 def test_energy_audit_agrees_with_independent_integrals(name):
     """The audit against integrals computed here from the cycle, the parameters and the
@@ -300,37 +179,6 @@ def test_mapped_evaluation_equals_a_python_loop(vehicle):
     np.testing.assert_allclose(ts["soc"], socs, rtol=1e-13)
 
 
-def test_casadi_jacobians_match_finite_differences(vehicle):
-    fns = model_functions(vehicle)
-    v, a, p = ca.SX.sym("v"), ca.SX.sym("a"), ca.SX.sym("p", len(vehicle.parameter_vector()))
-    pb = fns.power_flow(v, a, 0.0, 0.0, p)[POWER_FLOW_OUTPUTS.index("battery_power_w")]
-    soc = ca.SX.sym("soc")
-    cur = fns.battery(soc, pb, p)[0]
-    x = ca.vertcat(v, a, soc, p)
-    jac = ca.Function("j", [x], [ca.jacobian(cur, x), cur])
-    p0 = vehicle.parameter_vector()
-    for v0, a0, s0 in [(12.3, 0.41, 0.77), (27.1, -0.23, 0.41), (5.5, 1.1, 0.93)]:
-        x0 = np.concatenate([[v0, a0, s0], p0])
-        J = np.asarray(jac(x0)[0]).ravel()
-        for i in range(x0.size):
-            h = 1e-6 * max(abs(x0[i]), 1e-3)
-            xp, xm = x0.copy(), x0.copy()
-            xp[i] += h
-            xm[i] -= h
-            fd = (float(jac(xp)[1]) - float(jac(xm)[1])) / (2 * h)
-            assert J[i] == pytest.approx(fd, rel=2e-4, abs=1e-7), f"d current / d x[{i}]"
-
-
-def test_no_nan_or_inf_at_standstill_and_soc_bounds(vehicle):
-    for v, a in [(0.0, 0.0), (0.0, 1.0), (1e-9, 0.0), (1e-9, -3.0)]:
-        assert all(np.isfinite(list(flow(vehicle, v, a).values())))
-    for soc in [-0.01, 0.0, 1.0, 1.01]:
-        for p_w in [-50e3, 0.0, 50e3]:
-            assert all(np.isfinite(list(battery(vehicle, soc, p_w).values())))
-    res = simulate(vehicle, load("udds"), initial_soc=1.0)
-    assert np.isfinite(res.timeseries.drop(columns=["trace_miss", "at_max_soc"]).to_numpy()).all()
-
-
 def test_batch_equals_individual_simulations(vehicle):
     masses = [1011.0, 1777.0, 2466.0]
     cyc = load("udds")
@@ -362,3 +210,177 @@ def test_public_contract(vehicle):
     assert 0 < res.summary["final_soc"] < 1
     assert res.timeseries["soc"].between(0, 1).all()
     assert isinstance(res.audit, dict)
+
+
+def _ramp_cycle(speed, seconds, grade=0.0, wind=0.0, dt=1.0):
+    """Accelerate from rest over 5 s, cruise, brake to rest over 5 s."""
+    t = np.arange(0.0, seconds + dt / 2, dt)
+    v = np.full(t.size, speed)
+    ramp = np.minimum(1.0, np.minimum(t, t[-1] - t) / 5.0)
+    return DriveCycle(
+        name="ramp",
+        time_s=t,
+        speed_mps=v * ramp,
+        grade=np.full(t.size, grade),
+        wind_speed_mps=np.full(t.size, wind),
+    )
+
+
+def _variant_value(veh, name):
+    base = veh.get(name) if "." in name else None
+    special = {
+        "battery.initial_soc": 0.8,
+        "battery.min_soc": 0.05,
+        "battery.max_soc": 0.95,
+        "driveline.regen_gain": 0.7,
+        "driveline.transmission_efficiency": 0.91,
+        "battery.charge_efficiency": 0.95,
+        "battery.discharge_efficiency": 0.96,
+        "environment.gravity_mps2": 9.75,
+        "environment.air_density_kgpm3": 1.05,
+        "motor.loss_scale": 1.4,
+        "motor.max_speed_rpm": 6000.0,  # below US06's demand: speed misses differ
+        "battery.max_discharge_power_w": 40000.0,  # binding on US06: power misses differ
+        "battery.max_charge_power_w": 15000.0,
+    }
+    return special.get(name, base * 1.37 if base else 0.5)
+
+
+def test_downhill_from_full_never_charges_past_max_soc():
+    """Was: SOC 1.067 after 8 km at -8 % from a full pack."""
+    veh = make_vehicle(**{"battery.initial_soc": 0.99, "battery.max_soc": 0.995})
+    res = evplan.simulate(veh, _ramp_cycle(10.0, 800, grade=-0.08))
+    soc = res.timeseries["soc"]
+    assert soc.max() <= 0.995 + 1e-15
+    assert soc.iloc[-1] == pytest.approx(0.995, abs=1e-9)  # it fills up, then stays full
+    s = res.summary
+    assert s["time_at_max_soc_s"] > 500
+    assert s["soc_limit_friction_wh"] > 100
+    assert s["soc_limit_friction_wh"] <= res.audit["friction_brake_wh"] + 1e-9
+    assert res.audit["closure_relative_error"] < 1e-9
+    assert any("battery full" in w for w in s["warnings"])
+    # at the limit the battery takes nothing net: regeneration covers only auxiliaries/losses
+    ts = res.timeseries
+    full_before = ts["soc"].shift(1) >= 0.995 - 1e-12
+    assert (ts.loc[full_before, "battery_current_a"] > -1e-6).all()
+    assert full_before.sum() > 500
+
+
+def test_tail_wind_from_full_is_bounded_too():
+    veh = make_vehicle(**{"battery.initial_soc": 1.0})
+    # a strong tail wind pushes the vehicle: the motor brakes to hold the speed
+    res = evplan.simulate(veh, _ramp_cycle(5.0, 600, wind=-40.0))
+    assert res.timeseries["soc"].max() <= 1.0
+    assert res.summary["time_at_max_soc_s"] > 0
+
+
+def test_soc_limit_does_not_touch_a_run_that_never_reaches_it(vehicle):
+    base = evplan.simulate(vehicle, evplan.load_cycle("udds"))
+    assert base.summary["time_at_max_soc_s"] == 0
+    assert base.summary["soc_limit_friction_wh"] == 0
+
+
+def test_empty_battery_stops_the_run_with_range():
+    """Was: SOC -234 % with exit 0 and 'trace misses 0'."""
+    veh = make_vehicle(**{"battery.cell_capacity_ah": 0.9, "battery.min_soc": 0.15})
+    cyc = evplan.load_cycle("udds")
+    res = evplan.simulate(veh, cyc)
+    s = res.summary
+    assert s["depleted"] and not s["completed"]
+    assert res.timeseries["soc"].min() >= 0.15
+    assert s["final_soc"] >= 0.15
+    t_last = res.timeseries["time_s"].iloc[-1]
+    assert t_last <= s["depleted_at_s"] <= t_last + 1.0 + 1e-9
+    d_last = res.timeseries["distance_m"].iloc[-1]
+    assert d_last <= s["range_m"] <= d_last + 30.0
+    assert s["range_m"] < cyc.total_distance_m
+    assert s["distance_m"] == pytest.approx(d_last)
+    assert res.audit["closure_relative_error"] < 1e-9
+    assert any("depleted" in w for w in s["warnings"])
+
+
+def test_initial_soc_outside_the_limits_is_an_input_error(vehicle):
+    with pytest.raises(InputError, match="min_soc"):
+        make_vehicle(**{"battery.initial_soc": 0.05, "battery.min_soc": 0.1})
+    with pytest.raises(InputError, match="initial_soc"):
+        evplan.simulate(vehicle, evplan.load_cycle("udds"), initial_soc=1.2)
+
+
+def test_charge_power_limit_holds_at_the_battery_terminals():
+    """Was: the limit capped the motor shaft, so the battery got ~5 % less than the limit."""
+    veh = make_vehicle(**{"battery.max_charge_power_w": 12345.0, "battery.initial_soc": 0.5})
+    res = evplan.simulate(veh, evplan.load_cycle("us06"))
+    pb = res.timeseries["battery_power_w"]
+    assert pb.min() == pytest.approx(-12345.0, rel=1e-9)
+    assert (np.isclose(pb, -12345.0, rtol=1e-9)).sum() > 20  # binds on many steps
+    # the torque backed off only as far as needed: more charge limit, more regeneration
+    looser = evplan.simulate(veh.replace(**{"battery.max_charge_power_w": 12400.0}), res.cycle)
+    assert looser.audit["regenerated_wh"] > res.audit["regenerated_wh"]
+
+
+def test_batch_equals_replace_and_simulate_for_every_variable_name():
+    """Was: motor-loss coefficients silently ignored in batches (copper loss x5: no change)."""
+    veh = make_vehicle()
+    cyc = evplan.load_cycle("us06").resample(1.0)
+    names = veh.variable_parameters()
+    assert set(PARAMETER_NAMES) <= set(names)
+    keys = (
+        "final_soc",
+        "battery_energy_wh",
+        "max_battery_current_a",
+        "min_battery_power_w",
+        "trace_miss_steps",
+        "time_at_max_soc_s",
+    )
+    base = evplan.simulate(veh, cyc).summary
+    for name in names:
+        value = _variant_value(veh, name)
+        batch = evplan.simulate_batch(veh, cyc, {name: [veh.get(name), value]})
+        single = evplan.simulate(veh.replace(**{name: value}), cyc).summary
+        for k in keys:
+            assert batch[k].iloc[1] == pytest.approx(single[k], rel=1e-10, abs=1e-12), (name, k)
+            assert batch[k].iloc[0] == pytest.approx(base[k], rel=1e-10, abs=1e-12), (name, k)
+
+
+@pytest.mark.parametrize(
+    ("variants", "match"),
+    [
+        ({"body.mass_kg": [1200.0, -5.0]}, "variant 1.*outside its physical range"),
+        ({"body.mass_kg": [np.nan]}, "variant 0"),
+        ({"body.mas_kg": [1200.0]}, "Did you mean 'body.mass_kg'"),
+        ({"battery.cell_ocv_v": [3.7]}, "cannot vary"),
+        ({"body.mass_kg": [1.0, 2.0], "auxiliaries.power_w": [1.0]}, "differ in length"),
+        ({"body.mass_kg": "heavy"}, "must be numbers"),
+        ({}, "non-empty"),
+    ],
+)
+def test_batch_rejects_what_a_single_run_rejects(variants, match):
+    with pytest.raises(InputError, match=match):
+        evplan.simulate_batch(make_vehicle(), constant_cycle(10.0, 20.0), variants)
+
+
+def test_batch_refuses_coefficients_baked_into_a_table():
+    veh = make_vehicle(**{"motor.map_method": "bspline"})
+    with pytest.raises(InputError, match="tabulated motor map"):
+        evplan.simulate_batch(veh, constant_cycle(10.0, 20.0), {"motor.peak_torque_nm": [300.0]})
+
+
+def test_batch_has_depletion_and_trace_miss_columns():
+    veh = make_vehicle()
+    cyc = evplan.load_cycle("udds")
+    b = evplan.simulate_batch(veh, cyc, {"battery.cell_capacity_ah": [23.3, 0.6]})
+    assert list(b["depleted"]) == [False, True]
+    single = evplan.simulate(veh.replace(**{"battery.cell_capacity_ah": 0.6}), cyc).summary
+    assert b["range_m"].iloc[1] == pytest.approx(single["range_m"], rel=1e-12)
+    assert b["depleted_at_s"].iloc[1] == pytest.approx(single["depleted_at_s"], rel=1e-12)
+    assert np.isnan(b["range_m"].iloc[0])
+    assert b["final_soc"].iloc[1] == pytest.approx(single["final_soc"], rel=1e-12)
+
+
+def test_simulate_rejects_arguments_of_the_wrong_type(vehicle):
+    with pytest.raises(InputError, match="DriveCycle"):
+        evplan.simulate(vehicle, vehicle)
+    with pytest.raises(InputError, match="Vehicle"):
+        evplan.simulate("nissan_leaf_30kwh", evplan.load_cycle("udds"))
+    with pytest.raises(InputError, match="cycle name or a CSV path"):
+        evplan.load_cycle(vehicle)

@@ -1,0 +1,79 @@
+"""Output sets (evplan.io): one set per run, staged and moved together; never a file evplan did
+not write touched; a bad output folder refused before anything is computed."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from evplan.cli import main
+from evplan.errors import OutputError
+from evplan.io import MANIFEST_NAME, OutputSet
+
+
+def test_output_set_never_touches_a_users_file(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / "notes.txt").write_text("mine")
+    (out / "summary.json").write_text("my own summary")
+    with pytest.raises(OutputError, match="not written by evplan"):
+        OutputSet(out, ["summary.json", "timeseries.csv"])
+    assert (out / "summary.json").read_text() == "my own summary"
+    with OutputSet(out, ["a.csv", "sub/b.csv"]) as s:
+        s.write("a.csv", "1")
+        s.write("sub/b.csv", "2")
+    assert (out / "notes.txt").read_text() == "mine"
+    manifest = json.loads((out / MANIFEST_NAME).read_text())
+    assert set(manifest["files"]) == {"a.csv", "sub/b.csv"}
+    # a later run replaces its own files; one that writes less removes its stale ones
+    with OutputSet(out, ["a.csv", "sub/b.csv"]) as s:
+        s.write("a.csv", "3")
+    assert (out / "a.csv").read_text() == "3"
+    assert not (out / "sub").exists()
+    # an evplan file the user edited is theirs now
+    (out / "a.csv").write_text("edited")
+    with pytest.raises(OutputError, match="changed since evplan wrote it"):
+        OutputSet(out, ["a.csv"])
+
+
+def test_failed_run_leaves_the_previous_set(tmp_path):
+    out = tmp_path / "o"
+    with OutputSet(out, ["x.csv", "y.csv"]) as s:
+        s.write("x.csv", "old x")
+        s.write("y.csv", "old y")
+    with pytest.raises(RuntimeError), OutputSet(out, ["x.csv", "y.csv"]) as s:
+        s.write("x.csv", "new x")
+        raise RuntimeError("solver crashed")
+    assert (out / "x.csv").read_text() == "old x"
+    assert sorted(p.name for p in out.iterdir()) == [MANIFEST_NAME, "x.csv", "y.csv"]
+
+
+@pytest.mark.parametrize("kind", ["file", "empty"])
+def test_bad_out_fails_before_computing(tmp_path, capsys, kind):
+    target = tmp_path / "afile"
+    target.write_text("x")
+    out = str(target) if kind == "file" else ""
+    code = main(["simulate", "--vehicle", "nissan_leaf_30kwh", "--cycle", "udds", "--out", out])
+    cap = capsys.readouterr()
+    assert code == 2
+    assert cap.err.startswith("evplan: error:")
+    assert "SOC" not in cap.out  # nothing was computed
+    assert target.read_text() == "x"
+
+
+def test_simulate_wrote_line_lists_what_was_written(tmp_path, capsys):
+    out = tmp_path / "r"
+    assert (
+        main(["simulate", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out", str(out)])
+        == 0
+    )
+    line = next(x for x in capsys.readouterr().out.splitlines() if "wrote" in x)
+    assert "timeseries.csv" in line and "summary.json" in line
+    assert sorted(p.name for p in out.iterdir()) == [
+        MANIFEST_NAME,
+        "summary.json",
+        "timeseries.csv",
+    ]
+    doc = json.loads((out / "summary.json").read_text())
+    assert doc["summary"]["depleted"] is False

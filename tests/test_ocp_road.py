@@ -1,0 +1,31 @@
+"""Eco-driving on routes (evplan.ocp.road): every packaged route solves within its limits."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import evplan
+from evplan.ocp import optimize
+from evplan.routes import available_routes, load_route
+
+LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
+
+
+MISMATCH_PERCENT = 0.5
+
+
+@pytest.mark.parametrize("name", available_routes())
+@pytest.mark.slow
+def test_routes_solve_and_speed_limits_hold(name):
+    route = load_route(name)
+    res = optimize(LEAF, route=route, trip_time_s=route.length_m / 8.0)
+    assert res.success, res.status
+    assert abs(res.mismatch_percent) < MISMATCH_PERCENT
+    prof = res.as_cycle()
+    assert np.all(prof.speed_mps <= route.limit_at(prof.distance_m) + 1e-3)
+    assert prof.total_distance_m == pytest.approx(route.length_m, rel=1e-6)
+    for x, dwell in route.stops:  # stopped at each stop sign for the dwell time
+        k = np.flatnonzero(np.abs(prof.distance_m - x) < 1e-3)
+        assert k.size and prof.time_s[k[-1]] - prof.time_s[k[0]] >= dwell - 1e-6
+    assert res.predicted_soc_drop > res.bounds["same_stops_soc_drop"]
