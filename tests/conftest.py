@@ -74,3 +74,10 @@ def vehicle():
 def constant_cycle(speed_mps: float, duration_s: float, dt_s: float = 1.0, **kw) -> DriveCycle:
     t = np.arange(0.0, duration_s + dt_s / 2, dt_s)
     return DriveCycle(name="constant", time_s=t, speed_mps=np.full(t.size, speed_mps), **kw)
+
+
+def pdf_pages(path) -> list[str]:
+    """The text of every page of a PDF (pypdf's extraction), to test reports by content."""
+    from pypdf import PdfReader
+
+    return [page.extract_text() or "" for page in PdfReader(str(path)).pages]

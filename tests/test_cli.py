@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
@@ -134,28 +135,27 @@ ROOT = Path(__file__).resolve().parents[1]
 
 @pytest.mark.slow
 def test_cli_optimize_writes_the_contract(tmp_path):
+    """The files of an optimize run agree with each other and with an independent
+    simulation: the profile re-simulates to the summary's SOC drop, the baseline is the
+    cycle, the saving is their ratio, and the PDF says so."""
     out = tmp_path / "opt"
-    assert (
-        main(["optimize", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out", str(out)])
-        == 0
-    )
+    argv = ["optimize", "--vehicle", "nissan_leaf_30kwh", "--cycle", "nedc", "--out", str(out)]
+    assert main(argv) == 0
+    leaf, nedc = evplan.load_vehicle("nissan_leaf_30kwh"), evplan.load_cycle("nedc")
     prof = evplan.load_cycle(str(out / "profile.csv"))
-    assert prof.duration_s == pytest.approx(1180)
+    assert prof.duration_s == pytest.approx(nedc.duration_s)
+    assert prof.total_distance_m == pytest.approx(nedc.total_distance_m, rel=1e-6)
     s = json.loads((out / "summary.json").read_text())
-    for k in (
-        "success",
-        "status",
-        "duration_s",
-        "distance_m",
-        "predicted_soc_drop",
-        "soc_drop",
-        "baseline_soc_drop",
-        "saving_percent",
-        "solve_time_s",
-    ):
-        assert k in s
-    assert s["success"] and s["saving_percent"] > 0
-    assert (out / "eco_driving.pdf").stat().st_size > 10_000
+    assert s["success"] and s["mode"] == "same-schedule"
+    assert s["soc_drop"] == pytest.approx(evplan.simulate(leaf, prof).summary["soc_drop"], rel=1e-9)
+    assert s["baseline_soc_drop"] == pytest.approx(evplan.simulate(leaf, nedc).summary["soc_drop"])
+    saving = 100 * (s["baseline_soc_drop"] - s["soc_drop"]) / s["baseline_soc_drop"]
+    assert s["saving_percent"] == pytest.approx(saving) and saving > 0
+    assert abs(s["mismatch_percent"]) < 0.5
+    pages = pdf_pages(out / "eco_driving.pdf")
+    assert len(pages) == 3 and all(f"page {i + 1}/3" in p for i, p in enumerate(pages))
+    assert pages[0].startswith("Eco-driving: nedc (same-schedule)")
+    assert f"{s['soc_drop'] * 100:.3f}" in pages[0]  # the headline figure is the summary's
 
 
 @pytest.mark.slow

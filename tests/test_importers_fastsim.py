@@ -131,26 +131,37 @@ def test_fit_reports_and_sources(imported):
 
 
 def test_the_fit_is_a_least_squares_optimum(imported):
-    """Perturbing any fitted coefficient upward makes the weighted residual worse."""
-    r = imported["2016_nissan_leaf_30_kwh"]
-    doc = fsi.read_fastsim_yaml((DATA / "2016_nissan_leaf_30_kwh.yaml").read_text())
-    curve = fsi.motor_curve(doc["pt_type"]["BEV"]["em"], "leaf")
-    env = envelope(r.vehicle, fsi.ENVELOPE_CYCLES)
-    T = np.concatenate([e["torque_nm"] for e in env.values()])
-    W = np.concatenate([e["speed_radps"] for e in env.values()])
-    dt = np.concatenate([e["dt_s"] for e in env.values()])
-    target = fsi.fastsim_motor_loss_w(T * W, curve, 80e3)
-    coef = np.array(list(r.motor_fit["coefficients"].values()))
-    X = np.column_stack([T**2, W, W**3])
+    """The fitted coefficients meet the optimality conditions of the non-negative least
+    squares problem: every positive coefficient sits where the weighted residual is
+    stationary (moving it up or down makes it worse), every zero one where the gradient
+    pushes it below zero (KKT), for every imported BEV."""
+    for stem, r in imported.items():
+        doc = fsi.read_fastsim_yaml((DATA / f"{stem}.yaml").read_text())
+        curve = fsi.motor_curve(doc["pt_type"]["BEV"]["em"], stem)
+        env = envelope(r.vehicle, fsi.ENVELOPE_CYCLES)
+        T = np.concatenate([e["torque_nm"] for e in env.values()])
+        W = np.concatenate([e["speed_radps"] for e in env.values()])
+        dt = np.concatenate([e["dt_s"] for e in env.values()])
+        target = fsi.fastsim_motor_loss_w(T * W, curve, r.vehicle.motor.peak_power_w)
+        coef = np.array(list(r.motor_fit["coefficients"].values()))
+        X = np.column_stack([T**2, W, W**3])
+        w = dt * (W > 0)
 
-    def cost(c):
-        return float(np.sum(dt * (W > 0) * (X @ c - target) ** 2))
+        def cost(c, X=X, target=target, w=w):
+            return float(np.sum(w * (X @ c - target) ** 2))
 
-    base = cost(coef)
-    for i in range(3):
-        up = coef.copy()
-        up[i] = up[i] * 1.01 + (1e-3, 1e-2, 1e-9)[i]
-        assert cost(up) > base
+        grad = 2 * X.T @ (w * (X @ coef - target))
+        scale = np.abs(X).max(axis=0)
+        base = cost(coef)
+        for i in range(3):
+            step = np.zeros(3)
+            step[i] = 1e-4 * max(coef[i], 1e-3 / scale[i] * np.abs(target).max())
+            assert cost(coef + step) > base, (stem, i, "up")
+            if coef[i] > 0:
+                assert cost(coef - np.minimum(step, coef)) > base, (stem, i, "down")
+                assert abs(grad[i]) * coef[i] < 1e-6 * base, (stem, i, "stationary")
+            else:
+                assert grad[i] >= -1e-9 * base, (stem, i, "KKT")
 
 
 def test_packaged_imports_are_the_importers_output():

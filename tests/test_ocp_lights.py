@@ -6,6 +6,7 @@ import json
 
 import numpy as np
 import pytest
+from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
@@ -218,9 +219,14 @@ def test_cli_writes_the_lights_report(tmp_path, capsys):
     )
     text = capsys.readouterr().out
     assert "passed at" in text and "saves" in text
-    assert (out / "traffic_lights.pdf").stat().st_size > 10_000
     doc = json.loads((out / "summary.json").read_text())
     assert doc["window_sequences_solved"] == doc["window_sequences_feasible"] >= 1
+    pages = pdf_pages(out / "traffic_lights.pdf")
+    assert len(pages) == 5
+    assert pages[0].startswith("Eco-driving through traffic lights: three_lights")
+    saving = f"{doc['saving_vs_stop_at_red_percent']:.1f} % against the rule driver"
+    assert saving in pages[0]
+    assert all(name in pages[1] for name in ("Main St", "Station Rd", "Park Ave"))
 
 
 @pytest.mark.slow

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
+from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
@@ -107,7 +108,10 @@ def test_cli_replan_writes_trace_times_and_report(tmp_path, capsys):
 
     tr = pd.read_csv(out / "closed_loop.csv")
     assert {"time_s", "position_m", "speed_mps", "soc", "solve_time_s", "iterations"} <= set(tr)
-    assert (out / "replan.pdf").stat().st_size > 10_000
+    pages = pdf_pages(out / "replan.pdf")
+    assert pages[0].startswith("Receding-horizon replanning: three_lights")
+    assert f"energy gap {doc['energy_gap_percent']:+.2f} %" in pages[0]
+    assert f"{doc['soc_drop'] * 100:.4f} %-pt" in pages[0]
 
 
 def test_route_with_stop_signs_is_refused_with_the_reason():

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import pdf_pages
 
 import evplan
 from evplan.calibration import Target, calibrate, implied_battery_model, load_targets
@@ -165,8 +166,15 @@ def test_reproduce_writes_the_contract_and_the_report(tmp_path):
     assert (out / PDF_NAME).is_file()
     from evplan.reports.paper import report_pages
 
-    # every page drawn is in the file (read back from the PDF's page tree)
-    assert count_pages(out / PDF_NAME) == len(list(report_pages(rep))) >= 9
+    # every page drawn is in the file, and the pages say what the data say
+    pages = pdf_pages(out / PDF_NAME)
+    assert len(pages) == count_pages(out / PDF_NAME) == len(list(report_pages(rep))) >= 9
+    assert pages[0].startswith("Reproduction of Urazel & Keskin")
+    ok = int((rep.comparison["deviation_percent"].abs() <= 5).sum())
+    assert f"Summary: {ok} of the 10 NEDC/UDDS figures" in pages[0]
+    tables = next(p for p in pages if "Table 1: maximum and minimum battery current" in p)
+    for r in rep.comparison.itertuples():  # every deviation is printed as computed
+        assert f"{r.deviation_percent:+.1f} %" in tables, (r.cycle, r.figure)
     for folder in ("nedc", "udds", "nrel_class3_surrogate"):
         ts = pd.read_csv(out / folder / "timeseries.csv")
         doc = json.loads((out / folder / "summary.json").read_text())

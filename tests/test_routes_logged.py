@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
@@ -191,7 +192,10 @@ def test_optimize_a_logged_gpx_trip_from_the_cli(tmp_path, capsys):
         at = np.abs(ts.distance_m - x) < 0.5
         rest = ts.time_s[at & (ts.speed_mps < 1e-3)]
         assert rest.max() - rest.min() >= dwell - 1e-3
-    assert (out / "eco_driving.pdf").stat().st_size > 10_000
+    pages = pdf_pages(out / "eco_driving.pdf")
+    assert pages[0].startswith("Eco-driving: ") and "Reference: logged drive" in pages[0]
+    assert f"SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt" in pages[0]
+    assert "logged drive" in pages[1]  # the distance page draws the logged drive
 
 
 def test_a_speed_log_without_positions_is_a_route_too(tmp_path):

@@ -191,25 +191,27 @@ def test_batch_equals_individual_simulations(vehicle):
 
 
 def test_public_contract(vehicle):
+    """The summary's figures are the time series': each recomputed from the columns."""
     res = evplan.simulate(vehicle, evplan.load_cycle("udds"))
-    for c in ("time_s", "speed_mps", "battery_power_w", "battery_current_a", "soc"):
-        assert c in res.timeseries
-    for k in (
-        "final_soc",
-        "soc_drop",
-        "distance_m",
-        "duration_s",
-        "battery_energy_wh",
-        "energy_wh_per_km",
-        "max_battery_power_w",
-        "min_battery_power_w",
-        "max_battery_current_a",
-        "min_battery_current_a",
+    ts, s = res.timeseries, res.summary
+    dt = ts["time_s"].diff().to_numpy()[1:]
+    run = ts.iloc[1:]  # row k >= 1 holds interval k
+    assert s["final_soc"] == ts["soc"].iloc[-1]
+    assert s["soc_drop"] == pytest.approx(s["initial_soc"] - ts["soc"].iloc[-1], abs=1e-15)
+    assert s["distance_m"] == pytest.approx(ts["distance_m"].iloc[-1], rel=1e-12)
+    assert s["duration_s"] == pytest.approx(ts["time_s"].iloc[-1] - ts["time_s"].iloc[0])
+    energy = float(run["battery_power_w"].to_numpy() @ dt) / 3600
+    assert s["battery_energy_wh"] == pytest.approx(energy, rel=1e-12)
+    assert s["energy_wh_per_km"] == pytest.approx(energy / (s["distance_m"] / 1000), rel=1e-12)
+    for k, col, f in (
+        ("max_battery_power_w", "battery_power_w", max),
+        ("min_battery_power_w", "battery_power_w", min),
+        ("max_battery_current_a", "battery_current_a", max),
+        ("min_battery_current_a", "battery_current_a", min),
     ):
-        assert k in res.summary
-    assert 0 < res.summary["final_soc"] < 1
-    assert res.timeseries["soc"].between(0, 1).all()
-    assert isinstance(res.audit, dict)
+        assert s[k] == f(run[col]), k
+    assert 0 < s["final_soc"] < s["initial_soc"] <= 1
+    assert res.audit["battery_terminal_wh"] == pytest.approx(energy, rel=1e-12)
 
 
 def _ramp_cycle(speed, seconds, grade=0.0, wind=0.0, dt=1.0):
