@@ -3,16 +3,7 @@ a logged trip; the same call as :func:`evplan.optimize`."""
 
 from __future__ import annotations
 
-from evplan.cli.common import (
-    TRIP_TIME_S,
-    add_ocp_options,
-    comfort,
-    defaults,
-    deliver,
-    number_type,
-    plan_outputs,
-    say,
-)
+from evplan.cli import common
 
 
 def add_parsers(sub) -> None:
@@ -46,33 +37,33 @@ def add_parsers(sub) -> None:
     )
     opt.add_argument(
         "--trip-time-s",
-        type=TRIP_TIME_S,
+        type=common.TRIP_TIME_S,
         help="trip-time limit [s] (same-stops default: the cycle's duration; a logged "
         "--route: the logged time; needed for other routes)",
     )
-    lights = defaults(optimize_lights)
+    lights = common.defaults(optimize_lights)
     opt.add_argument(
         "--margin-s",
-        type=number_type(lo=0.0, hi=59.0),
+        type=common.number_type(lo=0.0, hi=59.0),
         default=lights["margin_s"],
         help="routes with traffic lights: pass this far inside every green window [s] "
         "(default: %(default)s)",
     )
     opt.add_argument(
         "--max-sequences",
-        type=number_type(lo=1, hi=10000, integer=True),
+        type=common.number_type(lo=1, hi=10000, integer=True),
         default=lights["max_sequences"],
         help="routes with traffic lights: solve every green-window sequence up to this "
         "count, else the nearest ones (default: %(default)s)",
     )
-    add_ocp_options(opt)
+    common.add_ocp_options(opt)
     opt.set_defaults(func=run)
 
 
 def run(args) -> int:
     from evplan.errors import InputError
     from evplan.ocp import LightsResult, OcpResult, optimize
-    from evplan.ocp.api import as_route, as_vehicle
+    from evplan.ocp.inputs import as_route, as_vehicle
 
     if (args.cycle is None) == (args.route is None):
         raise InputError("give exactly one of --cycle or --route")
@@ -81,28 +72,28 @@ def run(args) -> int:
     if route is not None and route.lights:
         from evplan.reports.lights import write_lights_report
 
-        out = plan_outputs(args, LightsResult, "traffic_lights.pdf")
+        out = common.plan_outputs(args, LightsResult, "traffic_lights.pdf")
         what = f"{route.name} ({len(route.lights)} traffic lights)"
         name, writer = "traffic_lights.pdf", write_lights_report
     else:
         from evplan.reports.eco import write_eco_report
 
-        out = plan_outputs(args, OcpResult, "eco_driving.pdf")
+        out = common.plan_outputs(args, OcpResult, "eco_driving.pdf")
         what = route.name if route is not None else f"{args.cycle} ({args.mode or 'same-schedule'})"
         name, writer = "eco_driving.pdf", lambda res, p: write_eco_report(res, p, route=route)
     if route is not None and route.logged is not None:
-        say(args)(f"{route.name}: {route.description}")
-    say(args)(f"optimising {what} for {vehicle.name}")
+        common.say(args)(f"{route.name}: {route.description}")
+    common.say(args)(f"optimising {what} for {vehicle.name}")
     res = optimize(
         vehicle,
         cycle=args.cycle,
         route=route,
         mode=args.mode,
         trip_time_s=args.trip_time_s,
-        comfort=comfort(args),
+        comfort=common.comfort(args),
         solver=args.solver,
         margin_s=args.margin_s,
         max_sequences=args.max_sequences,
-        progress=say(args),
+        progress=common.say(args),
     )
-    return deliver(out, res, (name, lambda p: writer(res, p)))
+    return common.deliver(out, res, (name, lambda p: writer(res, p)))

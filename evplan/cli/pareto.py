@@ -3,15 +3,7 @@
 
 from __future__ import annotations
 
-from evplan.cli.common import (
-    add_ocp_options,
-    comfort,
-    defaults,
-    deliver,
-    number_type,
-    plan_outputs,
-    say,
-)
+from evplan.cli import common
 
 
 def add_parsers(sub) -> None:
@@ -26,8 +18,8 @@ def add_parsers(sub) -> None:
     par.add_argument("--cycle", required=True, help="packaged cycle name or CSV path")
     par.add_argument(
         "--points",
-        type=number_type(lo=2, hi=MAX_POINTS, integer=True),
-        default=defaults(pareto)["points"],
+        type=common.number_type(lo=2, hi=MAX_POINTS, integer=True),
+        default=common.defaults(pareto)["points"],
         help="number of trip-time limits (default: %(default)s)",
     )
     par.add_argument(
@@ -35,7 +27,7 @@ def add_parsers(sub) -> None:
         help="comma-separated limits [s] (default: a range "
         "from just above the fastest feasible time to 1.3 x the cycle)",
     )
-    add_ocp_options(par)
+    common.add_ocp_options(par)
     par.set_defaults(func=run)
 
 
@@ -53,14 +45,14 @@ def run(args) -> int:
                 f"takes numbers separated by commas, got {args.trip_times_s!r}",
                 source="trip_times_s",
             ) from None
-    out = plan_outputs(args, ParetoResult, "pareto.pdf")
+    out = common.plan_outputs(args, ParetoResult, "pareto.pdf")
     res = pareto(
         args.vehicle,
         args.cycle,
         times,
         points=args.points,
-        comfort=comfort(args),
+        comfort=common.comfort(args),
         solver=args.solver,
-        progress=say(args),
+        progress=common.say(args),
     )
-    return deliver(out, res, ("pareto.pdf", lambda p: write_pareto_report(res, p)))
+    return common.deliver(out, res, ("pareto.pdf", lambda p: write_pareto_report(res, p)))

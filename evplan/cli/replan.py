@@ -3,16 +3,7 @@ the same call as :func:`evplan.replan`."""
 
 from __future__ import annotations
 
-from evplan.cli.common import (
-    TRIP_TIME_S,
-    add_ocp_options,
-    comfort,
-    defaults,
-    deliver,
-    number_type,
-    plan_outputs,
-    say,
-)
+from evplan.cli import common
 
 
 def add_parsers(sub) -> None:
@@ -33,23 +24,25 @@ def add_parsers(sub) -> None:
         help="packaged vehicle name or TOML path (default: %(default)s)",
     )
     rp.add_argument("--route", required=True, help="packaged route name or route TOML path")
-    rp.add_argument("--trip-time-s", type=TRIP_TIME_S, required=True, help="trip-time limit [s]")
-    rdef = defaults(replan)
+    rp.add_argument(
+        "--trip-time-s", type=common.TRIP_TIME_S, required=True, help="trip-time limit [s]"
+    )
+    rdef = common.defaults(replan)
     rp.add_argument(
         "--horizon-s",
-        type=number_type(lo=0.0, lo_open=True, hi=3600.0),
+        type=common.number_type(lo=0.0, lo_open=True, hi=3600.0),
         default=rdef["horizon_s"],
         help="length of the moving horizon [s] (default: %(default)s)",
     )
     rp.add_argument(
         "--step-s",
-        type=number_type(lo=0.05, hi=10.0),
+        type=common.number_type(lo=0.05, hi=10.0),
         default=rdef["step_s"],
         help="replanning period and horizon interval [s] (default: %(default)s)",
     )
     rp.add_argument(
         "--margin-s",
-        type=number_type(lo=0.0, hi=59.0),
+        type=common.number_type(lo=0.0, hi=59.0),
         default=rdef["margin_s"],
         help="the plan passes this far inside every green window [s] (default: %(default)s)",
     )
@@ -71,13 +64,13 @@ def add_parsers(sub) -> None:
         metavar="LIGHT,AT_S,SHIFT_S",
         help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (repeatable)",
     )
-    add_ocp_options(rp)
+    common.add_ocp_options(rp)
     rp.set_defaults(func=run)
 
 
 def run(args) -> int:
     from evplan.ocp import ReplanResult, replan
-    from evplan.ocp.api import as_route, as_vehicle
+    from evplan.ocp.inputs import as_route, as_vehicle
     from evplan.ocp.replan import parse_disturbance
     from evplan.reports.lights import write_replan_report
 
@@ -87,8 +80,8 @@ def run(args) -> int:
         for kind in ("gust", "lead", "light")
         for text in getattr(args, kind) or []
     ]
-    out = plan_outputs(args, ReplanResult, "replan.pdf")
-    say(args)(
+    out = common.plan_outputs(args, ReplanResult, "replan.pdf")
+    common.say(args)(
         f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "
         f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s"
     )
@@ -99,8 +92,8 @@ def run(args) -> int:
         horizon_s=args.horizon_s,
         step_s=args.step_s,
         disturbances=disturbances,
-        comfort=comfort(args),
+        comfort=common.comfort(args),
         margin_s=args.margin_s,
-        progress=say(args),
+        progress=common.say(args),
     )
-    return deliver(out, res, ("replan.pdf", lambda p: write_replan_report(res, p)))
+    return common.deliver(out, res, ("replan.pdf", lambda p: write_replan_report(res, p)))

@@ -2,15 +2,7 @@
 
 from __future__ import annotations
 
-from evplan.cli.common import (
-    add_run_inputs,
-    commit,
-    defaults,
-    number_type,
-    outputs,
-    progress,
-    warn,
-)
+from evplan.cli import common
 
 
 def add_parsers(sub) -> None:
@@ -22,7 +14,7 @@ def add_parsers(sub) -> None:
         description="Simulate a vehicle following a drive cycle and write timeseries.csv "
         "and summary.json.",
     )
-    add_run_inputs(sim)
+    common.add_run_inputs(sim)
     sim.add_argument("--out", help="output folder for timeseries.csv and summary.json")
     sim.add_argument(
         "--forward",
@@ -30,16 +22,16 @@ def add_parsers(sub) -> None:
         help="forward-facing: a PI + feedforward driver (designed with python-control) "
         "commands the vehicle; adds tracking, J2951 metrics, stability margins",
     )
-    driver = defaults(design_driver)
+    driver = common.defaults(design_driver)
     sim.add_argument(
         "--bandwidth-radps",
-        type=number_type(lo=0.0, lo_open=True, hi=100.0),
+        type=common.number_type(lo=0.0, lo_open=True, hi=100.0),
         default=driver["bandwidth_radps"],
         help="driver loop crossover [rad/s] (with --forward; default: %(default)s)",
     )
     sim.add_argument(
         "--phase-margin-deg",
-        type=number_type(lo=0.0, lo_open=True, hi=89.0),
+        type=common.number_type(lo=0.0, lo_open=True, hi=89.0),
         default=driver["phase_margin_deg"],
         help="driver phase margin [deg] (with --forward; default: %(default)s)",
     )
@@ -52,7 +44,7 @@ def add_parsers(sub) -> None:
         "SOC until the battery reaches its lower limit (min_soc) and report the range in km "
         "and the SOC trace.",
     )
-    add_run_inputs(rng)
+    common.add_run_inputs(rng)
     rng.add_argument("--out", help="folder for summary.json, per_cycle.csv, soc_trace.csv")
     rng.set_defaults(func=run_range)
 
@@ -72,11 +64,11 @@ def run_simulate(args) -> int:
     vehicle, cycle = _inputs(args)
     if args.forward:
         return _forward(args, vehicle, cycle)
-    out = outputs(args, SIMULATION_FILES)
+    out = common.outputs(args, SIMULATION_FILES)
     result = simulate(vehicle, cycle, initial_soc=args.initial_soc)
     print(result.report())
-    warn(result.warnings)
-    commit(out, result.files())
+    common.warn(result.warnings)
+    common.commit(out, result.files())
     return 0
 
 
@@ -87,14 +79,16 @@ def _forward(args, vehicle, cycle) -> int:
 
     if args.initial_soc is not None:
         vehicle = vehicle.replace(**{"battery.initial_soc": args.initial_soc})
-    out = outputs(args, [*FORWARD_FILES, "forward_report.pdf"])
+    out = common.outputs(args, [*FORWARD_FILES, "forward_report.pdf"])
     design = design_driver(
         vehicle, bandwidth_radps=args.bandwidth_radps, phase_margin_deg=args.phase_margin_deg
     )
     fr = simulate_forward(vehicle, cycle, design)
     print(fr.report())
-    warn(fr.warnings)
-    commit(out, fr.files(), pdf=("forward_report.pdf", lambda p: write_forward_report(fr, p)))
+    common.warn(fr.warnings)
+    common.commit(
+        out, fr.files(), pdf=("forward_report.pdf", lambda p: write_forward_report(fr, p))
+    )
     return 0
 
 
@@ -102,10 +96,12 @@ def run_range(args) -> int:
     from evplan.model.range import RANGE_FILES, estimate_range
 
     vehicle, cycle = _inputs(args)
-    out = outputs(args, RANGE_FILES)
-    progress(f"driving {cycle.name} repeatedly with {vehicle.name} until the battery is empty")
+    out = common.outputs(args, RANGE_FILES)
+    common.progress(
+        f"driving {cycle.name} repeatedly with {vehicle.name} until the battery is empty"
+    )
     res = estimate_range(vehicle, cycle, initial_soc=args.initial_soc)
     print(res.report())
-    warn(w for w in res.summary()["warnings"] if not w.startswith("battery depleted"))
-    commit(out, res.files())
+    common.warn(w for w in res.summary()["warnings"] if not w.startswith("battery depleted"))
+    common.commit(out, res.files())
     return 0

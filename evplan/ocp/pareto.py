@@ -21,7 +21,8 @@ from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import simulate
 from evplan.ocp.cycles import optimize_cycle, trip_from_cycle
-from evplan.ocp.problem import Solution, TripNLP
+from evplan.ocp.inputs import as_cycle, as_vehicle, check_comfort
+from evplan.ocp.problem import Solution, TripNLP, check_solver
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult
 from evplan.ocp.strategy import minimum_time, solve_trip
 from evplan.ocp.trip import Comfort
@@ -196,8 +197,8 @@ class ParetoResult(PlanResult):
 
 
 def pareto(
-    vehicle: Vehicle,
-    cycle: DriveCycle,
+    vehicle: Vehicle | str,
+    cycle: DriveCycle | str,
     trip_times_s: Iterable[float] | None = None,
     *,
     points: int = 10,
@@ -217,7 +218,13 @@ def pareto(
         Number of default limits (2 … :data:`MAX_POINTS`).
     same_schedule : bool
         Also solve the same-schedule optimum (marked on the front in the report).
+
+    ``vehicle`` and ``cycle`` may be names or paths (see :mod:`evplan.ocp.inputs`).
     """
+    vehicle, cycle = as_vehicle(vehicle), as_cycle(cycle)
+    check_comfort(comfort)
+    check_solver(solver)
+    number(points, "points", lo=2, hi=MAX_POINTS, integer=True)
     t_min = None
     if trip_times_s is None:
         times, t_min = default_pareto_times(vehicle, cycle, points, comfort)

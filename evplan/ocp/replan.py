@@ -50,6 +50,7 @@ from evplan.io import to_json
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
@@ -64,7 +65,7 @@ from evplan.ocp.trip import Comfort
 from evplan.routes.route import Route, TrafficLight
 from evplan.routes.signals import crossings
 from evplan.units import kmh_to_mps, mps_to_kmh, s_to_ms
-from evplan.validate import number
+from evplan.validate import number, positive
 
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
@@ -542,8 +543,8 @@ def full_plan(
 
 
 def replan(
-    vehicle: Vehicle,
-    route: Route,
+    vehicle: Vehicle | str,
+    route: Route | str,
     trip_time_s: float,
     *,
     horizon_s: float = 30.0,
@@ -559,7 +560,7 @@ def replan(
     Parameters
     ----------
     vehicle, route, trip_time_s
-        As for :func:`evplan.ocp.optimize` (``route=``) [s].
+        As for :func:`evplan.optimize` (``route=``; names and paths too) [s].
     horizon_s : float
         Length of the moving horizon [s] (a multiple of ``step_s``).
     step_s : float
@@ -577,7 +578,9 @@ def replan(
         ``success`` False when the vehicle did not reach the end within the plan's trip
         time plus five minutes.
     """
-    n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, comfort)
+    vehicle, route = as_vehicle(vehicle), as_route(route)
+    positive(trip_time_s, "trip_time_s", unit="s")
+    n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
     say = progress or (lambda _m: None)
     if plan is None:
         say("full-horizon plan")
