@@ -10,11 +10,15 @@ Every command that writes results goes through :class:`OutputSet`:
   together when the run ends without error (an interrupted or failed run leaves the
   previous set as it was, and no half-written file);
 * a manifest, ``.evplan-manifest.json`` in the output folder, records what evplan wrote
-  there and each file's SHA-256. A later run replaces only files the manifest lists and
-  whose content is unchanged; a file of an earlier run that the new run declares but does
-  not write (e.g. the profile of a failed optimisation) is removed, so the declared names
-  always hold one run's set. A path held by any other file is refused
-  (:class:`OutputError`) with the file named.
+  there, each file's SHA-256 and whether it belongs to a run's *result set* (the files of
+  a command with an output folder) or is a single file written on request (a vehicle
+  template, an import). A later run replaces only files the manifest lists and whose
+  content is unchanged. When a result set is committed, the files of an earlier result
+  set that this run does not write are removed, whichever command wrote them (a failed
+  optimisation's stale profile, the PDF of an earlier ``optimize`` when ``simulate``
+  writes into the folder), so the folder holds one run's results; a file the user changed
+  since evplan wrote it is left alone, and single files are kept. A path held by any
+  other file is refused (:class:`OutputError`) with the file named.
 """
 
 from __future__ import annotations
@@ -205,6 +209,9 @@ class OutputSet:
     names : iterable of str
         Relative paths (``"summary.json"``, ``"udds/timeseries.csv"``) the run may write.
         Each is checked now: a path held by a file evplan did not write is refused.
+    results : bool
+        A run's result set (default): committing it removes an earlier result set's
+        files that it does not write. ``False`` for a single file written on request.
 
     Raises
     ------
@@ -220,7 +227,8 @@ class OutputSet:
     >>> out.written                                        # doctest: +SKIP
     """
 
-    def __init__(self, out_dir: str | Path, names: Iterable[str]):
+    def __init__(self, out_dir: str | Path, names: Iterable[str], *, results: bool = True):
+        self.results = results
         if out_dir is None or not str(out_dir).strip():
             raise OutputError("is empty: give the folder to write into", source="out_dir")
         self.dir = Path(out_dir)
@@ -244,6 +252,7 @@ class OutputSet:
             )
         self._created: list[Path] = []
         self._manifest_path = self.dir / MANIFEST_NAME
+        self._result_files: set[str] = set()
         self._owned = self._read_manifest()
         for name in self.names:
             self._check(name)
@@ -257,6 +266,7 @@ class OutputSet:
         try:
             doc = json.loads(self._manifest_path.read_text(encoding="utf-8"))
             files = doc["files"]
+            self._result_files = {str(k) for k in doc.get("results", [])}
             return {str(k): str(v) for k, v in files.items()}
         except (ValueError, KeyError, TypeError, AttributeError):
             raise OutputError(
@@ -349,26 +359,36 @@ class OutputSet:
             new[name] = _sha256(final)
             self.written.append(final)
         self._staged.clear()
-        # declared files of an earlier set that this run did not write are evplan's and
-        # stale: remove them, so the declared names hold one run's set
-        keep = {}
+        # files of an earlier set that this run did not write, evplan's and unchanged: the
+        # declared ones, and every file of an earlier result set when this is one, are
+        # stale and removed (the folder holds one run's results); single files are kept
+        keep, results = {}, set(self._result_files) - set(new)
+        self.removed = []
         for name, digest in self._owned.items():
             path = self.dir / name
             if name in new or not path.is_file() or _sha256(path) != digest:
+                results.discard(name)
                 continue
-            if name in self.names:
+            if name in self.names or (self.results and name in self._result_files):
                 path.unlink()
+                self.removed.append(name)
+                results.discard(name)
                 parent = path.parent
                 while parent != self.dir and parent.is_dir() and not any(parent.iterdir()):
                     parent.rmdir()
                     parent = parent.parent
             else:
-                keep[name] = digest  # another command's output: left alone, still listed
+                keep[name] = digest  # a single file, or an earlier set's: left, still listed
         new = {**keep, **new}
+        if self.results:
+            results |= {n for n in new if n not in keep}
+        else:
+            results = {n for n in results if n in keep}
         if not new and not self._manifest_path.exists():
             return self.written
         self.dir.mkdir(parents=True, exist_ok=True)
-        atomic_write(self._manifest_path, to_json({"written_by": "evplan", "files": new}))
+        doc = {"written_by": "evplan", "files": new, "results": sorted(results)}
+        atomic_write(self._manifest_path, to_json(doc))
         return self.written
 
     def abort(self) -> None:
@@ -391,8 +411,15 @@ class OutputSet:
             self.abort()
 
     def describe(self) -> str:
-        """``wrote a, b and c`` for the files committed (paths relative to the folder)."""
+        """``wrote a, b and c`` for the files committed (paths relative to the folder), and
+        what of an earlier run was removed."""
         rel = [str(p.relative_to(self.dir)) for p in self.written]
-        if not rel:
-            return f"wrote nothing into {self.dir}"
-        return f"wrote into {self.dir}/: " + ", ".join(rel)
+        text = (
+            f"wrote into {self.dir}/: " + ", ".join(rel)
+            if rel
+            else f"wrote nothing into {self.dir}"
+        )
+        removed = getattr(self, "removed", [])
+        if removed:
+            text += f"; removed the earlier run's {', '.join(removed)}"
+        return text

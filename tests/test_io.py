@@ -77,3 +77,27 @@ def test_simulate_wrote_line_lists_what_was_written(tmp_path, capsys):
     ]
     doc = json.loads((out / "summary.json").read_text())
     assert doc["summary"]["depleted"] is False
+
+
+def test_a_folder_never_holds_two_runs(tmp_path, capsys):
+    """Was: optimize then simulate into one folder left the optimum's PDF and profile
+    beside the simulation's files. A run's results replace every earlier run's, whichever
+    command wrote them; a single file written on request and a file the user changed stay."""
+    out = tmp_path / "d"
+    leaf = ["--vehicle", "nissan_leaf_30kwh"]
+    assert main(["simulate", *leaf, "--cycle", "udds", "--out", str(out)]) == 0
+    assert main(["vehicles", "template", "--out", str(out / "car.toml")]) == 0
+    assert main(["range", *leaf, "--cycle", "udds", "--out", str(out)]) == 0
+    assert "removed the earlier run's timeseries.csv" in capsys.readouterr().out
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == [
+        "car.toml",
+        "per_cycle.csv",
+        "soc_trace.csv",
+        "summary.json",
+    ]
+    (out / "per_cycle.csv").write_text("mine\n")  # the user's now: never removed
+    assert main(["simulate", *leaf, "--cycle", "hwfet", "--out", str(out)]) == 0
+    names = sorted(p.name for p in out.iterdir() if not p.name.startswith("."))
+    assert names == ["car.toml", "per_cycle.csv", "summary.json", "timeseries.csv"]
+    assert (out / "per_cycle.csv").read_text() == "mine\n"
+    assert json.loads((out / "summary.json").read_text())["summary"]["cycle"] == "hwfet"

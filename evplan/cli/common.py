@@ -64,7 +64,7 @@ def file_output(out: str | None, suffix: str):
     path = Path(out)
     if not out.strip() or path.is_dir() or out.endswith(("/", "\\")):
         raise OutputError(f"give the path of the {suffix} file to write", source="out_dir")
-    return OutputSet(path.parent, [path.name]), path
+    return OutputSet(path.parent, [path.name], results=False), path
 
 
 def commit_file(target, text: str) -> None:
