@@ -14,6 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from evplan.errors import EXIT_FAILED, OutputError
+from evplan.ocp.trip import MAX_TRIP_TIME_S
 
 
 # ------------------------------------------------------------ output and console
@@ -111,7 +112,7 @@ def number_type(
     """An argparse ``type``: a finite number within bounds (argparse names the option in
     its one-line error). ``zero_means``: 0 is allowed and means this (e.g. "no bound")."""
 
-    def parse(text: str) -> float | int:
+    def parse(text: str) -> float | int:  # argparse calls it with the option's text
         try:
             x = float(text)
         except ValueError:
@@ -135,6 +136,7 @@ def number_type(
             raise argparse.ArgumentTypeError(f"must be {rng}{extra}, got {text!r}")
         return int(x) if integer else x
 
+    parse.bounds = (lo, hi, lo_open, integer, bool(zero_means))  # for the tests
     return parse
 
 
@@ -142,8 +144,8 @@ def number_type(
 POSITIVE = number_type(lo=0.0, lo_open=True)
 #: Zero or a positive finite number.
 NON_NEGATIVE = number_type(lo=0.0)
-#: A trip time [s]: positive, at most a week (no plan needs more).
-TRIP_TIME_S = number_type(lo=0.0, lo_open=True, hi=7 * 86400.0)
+#: A trip time [s]: positive, at most :data:`evplan.ocp.trip.MAX_TRIP_TIME_S`.
+TRIP_TIME_S = number_type(lo=0.0, lo_open=True, hi=MAX_TRIP_TIME_S)
 #: A SOC: 0 to 1.
 SOC = number_type(lo=0.0, hi=1.0)
 

@@ -32,7 +32,7 @@ from evplan.ocp.problem import check_solver
 from evplan.ocp.replan import replan
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
 from evplan.ocp.road import optimize_route
-from evplan.ocp.trip import Comfort
+from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes import Route
 from evplan.validate import positive
 
@@ -97,7 +97,7 @@ def optimize(
     check_comfort(comfort)
     check_solver(solver)
     if trip_time_s is not None:
-        trip_time_s = positive(trip_time_s, "trip_time_s", unit="s")
+        trip_time_s = check_trip_time(trip_time_s)
     if speed_limit_mps is not None:
         speed_limit_mps = positive(speed_limit_mps, "speed_limit_mps", unit="m/s")
     if route is not None:

@@ -102,6 +102,7 @@ def trip_from_cycle(
         position_dependent=grade_fn is not None,
         net_elevation_change_m=float(np.diff(cycle.road_elevation_m()[[0, -1]])[0]),
         max_abs_grade=float(np.max(np.abs(cycle.interval_grade), initial=0.0)),
+        posted_limit_mps=cap,
     )
     return trip, guesses
 

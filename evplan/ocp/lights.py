@@ -39,14 +39,15 @@ from evplan.driving.rules import reference_drive, stop_at_red_drive
 from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.problem import TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
 from evplan.ocp.strategy import solve_trip
-from evplan.ocp.trip import Comfort
+from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes.route import Route
 from evplan.routes.signals import crossings, red_light_stops, times_at
-from evplan.validate import number, positive
+from evplan.validate import number
 
 #: Margin kept from both ends of a green window [s] (arrive after green onset, leave
 #: before amber: the SUMO GLOSA lesson, see docs/ocp_formulation.md).
@@ -75,7 +76,8 @@ def lights_blind_drive(
     """
     extra: dict[float, float] = {}
     by_pos = {lt.position_m: lt for lt in route.lights}
-    for _ in range(3 * len(route.lights) + 1):
+    res = None
+    for _ in range(3 * len(route.lights) + 2):
         stops = tuple(sorted([*route.stops, *extra.items()]))
         lights = tuple(lt for lt in route.lights if lt.position_m not in extra)
         trial = dataclasses.replace(route, stops=stops, lights=())
@@ -84,21 +86,25 @@ def lights_blind_drive(
             return res, len(extra)
         cyc = res.as_cycle()
         changed = False
-        for x, dwell in list(extra.items()):  # the wait from the arrival at rest
+        for x, dwell in list(extra.items()):  # wait from the arrival at rest to the green
             t_rest = times_at(cyc, x)[0]
             need = by_pos[x].next_green_s(t_rest) - t_rest
-            if abs(need - dwell) > 0.5:
-                extra[x], changed = need, True
+            if not need <= dwell <= need + BLIND_WAIT_SLACK_S:  # leaves early, or waits long
+                extra[x], changed = need + 0.5 * BLIND_WAIT_SLACK_S, True
         if changed:
             continue
-        c = crossings(cyc, lights)
-        red = c[~c["green"]]
+        red = crossings(cyc, lights).query("~green")
         if red.empty:
             return res, len(extra)
         x = float(red["position_m"].iloc[0])
         t_x = float(red["passing_time_s"].iloc[0])
-        extra[x] = by_pos[x].next_green_s(t_x) - t_x
-    return res, len(extra)
+        extra[x] = by_pos[x].next_green_s(t_x) - t_x + 0.5 * BLIND_WAIT_SLACK_S
+    return res, len(extra)  # not settled: the audit of the baseline says where it fails
+
+
+#: The lights-blind driver waits at most this much beyond the green onset [s] (it leaves
+#: just after green: a departure exactly at the onset is round-off away from red).
+BLIND_WAIT_SLACK_S = 0.5
 
 
 def _route_optimum(vehicle, route, trip_time_s, comfort, progress) -> OcpResult:
@@ -222,6 +228,8 @@ class LightsResult(PlanResult):
     rule_stops: int
     blind: OcpResult | None
     blind_stops: int
+    #: the rules each baseline breaks (a baseline that breaks one is not quoted against)
+    baseline_violations: dict = dataclasses.field(default_factory=dict)
 
     FILES: ClassVar[tuple[str, ...]] = (
         "profile.csv",
@@ -311,9 +319,11 @@ class LightsResult(PlanResult):
                 "optimal_red_light_stops": fig("optimal", "red_light_stops"),
             }
         )
-        if not self.success:
-            for k in [k for k in s if k.startswith("saving_vs")]:
-                s[k] = None
+        for name in ("stop_at_red", "lights_blind"):  # only against a baseline that obeys
+            broken = list(self.baseline_violations.get(name, ()))
+            s[f"{name}_violations"] = broken
+            if broken or not self.success:
+                s[f"saving_vs_{name}_percent"] = None
         if not self.success:  # what was tried, since no windows.csv is written
             s["window_sequences_tried"] = self.candidates.to_dict(orient="records")
         return clean(s)
@@ -347,20 +357,26 @@ class LightsResult(PlanResult):
             )
         else:
             lines.append(f"  {self.optimum.message}")
-        saving = s["saving_vs_stop_at_red_percent"]
         lines.append(
             f"  rule driver (stops at red): {s['stop_at_red_soc_drop'] * 100:.4f} %-pt in "
             f"{s['stop_at_red_trip_time_s']:.0f} s, {s['stop_at_red_stops']} red-light stops"
-            + (f"; the optimum saves {saving:.1f} %" if saving is not None else "")
+            + _saving_text(s, "stop_at_red")
         )
         if s["lights_blind_soc_drop"] is not None:
-            saving = s["saving_vs_lights_blind_percent"]
             lines.append(
                 f"  lights-blind optimum: {s['lights_blind_soc_drop'] * 100:.4f} %-pt in "
                 f"{s['lights_blind_trip_time_s']:.0f} s, {s['lights_blind_stops']} red-light "
-                "stops" + (f"; the optimum saves {saving:.1f} %" if saving is not None else "")
+                "stops" + _saving_text(s, "lights_blind")
             )
         return "\n".join(lines)
+
+
+def _saving_text(s: dict, name: str) -> str:
+    """``; the optimum saves x %`` against a baseline that obeys every rule, else why not."""
+    if s[f"{name}_violations"]:
+        return "; no saving quoted: it breaks " + "; ".join(s[f"{name}_violations"])
+    saving = s[f"saving_vs_{name}_percent"]
+    return f"; the optimum saves {saving:.1f} %" if saving is not None else ""
 
 
 #: Files :meth:`LightsResult.write` may write.
@@ -398,7 +414,7 @@ def optimize_lights(
     progress : callable, optional
         Called with a short line per sequence and while IPOPT iterates.
     """
-    positive(trip_time_s, "trip_time_s", unit="s")
+    check_trip_time(trip_time_s)
     number(margin_s, "margin_s", lo=0.0, hi=60.0, hi_open=True, unit="s")
     number(max_sequences, "max_sequences", lo=1, integer=True)
     say = progress or (lambda _m: None)
@@ -466,6 +482,9 @@ def optimize_lights(
     best = dataclasses.replace(
         best, baseline=rule, initial_guess=best.initial_guess + "; " + method, name=route.name
     )
+    broken = {"stop_at_red": tuple(audit_route_drive(rule, route, margin_s=0.0))}
+    if blind is not None and blind.success:
+        broken["lights_blind"] = tuple(audit_route_drive(blind.simulation, route, margin_s=0.0))
     return LightsResult(
         route=route,
         vehicle=vehicle,
@@ -480,6 +499,7 @@ def optimize_lights(
         rule_stops=rule_stops,
         blind=blind,
         blind_stops=blind_stops,
+        baseline_violations=broken,
     )
 
 

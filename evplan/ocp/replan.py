@@ -50,6 +50,7 @@ from evplan.io import to_json
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
@@ -61,11 +62,11 @@ from evplan.ocp.transcription import (
     dynamics_rows,
     vehicle_rows,
 )
-from evplan.ocp.trip import Comfort
+from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes.route import Route, TrafficLight
 from evplan.routes.signals import crossings
 from evplan.units import kmh_to_mps, mps_to_kmh, s_to_ms
-from evplan.validate import number, positive
+from evplan.validate import number
 
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
@@ -423,15 +424,16 @@ class ReplanResult(PlanResult):
     plant_soc_drop: float
     arrived: bool
     build_time_s: float
+    #: the rules the closed loop breaks, one line each (a failure)
+    violations: tuple[str, ...] = ()
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
     @property
     def success(self) -> bool:
-        """Arrived, and the re-simulated closed loop did not deplete the battery."""
-        return bool(
-            self.arrived and self.simulation is not None and not self.simulation.summary["depleted"]
-        )
+        """Arrived, and the re-simulated closed loop keeps every rule asked for: limits,
+        lights with their margin, the trip time, the battery, the comfort bounds."""
+        return bool(self.arrived and self.simulation is not None and not self.violations)
 
     @property
     def final_route(self) -> Route:
@@ -439,6 +441,20 @@ class ReplanResult(PlanResult):
         return dataclasses.replace(
             self.route, lights=_known_lights(self.route, self.disturbances, math.inf)
         )
+
+    @property
+    def message(self) -> str:
+        """Why the closed loop failed (empty on success), in words."""
+        if not self.arrived:
+            return (
+                f"the closed loop did not reach the end of {self.route.name} within the "
+                "plan's trip time plus five minutes"
+            )
+        if self.violations:
+            return f"the closed loop breaks {len(self.violations)} rule(s): " + "; ".join(
+                self.violations
+            )
+        return ""
 
     @property
     def energy_gap_percent(self) -> float:
@@ -454,11 +470,13 @@ class ReplanResult(PlanResult):
         lights = self.route.lights
         cross = (
             crossings(self.simulation.cycle, self.final_route.lights)
-            if self.success and lights
+            if self.simulation is not None and lights
             else None
         )
         s = {
             "success": self.success,
+            "message": self.message,
+            "violations": list(self.violations),
             "arrived": self.arrived,
             "route": self.route.name,
             "vehicle": self.vehicle.name,
@@ -579,12 +597,15 @@ def replan(
         time plus five minutes.
     """
     vehicle, route = as_vehicle(vehicle), as_route(route)
-    positive(trip_time_s, "trip_time_s", unit="s")
+    check_trip_time(trip_time_s)
     n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
     say = progress or (lambda _m: None)
     if plan is None:
         say("full-horizon plan")
-        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=margin_s)
+        # the plan keeps half a step more inside every window than the loop must, so the
+        # plan the loop tracks lies strictly inside the windows the horizon enforces
+        plan_margin = margin_s + 0.5 * step_s if route.lights else margin_s
+        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=plan_margin)
     if not plan.success:
         raise InfeasibleError(f"no full-horizon plan to track: {plan.message or plan.status}")
     nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
@@ -626,6 +647,26 @@ def replan(
             where = f"{plant.s:.0f} of {route.length_m:.0f} m"
             say(f"t = {plant.t:.0f} s, {where}, last replan {ms:.0f} ms")
     arrived = plant.arrived(route.length_m)
+    sim = simulate(vehicle, plant.cycle(route.name)) if arrived else None
+    violations: tuple[str, ...] = ()
+    if sim is not None:  # the closed loop against every rule of the route
+        final = dataclasses.replace(route, lights=_known_lights(route, disturbances, math.inf))
+        leads = [(d.start_s, d.end_s + step_s) for d in disturbances if d.kind == "lead"]
+
+        def led(t):  # a slower vehicle ahead sets the speed: the driver brakes as it must
+            t = np.asarray(t)
+            return np.any([(t > a) & (t <= b) for a, b in leads], axis=0) if leads else t < 0
+
+        violations = tuple(
+            audit_route_drive(
+                sim,
+                final,
+                trip_time_limit_s=trip_time_s,
+                margin_s=margin_s,
+                comfort=comfort,
+                exempt=led,
+            )
+        )
     return ReplanResult(
         route=route,
         vehicle=vehicle,
@@ -635,7 +676,8 @@ def replan(
         disturbances=disturbances,
         plan=plan,
         trace=pd.DataFrame(rows),
-        simulation=simulate(vehicle, plant.cycle(route.name)) if arrived else None,
+        simulation=sim,
+        violations=violations,
         plant_soc_drop=vehicle.battery.initial_soc - plant.soc,
         arrived=arrived,
         build_time_s=nlp.build_time_s,
@@ -680,8 +722,9 @@ def _check_replan(route, horizon_s, step_s, disturbances, comfort):
 
 
 def _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort):
-    """``(light, green onset, green end)`` of every light not yet passed: the plan's green
-    phase, re-read from the signal plan known now, or the next one the vehicle can reach."""
+    """``(light, earliest, latest)`` passing times of every light not yet passed: the plan's
+    green phase ``margin_s`` inside each end, re-read from the signal plan known now, or
+    the next such window the vehicle can still reach."""
     out = []
     for lt, t_plan in zip(_known_lights(route, disturbances, plant.t), passing, strict=True):
         if plant.s >= lt.position_m:
@@ -692,10 +735,10 @@ def _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort
             hi = lo + lt.green_s
         # the plan's window out of reach (the vehicle was held up): the next reachable
         t_e = plant.t + _earliest_arrival_s(lt.position_m - plant.s, plant.v, v_top, comfort)
-        while t_e > hi:
+        while t_e > hi - margin_s:
             lo = lt.next_green_s(hi + 1e-6)
             hi = lo + lt.green_s
-        out.append((lt, lo, hi))
+        out.append((lt, lo + margin_s, hi - margin_s))
     return out
 
 

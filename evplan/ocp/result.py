@@ -56,8 +56,9 @@ class PlanResult:
         return write_files(out_dir, self.FILES, self.files())
 
 
-#: Why a solve failed: the limit is below the fastest feasible trip, or the solver stalled.
-Failure = Literal["infeasible", "stalled"]
+#: Why a plan failed: the limit is below the fastest feasible trip, the solver stalled, or
+#: the re-simulated drive breaks a constraint asked for.
+Failure = Literal["infeasible", "stalled", "violated"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -135,6 +136,8 @@ class OcpResult(PlanResult):
     baseline_label: str = ""
     #: the route file of a route derived from a log (written as ``route.toml``), or ""
     route_toml: str = ""
+    #: the constraints the re-simulated drive breaks, one line each (a failure)
+    violations: tuple[str, ...] = ()
 
     #: Files :meth:`write` may write.
     FILES: ClassVar[tuple[str, ...]] = (
@@ -208,6 +211,7 @@ class OcpResult(PlanResult):
             "comfort_weight": self.comfort_weight,
             "comfort_term": self.comfort_term,
             "bounds": self.bounds,
+            "violations": list(self.violations),
         }
         if not self.success:  # the solver's last iterate is no result: no SOC figures
             for k in ("predicted_soc_drop", "soc_drop", "mismatch_percent", "saving_percent"):

@@ -92,6 +92,7 @@ def trip_from_route(
         net_elevation_change_m=route.net_elevation_change_m,
         max_abs_grade=route.max_abs_grade,
         crossings=tuple(label for _, at_rest, _, label in ends if not at_rest),
+        posted_limit_mps=route.limit_at,
     )
     s = ca.SX.sym("s")
     grade_fn = ca.Function("route_grade", [s], [smooth_grade(route, s)])

@@ -20,6 +20,7 @@ from evplan.driving.rules import on_road
 from evplan.errors import InputError
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.audit import audit_trip
 from evplan.ocp.bounds import lower_bounds
 from evplan.ocp.problem import Solution, TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
@@ -78,10 +79,22 @@ def solve_trip(
         )
     else:
         message, failure, t_min = _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit)
+    violations: tuple[str, ...] = ()
+    if sim is not None:  # the re-simulated drive against every constraint asked for
+        violations = tuple(
+            audit_trip(sim, trip, comfort, windows, limit if nlp.free_timing else None)
+        )
+        if violations:
+            failure = "violated"
+            message = (
+                f"the optimum breaks {len(violations)} constraint(s) when re-simulated: "
+                + "; ".join(violations)
+            )
     total = float(sol.time_s[-1])
     bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
     res = OcpResult(
-        success=sol.success,
+        success=sol.success and not violations,
+        violations=violations,
         status=sol.status,
         message=message,
         mode=mode,

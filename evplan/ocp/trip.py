@@ -13,6 +13,15 @@ from dataclasses import dataclass
 
 from evplan.validate import number
 
+#: The longest trip-time limit accepted [s]: a week, beyond any trip a plan is made for
+#: (a looser limit changes nothing: the optimum's own pace is slower than any need).
+MAX_TRIP_TIME_S = 7 * 86400.0
+
+
+def check_trip_time(trip_time_s: object, name: str = "trip_time_s") -> float:
+    """A trip-time limit as a float in (0, :data:`MAX_TRIP_TIME_S`], or a located error."""
+    return number(trip_time_s, name, lo=0.0, lo_open=True, hi=MAX_TRIP_TIME_S, unit="s")
+
 
 @dataclass(frozen=True, kw_only=True)
 class Comfort:
@@ -84,6 +93,19 @@ class Trip:
     #: names of the crossings (traffic lights), one per phase that ends at speed, in
     #: order; their passing times get a row each (see :meth:`TripNLP.solve`)
     crossings: tuple[str, ...] = ()
+    #: the speed limit the user asked for, a number or a function of position [m/s] (the
+    #: posted limit of a route; the NLP's smooth limit never exceeds it); None: no check
+    posted_limit_mps: float | Callable | None = None
+
+    def stops(self) -> list[tuple[float, float]]:
+        """``(position_m, dwell_s)`` of every phase end at rest before the trip's end."""
+        return [
+            (ph.start_m + ph.distance_m, ph.dwell_s) for ph in self.phases[:-1] if ph.end_at_rest
+        ]
+
+    def crossing_positions(self) -> list[float]:
+        """Where the crossings are (the ends of the phases that end at speed) [m]."""
+        return [ph.start_m + ph.distance_m for ph in self.phases if not ph.end_at_rest]
 
     @property
     def distance_m(self) -> float:
