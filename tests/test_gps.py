@@ -4,6 +4,7 @@ timestamps work, bad fixes get located errors."""
 from __future__ import annotations
 
 import sys
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -93,3 +94,13 @@ def test_how_much_could_i_have_saved_on_my_commute():
         [c.distance_m[s] for s, _ in c.microtrip_bounds()],
         atol=0.5,
     )
+
+
+def test_a_jump_between_two_fixes_names_them_and_the_implied_speed(tmp_path):
+    """Was: reported at the smoothed sample 97 with advice about a speed column's unit."""
+    src = (resources.files("evplan.cycles") / "data" / "gps" / "sample_commute.gpx").read_text()
+    bad = src.replace('<trkpt lat="48.100004"', '<trkpt lat="48.150004"', 1)
+    p = tmp_path / "jump.gpx"
+    p.write_text(bad, encoding="utf-8")
+    with pytest.raises(InputError, match=r"track point 1 to track point 2: 5\d\d\d m in 1 s"):
+        read_gps(p)

@@ -117,7 +117,8 @@ def test_a_csv_log_with_a_limit_column(tmp_path):
             "start_m,end_m,limit_kmh\n0,100,abc\n",
             "line 2: value 'abc' in column 'limit_kmh' is not a number",
         ),
-        ("start_m,end_m,limit_kmh\n0,300,50\n200,400,60\n", r"\[\[speed_limit\]\] #2"),
+        ("start_m,end_m,limit_kmh\n0,300,50\n200,400,60\n", r"limits.csv, line 3: starts at 200 m"),
+        ("start_m,end_m,limit_kmh\n0,300,50\n90000,90500,60\n", r"limits.csv, line 3: .*beyond"),
         ("start_m,end_m,limit_kmh\n0,300,-5\n", "limit_kmh must be positive"),
     ],
 )

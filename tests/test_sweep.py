@@ -191,3 +191,28 @@ def test_optimize_and_forward_jobs(tmp_path):
     f = sweep(_write(tmp_path, fwd), tmp_path / "f")
     assert f["success"].all()
     assert f["soc_drop"].iloc[0] == pytest.approx(f["soc_drop_backward"].iloc[0], rel=0.01)
+
+
+@pytest.mark.parametrize(
+    ("lists", "match"),
+    [
+        (
+            'vehicles = ["nissan_leafx"]\ncycles = ["udds"]',
+            r"study.toml: \[study\] vehicles\[0\]: unknown vehicle 'nissan_leafx'",
+        ),
+        (
+            'vehicles = ["nissan_leaf_30kwh"]\ncycles = ["udds", "uddz"]',
+            r"study.toml: \[study\] cycles\[1\]: unknown cycle 'uddz'",
+        ),
+        (
+            'vehicles = ["nissan_leaf_30kwh"]\ncycles = ["gone.csv"]',
+            r"study.toml: \[study\] cycles\[0\]: .*gone.csv: no such file",
+        ),
+    ],
+)
+def test_a_study_names_its_file_and_key_for_a_bad_name(tmp_path, lists, match):
+    """Was: 'vehicle: unknown vehicle ...', without the study file."""
+    p = tmp_path / "study.toml"
+    p.write_text(f"[study]\n{lists}\n", encoding="utf-8")
+    with pytest.raises(InputError, match=match):
+        read_study(p)

@@ -27,11 +27,11 @@ from pathlib import Path
 
 import numpy as np
 
-from evplan.cycles.cycle import DriveCycle, validate_elevation
+from evplan.cycles.cycle import MAX_SPEED_MPS, DriveCycle, validate_elevation
 from evplan.cycles.road import DEFAULT_ELEVATION_WINDOW_M, clean_elevation
 from evplan.errors import EvplanWarning, InputError
 from evplan.io import read_text_file
-from evplan.units import kmh_to_mps, m_to_km
+from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
 from evplan.validate import read_table
 
 #: Mean Earth radius (IUGG) [m].
@@ -117,6 +117,16 @@ def read_gps_log(
                 f"{where[off[0]]}: {what} {float(arr[off[0]])!r} is off the globe", source=src
             )
     dts = np.diff(t)
+    raw = haversine_m(lat[:-1], lon[:-1], lat[1:], lon[1:])
+    jump = np.flatnonzero(raw / dts > MAX_SPEED_MPS)
+    if jump.size:  # a fix off the road: name the two fixes and the speed it implies
+        k = int(jump[0])
+        raise InputError(
+            f"{where[k]} to {where[k + 1]}: {raw[k]:.0f} m in {dts[k]:g} s, an implied "
+            f"{mps_to_kmh(raw[k] / dts[k]):.0f} km/h (beyond {mps_to_kmh(MAX_SPEED_MPS):.0f} "
+            "km/h): a bad fix; remove it from the log",
+            source=src,
+        )
     if spd is None:  # speed from positions, smoothed first: noise would read as motion
         lat_s, lon_s = _smooth(lat, t), _smooth(lon, t)
         seg = haversine_m(lat_s[:-1], lon_s[:-1], lat_s[1:], lon_s[1:])

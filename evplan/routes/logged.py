@@ -52,18 +52,55 @@ def is_log(name_or_path: str | Path) -> bool:
     return str(name_or_path).lower().endswith(LOG_SUFFIXES)
 
 
-def read_speed_limits(path: str | Path) -> list[tuple[float, float, float]]:
-    """A speed-limit table: CSV with ``start_m``, ``end_m``, ``limit_kmh`` (one row each).
+class SpeedLimits(list):
+    """Rows ``(start_m, end_m, limit_kmh)`` of a speed-limit table, with the file and the
+    line of each row (for errors that name them)."""
 
-    Returns ``[(start_m, end_m, limit_kmh), ...]``; rows are checked by the route parser
-    (sorted, not overlapping, inside the route) with the row number in the message.
-    """
+    def __init__(self, rows, lines, source: str):
+        super().__init__(rows)
+        self.lines, self.source = list(lines), source
+
+    def check_length(self, length_m: float) -> None:
+        """Every segment starts on the route (a table of another road is refused)."""
+        for (a, b, _), line in zip(self, self.lines, strict=True):
+            if a >= length_m:
+                raise InputError(
+                    f"the segment {a:g}-{b:g} m starts beyond the logged trip's end "
+                    f"({length_m:.0f} m); is this the table of this trip?",
+                    source=self.source,
+                    row=int(line),
+                )
+
+
+def read_speed_limits(path: str | Path) -> SpeedLimits:
+    """A speed-limit table: CSV with ``start_m``, ``end_m``, ``limit_kmh`` (one row each),
+    sorted by position, segments not overlapping, limits positive; errors name the file
+    and the line. Segments beyond the trip's end are cut there."""
     src = str(path)
     cols = {c: {c: 1.0} for c in ("start_m", "end_m", "limit_kmh")}
     t = read_table(
         read_text_file(path), src, cols, required=tuple(cols), accepted="start_m, end_m, limit_kmh"
     )
-    return [tuple(float(x) for x in row) for row in zip(*t.values.values(), strict=True)]
+    rows = [tuple(float(x) for x in row) for row in zip(*t.values.values(), strict=True)]
+    prev_end = None
+    for (a, b, kmh), line in zip(rows, t.lines, strict=True):
+        where = {"source": src, "row": int(line)}
+        if a < 0 or kmh <= 0:
+            raise InputError(
+                f"start_m must not be negative and limit_kmh must be positive, got {a:g} "
+                f"and {kmh:g}",
+                **where,
+            )
+        if b <= a:
+            raise InputError(f"end_m ({b:g}) must be greater than start_m ({a:g})", **where)
+        if prev_end is not None and a < prev_end - 1e-9:
+            raise InputError(
+                f"starts at {a:g} m, before the previous segment ends ({prev_end:g} m); "
+                "sort the rows by position and do not overlap them",
+                **where,
+            )
+        prev_end = b
+    return SpeedLimits(rows, t.lines, src)
 
 
 def _rests(v: np.ndarray) -> list[tuple[int, int]]:
@@ -156,6 +193,8 @@ def route_from_log(
         speed_limits = _limits_from_column(s, lim)
         limit_note = "posted limits from the log's speed-limit column"
     elif speed_limits is not None:
+        if isinstance(speed_limits, SpeedLimits):
+            speed_limits.check_length(length)
         limit_note = "posted limits from the speed-limit table"
     else:
         bounds = [0.0, *(x for x, _ in stops), length]

@@ -228,8 +228,8 @@ def _check_names(study: Study, src: str) -> None:
     from evplan.model import load_vehicle
 
     base = Path(study.base_dir)
-    for v in study.vehicles:
-        veh = load_vehicle(_resolve(v, base, ".toml"))
+    for i, v in enumerate(study.vehicles):
+        veh = _in_study(load_vehicle, _resolve(v, base, ".toml"), src, f"vehicles[{i}]")
         for name in study.grid:
             if name not in veh.variable_parameters():
                 hint = did_you_mean(name, veh.variable_parameters())
@@ -238,8 +238,19 @@ def _check_names(study: Study, src: str) -> None:
                     f"Vehicle.variable_parameters() or evplan vehicles show {veh.name}",
                     source=_where(src, "grid", name),
                 )
-    for c in study.cycles:
-        load_cycle(_resolve(c, base, ".csv"))
+    for i, c in enumerate(study.cycles):
+        _in_study(load_cycle, _resolve(c, base, ".csv"), src, f"cycles[{i}]")
+
+
+def _in_study(load, name: str, src: str, key: str):
+    """``load(name)``, with an error about the name blamed on the study file's key (an
+    error inside the named file keeps that file's own location)."""
+    try:
+        return load(name)
+    except InputError as exc:
+        if exc.source in ("vehicle", "cycle", None):  # the name itself: the study's mistake
+            raise InputError(exc.detail, source=_where(src, "study", key)) from None
+        raise InputError(f"{exc} (named in the study)", source=_where(src, "study", key)) from None
 
 
 def _resolve(name: str, base: Path, suffix: str) -> str:
