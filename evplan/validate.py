@@ -11,6 +11,7 @@ import csv
 import difflib
 import io
 import math
+import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
 
@@ -73,11 +74,12 @@ def number(
     lead = f"{name} " if source is not None else ""
     what = "a whole number" if integer else "a finite number"
     u = f" {unit}" if unit else ""
+    bracket = f" [{unit}]" if unit else ""
     if not is_number(x):
-        raise InputError(f"{lead}must be {what}{u}, got {x!r}", **where)
+        raise InputError(f"{lead}must be {what}{bracket}, got {x!r}", **where)
     value = float(x)
     if not math.isfinite(value):
-        raise InputError(f"{lead}must be {what}{u}, got {value:g}", **where)
+        raise InputError(f"{lead}must be {what}{bracket}, got {value:g}", **where)
     if integer and value != int(value):
         raise InputError(f"{lead}must be {what}, got {value:g}", **where)
     below = lo is not None and (value <= lo if lo_open else value < lo)
@@ -155,6 +157,19 @@ class Table:
 
 #: A column parser: text of a cell -> float (raises ValueError for bad text).
 Parser = Callable[[str], float]
+
+#: A number as a table writes one: ASCII digits, optional sign, point and exponent
+#: (``float`` alone would also take ``1_0`` and non-ASCII digits).
+_NUMBER = re.compile(
+    r"[+-]?(([0-9]+(\.[0-9]*)?|\.[0-9]+)([eE][+-]?[0-9]+)?|inf|infinity|nan)", re.IGNORECASE
+)
+
+
+def parse_number(cell: str) -> float:
+    """A table cell as a float: a plain decimal number, else ``ValueError``."""
+    if not _NUMBER.fullmatch(cell):
+        raise ValueError(f"not a number: {cell!r}")
+    return float(cell)
 
 
 def read_table(
@@ -246,7 +261,7 @@ def read_table(
             if not cell:
                 raise InputError(f"missing value in column {raw!r}", source=source, row=ln)
             try:
-                arr[k] = conv(cell) if callable(conv) else float(cell) * conv
+                arr[k] = conv(cell) if callable(conv) else parse_number(cell) * conv
             except ValueError:
                 raise InputError(
                     f"value {cell!r} in column {raw!r} is not a number", source=source, row=ln

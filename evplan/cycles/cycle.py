@@ -31,11 +31,16 @@ from numpy.typing import ArrayLike
 
 from evplan.errors import InputError
 from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
+from evplan.validate import number
 
 if TYPE_CHECKING:
     import pandas as pd
 
 
+#: A trace's longest step and span [s], and the most samples a resampled trace may have.
+MAX_STEP_S = 86400.0
+MAX_DURATION_S = 30 * 86400.0
+MAX_SAMPLES = 10_000_000
 #: Speeds above this are rejected as absurd [m/s] (250 km/h).
 MAX_SPEED_MPS = kmh_to_mps(250.0)
 #: Accelerations beyond ±this are rejected as absurd [m/s²] (about 1 g).
@@ -49,7 +54,16 @@ STOP_SPEED_MPS = 1e-3
 
 
 def _as_array(name: str, values, n: int | None = None) -> np.ndarray:
-    arr = np.array(values, dtype=float).reshape(-1)
+    raw = np.asarray(values)
+    if raw.dtype.kind not in "biuf":
+        raise InputError(
+            f"must be a sequence of real numbers, got {type(values).__name__} of "
+            f"{(raw.dtype.kind == 'U' and 'text') or raw.dtype}",
+            source=name,
+        )
+    if raw.ndim != 1:
+        raise InputError(f"must be one-dimensional, got shape {raw.shape}", source=name)
+    arr = np.array(raw, dtype=float)
     if n is not None and arr.size != n:
         raise InputError(f"{name} has {arr.size} values but time_s has {n}", source=name)
     arr.setflags(write=False)
@@ -324,9 +338,18 @@ class DriveCycle:
 
         The last sample is kept at the original end time, so the duration is unchanged.
         """
-        if not dt_s > 0:
-            raise InputError(f"dt_s must be positive, got {dt_s}", source="dt_s")
+        dt_s = number(dt_s, "dt_s", lo=0.0, lo_open=True, unit="s")
         t0, t1 = self.time_s[0], self.time_s[-1]
+        if dt_s > t1 - t0:
+            raise InputError(
+                f"a step of {dt_s:g} s is longer than the cycle ({t1 - t0:g} s)", source="dt_s"
+            )
+        if (t1 - t0) / dt_s > MAX_SAMPLES:
+            raise InputError(
+                f"a step of {dt_s:g} s gives {(t1 - t0) / dt_s:.3g} samples, more than "
+                f"{MAX_SAMPLES:.0e}; use at least {(t1 - t0) / MAX_SAMPLES:.3g} s",
+                source="dt_s",
+            )
         t = np.arange(t0, t1, dt_s)
         if t1 - t[-1] > 1e-9 * max(1.0, dt_s):
             t = np.append(t, t1)
@@ -477,6 +500,20 @@ def validate_trace(
             "time must be strictly increasing",
             source=src,
             row=where(k),
+        )
+    bad = np.flatnonzero(dt > MAX_STEP_S)
+    if bad.size:
+        k = bad[0] + 1
+        raise InputError(
+            f"{label(k)}a step of {dt[bad[0]]:.3g} s (more than a day) from t = {t[k - 1]:g} s; "
+            "check the time column and its unit",
+            source=src,
+            row=where(k),
+        )
+    if t[-1] - t[0] > MAX_DURATION_S:
+        raise InputError(
+            f"the trace spans {t[-1] - t[0]:.3g} s, more than 30 days; check the time column",
+            source=src,
         )
     bad = np.flatnonzero(v < 0)
     if bad.size:

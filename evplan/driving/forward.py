@@ -19,6 +19,7 @@ same result type and energy audit.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import casadi as ca
@@ -28,7 +29,7 @@ import pandas as pd
 from evplan.cycles import DriveCycle
 from evplan.driving.driver import DriverDesign, DriverGains, design_driver
 from evplan.driving.quality import BANDS, J2951_METRICS, j2951, within_bands
-from evplan.errors import InputError
+from evplan.errors import InfeasibleError, InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, check_inputs, evaluate, simulate
@@ -76,8 +77,9 @@ class ForwardResult:
 
     @property
     def soc_gap_percent(self) -> float:
-        """SOC-drop difference relative to the backward-facing drop [%]."""
-        return 100 * self.soc_gap / self.backward.summary["soc_drop"]
+        """SOC-drop difference relative to the backward-facing drop [%] (NaN without one)."""
+        drop = self.backward.summary["soc_drop"]
+        return 100 * self.soc_gap / drop if drop > 0 else math.nan
 
     @property
     def warnings(self) -> list[str]:
@@ -250,11 +252,18 @@ def simulate_forward(
     v0 = float(cycle.speed_mps[0] if initial_speed_mps is None else initial_speed_mps)
     (X,) = evaluate(acc, np.array([v0, 0.0]), u, np.tile(p[:, None], (1, n)))
     v = np.concatenate([[v0], X[0]])
-    driven = cycle.replace(
-        name=f"{cycle.name}_driven",
-        speed_mps=v,
-        provenance=f"forward simulation of {vehicle.name} on {cycle.name}",
-    )
+    try:
+        driven = cycle.replace(
+            name=f"{cycle.name}_driven",
+            speed_mps=v,
+            provenance=f"forward simulation of {vehicle.name} on {cycle.name}",
+        )
+    except InputError as exc:  # the closed loop, not the user's trace, is at fault
+        raise InfeasibleError(
+            f"the driver does not follow {cycle.name!r}: the driven speed is no physical "
+            f"trace ({exc.detail}); the loop is too fast for this time step: lower the "
+            "driver bandwidth"
+        ) from None
     result = simulate(vehicle, driven)
     err = cycle.speed_mps - v
     tracking = pd.DataFrame(

@@ -16,10 +16,16 @@ import numpy as np
 import pandas as pd
 
 from evplan.cycles import DriveCycle
-from evplan.errors import InfeasibleError
+from evplan.errors import InfeasibleError, InputError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, check_inputs, simulate, start_soc
+from evplan.model.simulate import (
+    MIN_DISTANCE_M,
+    SimulationResult,
+    check_inputs,
+    simulate,
+    start_soc,
+)
 from evplan.units import J_PER_WH, m_to_km, s_to_h
 
 #: Longest repeated trace :func:`estimate_range` simulates [intervals].
@@ -120,6 +126,8 @@ def estimate_range(
         long that the repeated trace would exceed :data:`MAX_INTERVALS` intervals.
     """
     check_inputs(vehicle, cycle)
+    if cycle.total_distance_m < MIN_DISTANCE_M:
+        raise InputError(f"cycle {cycle.name!r} never moves: a range needs a drive", source="cycle")
     soc0 = start_soc(vehicle, initial_soc)
     min_soc = vehicle.battery.min_soc
     first = simulate(vehicle, cycle, initial_soc=soc0)

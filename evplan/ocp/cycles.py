@@ -30,6 +30,10 @@ CYCLE_MODES = ("same-schedule", "same-stops")
 
 def check_cycle(cycle: DriveCycle) -> None:
     """Refuse a cycle the planner cannot take (it must start and end at rest, no wind)."""
+    if not cycle.microtrip_bounds():
+        raise InputError(
+            f"cycle {cycle.name!r} never moves: there is no drive to optimise", source="cycle"
+        )
     if cycle.speed_mps[0] > 1e-9 or cycle.speed_mps[-1] > 1e-9:
         raise InputError(
             f"cycle {cycle.name!r} must start and end at rest for eco-driving", source="cycle"

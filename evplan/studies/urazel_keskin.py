@@ -97,6 +97,11 @@ def paper_cycles(nrel_class3: str | Path | None = None) -> dict[str, tuple[str, 
     """Target key -> (output folder name, cycle). Reads (and validates) the NREL file first."""
     if nrel_class3 is not None:
         nrel = read_csv(nrel_class3, name="nrel_class3")
+        if not nrel.total_distance_m > 1.0:
+            raise InputError(
+                "the NREL Class 3 trace never moves: give the DriveCAT export of the cycle",
+                source=str(nrel_class3),
+            )
         nrel_folder = "nrel_class3"
     else:
         nrel = load_cycle(CYCLE_ALIASES["nrel_class3"])
