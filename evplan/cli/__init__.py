@@ -92,6 +92,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     parser = build_parser()
     try:
+        for token in argv:  # argparse would drop the value of --option=-- (end of options)
+            if token.startswith("--") and token.endswith("=--"):
+                parser.error(f"argument {token[:-3]}: expected a value, got '--'")
         args = parser.parse_args(argv)
     except _ArgumentError as exc:
         print(f"evplan: error: {' '.join(str(exc).split())}", file=sys.stderr)
