@@ -228,6 +228,15 @@ class OutputSet:
     """
 
     def __init__(self, out_dir: str | Path, names: Iterable[str], *, results: bool = True):
+        try:
+            self._open(out_dir, names, results)
+        except (OSError, RecursionError) as exc:  # a name too long, a path too deep, ...
+            why = getattr(exc, "strerror", None) or type(exc).__name__
+            raise OutputError(
+                f"cannot use this output folder ({why}); choose another", source=str(out_dir)
+            ) from None
+
+    def _open(self, out_dir, names, results: bool) -> None:
         self.results = results
         if out_dir is None or not str(out_dir).strip():
             raise OutputError("is empty: give the folder to write into", source="out_dir")
@@ -261,6 +270,12 @@ class OutputSet:
 
     # ------------------------------------------------------------- checking
     def _read_manifest(self) -> dict[str, str]:
+        if self._manifest_path.exists() and not self._manifest_path.is_file():
+            raise OutputError(
+                "evplan keeps its manifest here, but this is a folder; move it away or choose "
+                "another output folder",
+                source=str(self._manifest_path),
+            )
         if not self._manifest_path.is_file():
             return {}
         try:
@@ -323,22 +338,37 @@ class OutputSet:
             missing = [q for q in [final.parent, *final.parent.parents] if not q.exists()]
             try:
                 final.parent.mkdir(parents=True, exist_ok=True)
+            except RecursionError:
+                raise OutputError(
+                    "the folder is nested too deeply", source=str(final.parent)
+                ) from None
             except OSError as exc:
                 raise OutputError(
                     f"cannot create the folder ({exc.strerror or exc})", source=str(final.parent)
                 ) from None
             self._created += missing
-            fd, tmp = tempfile.mkstemp(
-                dir=final.parent, prefix=f".{final.name}.", suffix=".tmp" + final.suffix
-            )
+            try:
+                fd, tmp = tempfile.mkstemp(
+                    dir=final.parent, prefix=f".{final.name}.", suffix=".tmp" + final.suffix
+                )
+            except OSError as exc:
+                raise OutputError(
+                    f"cannot create a file here ({exc.strerror or exc})", source=str(final)
+                ) from None
             os.close(fd)
             self._staged[name] = Path(tmp)
         return self._staged[name]
 
     def write(self, name: str, data: str | bytes) -> None:
         """Stage ``data`` (text is written as UTF-8) as file ``name``."""
-        with open(self.path(name), "wb") as fh:
-            fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        try:
+            with open(self.path(name), "wb") as fh:
+                fh.write(data.encode("utf-8") if isinstance(data, str) else data)
+        except OSError as exc:  # a full disk, a quota: nothing of this set is kept
+            raise OutputError(
+                f"cannot write {name} ({exc.strerror or exc}); nothing was written",
+                source=str(self.dir),
+            ) from None
 
     def commit(self) -> list[Path]:
         """Move the staged files into place, update the manifest, remove stale files.
@@ -405,10 +435,17 @@ class OutputSet:
         return self
 
     def __exit__(self, exc_type, exc, tb) -> None:
-        if exc_type is None:
-            self.commit()
-        else:
+        if exc_type is not None:
             self.abort()
+            return
+        try:
+            self.commit()
+        except OSError as exc:  # e.g. the disk filled while moving into place
+            self.abort()
+            raise OutputError(
+                f"cannot move the results into place ({exc.strerror or exc})",
+                source=str(self.dir),
+            ) from None
 
     def describe(self) -> str:
         """``wrote a, b and c`` for the files committed (paths relative to the folder), and

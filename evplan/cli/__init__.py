@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import argparse
 import os
+import signal
 import sys
 import warnings
 from collections.abc import Sequence
@@ -60,6 +61,14 @@ class _ArgumentError(Exception):
     pass
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM (e.g. from ``timeout``): unwinds like Ctrl-C, so nothing half is left."""
+
+
+def _terminate(_signum, _frame):
+    raise _Terminated
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``evplan`` command (defaults read from the library)."""
     parser = _Parser(
@@ -101,6 +110,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_BAD_INPUT
     args.argv = argv
     command = parser._subparsers._group_actions[0].choices[args.command]
+    signal.signal(signal.SIGTERM, _terminate)  # like Ctrl-C: staged files are removed
     try:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", EvplanWarning)
@@ -110,8 +120,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except EvplanError as exc:
         print(f"evplan: error: {_message(exc, command)}", file=sys.stderr)
         return EXIT_FAILED if isinstance(exc, InfeasibleError) else EXIT_BAD_INPUT
+    except _Terminated:
+        print("evplan: terminated; nothing was written", file=sys.stderr)
+        return 143
     except KeyboardInterrupt:
-        print("evplan: interrupted", file=sys.stderr)
+        print("evplan: interrupted; nothing was written", file=sys.stderr)
         return 130
     except BrokenPipeError:  # the output was piped into a reader that closed (e.g. head)
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())

@@ -421,21 +421,27 @@ class _IterationCallback(ca.Callback):
 
 @contextlib.contextmanager
 def _interruptible(callback: _IterationCallback):
-    """Ctrl-C during a solve stops IPOPT at its next iteration, then raises
-    ``KeyboardInterrupt`` (IPOPT itself never sees the signal)."""
+    """Ctrl-C (or SIGTERM) during a solve stops IPOPT at its next iteration, then the
+    signal's own handler runs (``KeyboardInterrupt`` for Ctrl-C; IPOPT never sees it)."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
+    caught: list[int] = []
 
-    def stop(_signum, _frame):
+    def stop(signum, _frame):
         callback.interrupted = True
+        caught.append(signum)
 
-    previous = signal.signal(signal.SIGINT, stop)
+    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
-        signal.signal(signal.SIGINT, previous)
-    if callback.interrupted:
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
+    if caught:
+        handler = previous[caught[0]]
+        if callable(handler):
+            handler(caught[0], None)
         raise KeyboardInterrupt
 
 
