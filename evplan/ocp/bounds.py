@@ -17,7 +17,10 @@ is converted to SOC at the starting open-circuit voltage (the highest of the tri
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
+
+import numpy as np
 
 from evplan.model.equations import BATTERY_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
@@ -83,3 +86,51 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
         "no_stop_soc_drop": soc(no_stop),
         "same_stops_soc_drop": soc(same),
     }
+
+
+def least_soc_drop(vehicle: Vehicle, trip: Trip, longest_s: float = math.inf) -> float:
+    """The least SOC drop any drive of ``trip`` can have within ``longest_s`` [s] [-].
+
+    The no-stop bound of :func:`lower_bounds` at its best trip time: aerodynamic work
+    ``k D³/T²`` falls with the time ``T``, the auxiliaries' ``P_aux T`` grows, so the
+    least is at ``T* = (2 k D³ / P_aux)^(1/3)`` (or at ``longest_s`` when that is sooner).
+    A drive needing more than the battery holds above ``min_soc`` cannot exist.
+    """
+    rl = road_load(vehicle)
+    k, d = rl["f2_n_s2_per_m2"], trip.distance_m
+    p_aux = vehicle.auxiliaries.power_w
+    t_best = (2 * k * d**3 / p_aux) ** (1 / 3) if p_aux > 0 else longest_s
+    t = min(max(t_best, 1e-3), longest_s, 1e9)
+    return lower_bounds(vehicle, trip, t)["no_stop_soc_drop"]
+
+
+def fastest_kinematic_s(trip: Trip, comfort) -> float:
+    """A lower bound on the trip time [s]: every phase driven at the comfort bounds'
+    acceleration and deceleration up to its highest speed limit, dwell included (no
+    motor or battery limit: the real fastest trip is longer). A limit below this is
+    infeasible without a solve."""
+    a, b = comfort.max_acceleration_mps2, comfort.max_deceleration_mps2
+    total, v_in = trip.dwell_total_s, 0.0
+    for ph in trip.phases:
+        s = np.linspace(ph.start_m, ph.start_m + ph.distance_m, 200)
+        f = ph.speed_limit_mps
+        v_top = float(np.max(np.asarray(f(s) if callable(f) else f + 0 * s, dtype=float)))
+        v_top = max(v_top, v_in, 1e-6)
+        d = ph.distance_m
+        # accelerate from v_in to v_top, cruise, brake to rest (or not, at a crossing)
+        d_up = (v_top**2 - v_in**2) / (2 * a)
+        d_down = v_top**2 / (2 * b) if ph.end_at_rest else 0.0
+        if d_up + d_down <= d:
+            total += (v_top - v_in) / a + v_top / b * ph.end_at_rest
+            total += (d - d_up - d_down) / v_top
+            v_in = 0.0 if ph.end_at_rest else v_top
+        else:  # no cruise: the peak speed where the two parabolas meet
+            if ph.end_at_rest:
+                v_pk = np.sqrt((2 * d + v_in**2 / a) / (1 / a + 1 / b))
+                total += (v_pk - v_in) / a + v_pk / b
+                v_in = 0.0
+            else:
+                v_pk = np.sqrt(v_in**2 + 2 * a * d)
+                total += (v_pk - v_in) / a
+                v_in = v_pk
+    return float(total)

@@ -438,6 +438,8 @@ def optimize_lights(
     windows, seqs, n_all, method = _choose_sequences(
         route, trip_time_s, comfort, margin_s, max_sequences, t_star
     )
+    if blind_plan.failure == "infeasible":  # no drive fits at all, lights or none
+        seqs, method = [], "none solved: " + blind_plan.message
     rows, best, best_w = [], None, ()
     for j, q in enumerate(seqs):
         w = [windows[i][k] for i, k in enumerate(q)]
@@ -460,6 +462,8 @@ def optimize_lights(
         rows.append(_sequence_row(w, res, ok))
         if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
             best, best_w = res, tuple(w)
+    if best is None and blind_plan.failure == "infeasible":
+        best = blind_plan
     if best is None:
         kind = "infeasible" if not seqs else "stalled"
         why = (

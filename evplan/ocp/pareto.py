@@ -87,7 +87,7 @@ def pareto_front(
             progress=progress,
         )
         out[k] = res
-        if sol.success:
+        if sol is not None and sol.success:
             sols[k] = sol
         elif nb in sols:
             sols[k] = sols[nb]  # carry the neighbour on to the next point
@@ -174,8 +174,15 @@ class ParetoResult(PlanResult):
         return pareto_table(self.points)
 
     def summary(self) -> dict:
+        failed = [r for r in self.points if not r.success]
         return {
             "success": self.success,
+            "message": (
+                f"{len(failed)} of {len(self.points)} points failed; the first, at "
+                f"{failed[0].trip_time_limit_s:g} s: {failed[0].message or failed[0].status}"
+                if failed
+                else ""
+            ),
             "vehicle": self.vehicle.name,
             "cycle": self.cycle.name,
             "cycle_duration_s": self.cycle.duration_s,

@@ -382,6 +382,7 @@ class TripNLP:
         mu: str = "monotone",
         progress: Callable[[str], None] | None = None,
         windows: list[tuple[float, float]] | None = None,
+        soc_floor: float | None = None,
     ) -> Solution:
         """Solve once.
 
@@ -402,8 +403,15 @@ class TripNLP:
         windows : list of (earliest, latest), optional
             One time window per crossing (``trip.crossings``): the passing time must lie
             within it [s]. Default: unbounded (the crossings are ignored).
+        soc_floor : float, optional
+            Replaces ``min_soc`` as the SOC's lower bound (a relaxed problem whose optimum
+            says how much SOC the trip needs).
         """
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
+        lbx = None
+        if soc_floor is not None:
+            lbx = self.lbx.copy()
+            lbx[self._soc_offset : self._soc_offset + self.nlp.blocks.n_intervals] = soc_floor
         if windows is not None:
             if len(windows) != len(self.crossing_rows):
                 raise InputError(
@@ -420,6 +428,7 @@ class TripNLP:
         raw = self.nlp.run(
             self.p,
             x0=(warm.x if warm is not None else (self.x0 if x0 is None else x0)),
+            lbx=lbx,
             lbg=lbg,
             ubg=ubg,
             duals=(warm.lam_g, warm.lam_x) if warm is not None else None,

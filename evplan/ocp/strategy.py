@@ -17,11 +17,11 @@ import numpy as np
 
 from evplan.cycles import DriveCycle
 from evplan.driving.rules import on_road
-from evplan.errors import InputError
+from evplan.errors import InfeasibleError
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
-from evplan.ocp.bounds import lower_bounds
+from evplan.ocp.bounds import fastest_kinematic_s, least_soc_drop, lower_bounds
 from evplan.ocp.problem import Solution, TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
 from evplan.ocp.trip import Comfort, Trip
@@ -69,7 +69,15 @@ def solve_trip(
             soc=None,
         )
     limit = trip_time_s if trip_time_s is not None else trip.trip_time_limit_s
-    sol, start = solve_with_starts(nlp, limit, warm=warm, progress=progress, windows=windows)
+    short, t_min = _too_soon(vehicle, trip, comfort, limit, nlp, guesses)
+    short = _battery_too_small(vehicle, trip) or short
+    if short:  # no drive fits the battery's window or the time: known before solving
+        res = _failed(vehicle, trip, nlp, mode, short, comfort, baseline, solver, limit)
+        return dataclasses.replace(res, fastest_trip_time_s=t_min), nlp, None
+    sol, start, short = _solve(nlp, vehicle, trip, limit, warm, progress, windows)
+    if short:  # the least SOC drop of the trip, the window ignored, is more than it holds
+        res = _failed(vehicle, trip, nlp, mode, short, comfort, baseline, solver, limit)
+        return dataclasses.replace(res, iterations=sol.iterations), nlp, None
     message, failure, t_min = "", None, None
     profile = sim = None
     scale = 1.0
@@ -123,6 +131,108 @@ def solve_trip(
     return res, nlp, sol
 
 
+#: Above this share of the SOC window that the trip needs at least, the SOC floor may bind:
+#: the problem is first solved without it (IPOPT struggles against a binding floor).
+TIGHT_WINDOW_SHARE = 0.5
+
+
+def _solve(nlp: TripNLP, vehicle: Vehicle, trip: Trip, limit, warm, progress, windows):
+    """:func:`solve_with_starts`, and where the battery's window is tight, first without
+    the SOC floor: an optimum that stays above ``min_soc`` is the optimum (the floor does
+    not bind); one that needs more than the window holds proves the trip infeasible; else
+    the floor is added, warm-started. Returns the solution, the start and "" or why the
+    battery is too small."""
+    b = vehicle.battery
+    usable = b.initial_soc - b.min_soc
+    longest = limit
+    if longest is None:
+        longest = trip.dwell_total_s + sum(ph.duration_s or 0.0 for ph in trip.phases)
+    if least_soc_drop(vehicle, trip, longest) <= TIGHT_WINDOW_SHARE * usable:
+        sol, start = solve_with_starts(nlp, limit, warm=warm, progress=progress, windows=windows)
+        return sol, start, ""
+    free, start = solve_with_starts(
+        nlp, limit, warm=warm, progress=progress, windows=windows, soc_floor=b.min_soc - 1.0
+    )
+    if free.success and free.soc.min() >= b.min_soc - 1e-9:  # the floor does not bind
+        return free, start + "; solved without the SOC floor (it does not bind)", ""
+    if free.success and free.predicted_soc_drop > usable:
+        return (
+            free,
+            start,
+            (
+                f"infeasible: this trip needs at least {100 * free.predicted_soc_drop:.3f} %-pt "
+                f"of SOC (its optimum, the battery's window ignored), and the battery holds "
+                f"{100 * usable:.3f} %-pt above min_soc ({b.initial_soc:g} to {b.min_soc:g}): "
+                "start fuller, lower min_soc or allow more time"
+            ),
+        )
+    sol, start = solve_with_starts(
+        nlp, limit, warm=free if free.success else warm, progress=progress, windows=windows
+    )
+    return sol, start, ""
+
+
+def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesses):
+    """``(why, fastest)`` when the trip-time limit is below a kinematic bound on the fastest
+    trip: then the minimum-time problem says how fast the trip can be (one solve instead of
+    an eco-driving solve that cannot converge); else ``("", None)``."""
+    if limit is None or not nlp.free_timing or limit >= fastest_kinematic_s(trip, comfort):
+        return "", None
+    try:
+        t_min = minimum_time(vehicle, trip, comfort, guesses)
+    except InfeasibleError:
+        t_min = fastest_kinematic_s(trip, comfort)
+        return (
+            f"infeasible: even at the comfort bounds' acceleration and the speed limits this "
+            f"trip takes at least {t_min:.0f} s (asked for at most {limit:g} s)"
+        ), None
+    return (
+        f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
+        f"(asked for at most {limit:.0f} s)"
+    ), t_min
+
+
+def _battery_too_small(vehicle: Vehicle, trip: Trip) -> str:
+    """Why no drive of the trip, at any pace, fits between the start SOC and ``min_soc``
+    (or "")."""
+    b = vehicle.battery
+    need = least_soc_drop(vehicle, trip)
+    if need <= b.initial_soc - b.min_soc:
+        return ""
+    return (
+        f"infeasible: the battery holds {100 * (b.initial_soc - b.min_soc):.3f} %-pt of SOC "
+        f"above min_soc ({b.initial_soc:g} to {b.min_soc:g}), and any drive of this "
+        f"{trip.distance_m / 1000:.2f} km trip needs at least {100 * need:.3f} %-pt (rolling, "
+        "drag at the best pace, climb and auxiliaries): start fuller or lower min_soc"
+    )
+
+
+def _failed(vehicle, trip, nlp, mode, message, comfort, baseline, solver, limit) -> OcpResult:
+    """A plan that is known to be infeasible without solving."""
+    return OcpResult(
+        success=False,
+        status="Not_Solved",
+        message=message,
+        mode=mode,
+        vehicle=vehicle,
+        profile=None,
+        duration_s=float("nan"),
+        distance_m=trip.distance_m,
+        failure="infeasible",
+        trip_time_limit_s=limit if nlp.free_timing else None,
+        predicted_soc_drop=float("nan"),
+        simulation=None,
+        baseline=baseline,
+        bounds={},
+        iterations=0,
+        solve_time_s=0.0,
+        build_time_s=nlp.build_time_s,
+        solver=solver,
+        comfort=comfort,
+        name=trip.name,
+    )
+
+
 def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
     """Re-simulate the optimum; when the exact model disagrees with the smoothed one by more
     than :data:`POLISH_MISMATCH_PERCENT`, solve again with :data:`POLISH_SCALE` x the
@@ -157,7 +267,10 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
     solver stalled. Returns the message, the kind and the fastest trip time (or None)."""
     message, failure, t_min = f"solver did not converge: {sol.status}", "stalled", None
     if nlp.free_timing:
-        t_min = minimum_time(vehicle, trip, comfort, guesses)
+        try:
+            t_min = minimum_time(vehicle, trip, comfort, guesses)
+        except InfeasibleError:
+            return message + "; the shortest trip time could not be found either", failure, None
         if limit is not None and t_min > limit:
             failure = "infeasible"
             message = (
@@ -189,6 +302,7 @@ def solve_with_starts(
     warm: Solution | None = None,
     progress: Callable[[str], None] | None = None,
     windows: list[tuple[float, float]] | None = None,
+    soc_floor: float | None = None,
 ) -> tuple[Solution, str]:
     """Solve ``nlp`` with the start strategy that converges, and say which start it was.
 
@@ -206,7 +320,11 @@ def solve_with_starts(
 
     def run(**kw) -> Solution:
         sol = nlp.solve(
-            trip_time_limit_s=trip_time_limit_s, progress=progress, windows=windows, **kw
+            trip_time_limit_s=trip_time_limit_s,
+            progress=progress,
+            windows=windows,
+            soc_floor=soc_floor,
+            **kw,
         )
         attempts.append(sol)
         return sol
@@ -255,5 +373,7 @@ def minimum_time(
         nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
     sol = nlp.solve()
     if not sol.success:
-        raise InputError(f"cannot find the minimum trip time ({sol.status})")
+        raise InfeasibleError(
+            f"cannot find the shortest trip time: the minimum-time problem failed ({sol.status})"
+        )
     return float(sol.time_s[-1])
