@@ -56,6 +56,8 @@ def read_text_file(path: str | Path) -> str:
     """A UTF-8 text file's content (BOM ignored); a located :class:`InputError` otherwise."""
     path = Path(path)
     src = str(path)
+    if path.is_dir():
+        raise InputError("is a folder, not a file: give the file's path", source=src)
     if not path.is_file():
         raise InputError("no such file", source=src)
     try:
@@ -111,6 +113,8 @@ def resolve(
         )
     if is_path(name_or_path, suffix):
         path = Path(name_or_path)
+        if path.is_dir():
+            raise InputError("is a folder, not a file: give the file's path", source=str(path))
         if not path.is_file():
             raise InputError("no such file", source=str(name_or_path))
         return path, str(name_or_path)

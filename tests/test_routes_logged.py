@@ -119,7 +119,7 @@ def test_a_csv_log_with_a_limit_column(tmp_path):
         ),
         ("start_m,end_m,limit_kmh\n0,300,50\n200,400,60\n", r"limits.csv, line 3: starts at 200 m"),
         ("start_m,end_m,limit_kmh\n0,300,50\n90000,90500,60\n", r"limits.csv, line 3: .*beyond"),
-        ("start_m,end_m,limit_kmh\n0,300,-5\n", "limit_kmh must be positive"),
+        ("start_m,end_m,limit_kmh\n0,300,-5\n", r"limit_kmh must be in \(0, 250\]"),
     ],
 )
 def test_bad_limit_tables_are_located(tmp_path, text, message):

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -655,6 +656,11 @@ def vehicle_from_dict(
     meta = data.pop("meta", None)
     if not isinstance(meta, dict) or "name" not in meta:
         raise InputError('missing [meta] table with at least name = "..."', source=source)
+    if not isinstance(meta["name"], str) or not meta["name"].strip():
+        raise InputError(
+            f'[meta] name must be a non-empty string (name = "..."), got {meta["name"]!r}',
+            source=source,
+        )
     kw: dict[str, Any] = {}
     for sec, table in data.items():
         if sec not in _SECTIONS:
@@ -666,7 +672,11 @@ def vehicle_from_dict(
         if sec == "motor" and "loss_map_file" in table:  # a measured map, beside the file
             table = dict(table)
             name = table.pop("loss_map_file")
-            table.update(read_loss_map(Path(base_dir or ".") / str(name)))
+            if not isinstance(name, str):
+                raise InputError(
+                    f"[motor] loss_map_file must be a file name, got {name!r}", source=source
+                )
+            table.update(read_loss_map(Path(base_dir or ".") / name))
         for key in table:
             if key not in fields:
                 raise InputError(unknown(key, list(fields), f"key in [{sec}]"), source=source)
@@ -705,11 +715,17 @@ def _toml_value(v) -> str:
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
         return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(x)}" for k, x in v.items()) + " }"
-    return '"' + str(v).replace("\\", "\\\\").replace('"', '\\"') + '"'
+    return _toml_string(str(v))
+
+
+def _toml_string(text: str) -> str:
+    """A TOML basic string: quotes, backslashes and control characters escaped (the JSON
+    escapes are TOML's; DEL too), so any text reads back as it was."""
+    return json.dumps(text, ensure_ascii=False).replace("\x7f", "\\u007f")
 
 
 def _toml_key(k: str) -> str:
-    return k if k.replace("_", "").isalnum() else f'"{k}"'
+    return k if k and k.replace("_", "").isalnum() and k.isascii() else _toml_string(k)
 
 
 def _field_comment(sec: str, f) -> str:
@@ -733,6 +749,7 @@ def vehicle_to_toml(vehicle: Vehicle, header: str = "", *, comments: bool = Fals
     """
     d = vehicle.to_dict()
     lines = [f"# {h}".rstrip() for h in header.splitlines()] if header else []
+    lines = [line.replace("\r", " ") for line in lines]
     lines.append("[meta]")
     meta = d.pop("meta")
     subtables = {k: v for k, v in meta.items() if isinstance(v, dict)}

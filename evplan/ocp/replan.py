@@ -96,24 +96,34 @@ class Disturbance:
         if self.kind not in ("gust", "lead", "light"):
             raise InputError(
                 f"disturbance kind must be gust, lead or light, got {self.kind!r}",
-                source="disturbance",
+                source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
             )
         for name in ("start_s", "end_s", "value"):
             x = getattr(self, name)
             if not (isinstance(x, int | float) and math.isfinite(x)):
-                raise InputError(f"{name} must be a number, got {x!r}", source="disturbance")
+                raise InputError(
+                    f"{name} must be a number, got {x!r}",
+                    source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
+                )
         if self.kind != "light" and self.end_s <= self.start_s:
             raise InputError(
                 f"{self.kind}: end ({self.end_s:g} s) must be after start ({self.start_s:g} s)",
-                source="disturbance",
+                source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
             )
-        if self.kind == "lead" and self.value < 0:
+        if self.kind == "lead" and not 0 <= self.value <= kmh_to_mps(250.0):
             raise InputError(
-                f"lead: speed must not be negative, got {self.value:g}", source="disturbance"
+                f"speed must be in [0, 250] km/h, got {mps_to_kmh(self.value):g}",
+                source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
+            )
+        if self.start_s < 0:
+            raise InputError(
+                f"the time must not be negative, got {self.start_s:g} s",
+                source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
             )
         if self.kind == "gust" and abs(self.value) > 40:
             raise InputError(
-                f"gust: |wind| must be at most 40 m/s, got {self.value:g}", source="disturbance"
+                f"|wind| must be at most 40 m/s, got {self.value:g}",
+                source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
             )
 
     def active(self, t_s: float) -> bool:
@@ -716,7 +726,7 @@ def _check_replan(route, horizon_s, step_s, disturbances, comfort):
             raise InputError(
                 f"light #{d.light} does not exist: route {route.name} has "
                 f"{len(route.lights)} lights",
-                source="disturbance",
+                source="light",
             )
     return n, disturbances
 

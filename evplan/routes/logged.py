@@ -35,7 +35,7 @@ from evplan.cycles import DriveCycle
 from evplan.cycles.gps import GpsLog, read_gps_log
 from evplan.errors import InputError
 from evplan.io import read_text_file
-from evplan.routes.route import Route, read_route_text
+from evplan.routes.route import MAX_KMH, Route, read_route_text
 from evplan.units import mps_to_kmh
 from evplan.validate import read_table
 
@@ -85,10 +85,10 @@ def read_speed_limits(path: str | Path) -> SpeedLimits:
     prev_end = None
     for (a, b, kmh), line in zip(rows, t.lines, strict=True):
         where = {"source": src, "row": int(line)}
-        if a < 0 or kmh <= 0:
+        if a < 0 or not 0 < kmh <= MAX_KMH:
             raise InputError(
-                f"start_m must not be negative and limit_kmh must be positive, got {a:g} "
-                f"and {kmh:g}",
+                f"start_m must not be negative and limit_kmh must be in (0, {MAX_KMH:g}], got "
+                f"{a:g} and {kmh:g}",
                 **where,
             )
         if b <= a:

@@ -48,6 +48,10 @@ from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
 from evplan.validate import did_you_mean, is_finite
 
+#: The highest speed limit a route may post [km/h] and the longest route [m].
+MAX_KMH = 250.0
+MAX_LENGTH_M = 5_000_000.0
+
 _KEYS = {
     "route": {
         "name",
@@ -250,7 +254,7 @@ class _RouteReader:
                 hint = did_you_mean(k, sorted(_KEYS[table]))
                 raise InputError(f"{where}: unknown key {k!r}.{hint}", source=self.source)
 
-    def num(self, entry, key, where, *, positive=False, nonneg=False):
+    def num(self, entry, key, where, *, positive=False, nonneg=False, hi=None):
         if key not in entry:
             raise InputError(f"{where}: missing {key}", source=self.source)
         v = entry[key]
@@ -260,6 +264,10 @@ class _RouteReader:
             raise InputError(f"{where}: {key} must be positive, got {v}", source=self.source)
         if nonneg and v < 0:
             raise InputError(f"{where}: {key} must not be negative, got {v}", source=self.source)
+        if hi is not None and v > hi:
+            raise InputError(
+                f"{where}: {key} must be at most {hi:g}, got {v:g}", source=self.source
+            )
         return float(v)
 
     def after_previous(self, x, prev, where, what):
@@ -287,14 +295,16 @@ class _RouteReader:
         if not isinstance(head, dict):
             raise InputError("[route] must be a table (a [route] header)", source=self.source)
         self.check_keys("route", head, "[route]")
-        length = self.num(head, "length_m", "[route]", positive=True)
+        length = self.num(head, "length_m", "[route]", positive=True, hi=MAX_LENGTH_M)
         default = (
-            kmh_to_mps(self.num(head, "default_speed_limit_kmh", "[route]", positive=True))
+            kmh_to_mps(
+                self.num(head, "default_speed_limit_kmh", "[route]", positive=True, hi=MAX_KMH)
+            )
             if "default_speed_limit_kmh" in head
             else kmh_to_mps(50.0)
         )
         smoothing = (
-            self.num(head, "smoothing_m", "[route]", positive=True)
+            self.num(head, "smoothing_m", "[route]", positive=True, hi=1000.0)
             if "smoothing_m" in head
             else 15.0
         )
@@ -309,7 +319,7 @@ class _RouteReader:
             self.check_keys("speed_limit", seg, where)
             a = self.num(seg, "start_m", where, nonneg=True)
             b = self.num(seg, "end_m", where, positive=True)
-            v = self.num(seg, "limit_kmh", where)
+            v = self.num(seg, "limit_kmh", where, hi=MAX_KMH)
             if v <= 0:
                 raise InputError(
                     f"{where}: limit_kmh must be positive, got {v}", source=self.source
