@@ -45,6 +45,7 @@ from evplan.errors import EvplanError, InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.model.params import PARAMETER_NAMES, SI_CONVERSIONS, Vehicle
 from evplan.model.simulate import cycle_evaluator, simulate
+from evplan.validate import number
 
 #: Figures a target can name (keys of ``SimulationResult.summary``).
 TARGET_METRICS = (
@@ -128,10 +129,29 @@ def load_targets(name_or_path: str | Path = "urazel_keskin") -> tuple[list[Targe
     text = read_text_file(path)
     data = parse_toml(text, src)
     out = []
-    for i, t in enumerate(data.get("target", [])):
+    entries = data.get("target", [])
+    if not isinstance(entries, list) or not all(isinstance(t, dict) for t in entries):
+        raise InputError("[[target]] must be an array of tables ([[target]] headers)", source=src)
+    for i, t in enumerate(entries):
         unknown = set(t) - {f.name for f in dataclasses.fields(Target)}
         if unknown:
             raise InputError(f"target {i + 1}: unknown keys {sorted(unknown)}", source=src)
+        for key in ("cycle", "metric", "value"):
+            if key not in t:
+                raise InputError(f"target {i + 1}: missing {key}", source=src)
+        if not isinstance(t["cycle"], str) or not t["cycle"]:
+            raise InputError(
+                f"target {i + 1}: cycle must be a name, got {t['cycle']!r}", source=src
+            )
+        value = number(t["value"], f"target {i + 1}: value", source=src)
+        if value == 0:
+            raise InputError(
+                f"target {i + 1}: value must not be zero (deviations are relative)", source=src
+            )
+        if not isinstance(t.get("label", ""), str) or not isinstance(
+            t.get("approximate", False), bool
+        ):
+            raise InputError(f"target {i + 1}: label is text, approximate true/false", source=src)
         if t.get("metric") not in TARGET_METRICS:
             raise InputError(
                 f"target {i + 1}: metric {t.get('metric')!r} is not one of "
@@ -253,7 +273,11 @@ def calibrate(
     """
     bounds = {**PLAUSIBLE_RANGES, **(bounds or {})}
     if not parameters:
-        raise InputError("give at least one parameter to estimate")
+        raise InputError("give at least one parameter to estimate", source="parameters")
+    if len(set(parameters)) != len(parameters):
+        raise InputError("a parameter is named twice", source="parameters")
+    if not targets:
+        raise InputError("no target figure is on the cycles given", source="targets")
     for name in parameters:
         reference.get(name)  # validates the name (suggests the closest)
         if name not in bounds:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import shlex
 
 from evplan.cli.common import commit_file, file_output, number_type, progress
-from evplan.errors import EvplanError
+from evplan.errors import InputError
 
 
 def add_parsers(sub) -> None:
@@ -75,16 +75,30 @@ def run_calibrate(args) -> int:
         reference = cal.constant_ocv(reference)
     targets, _ = cal.load_targets(args.targets)
     target = file_output(args.out, ".toml")
-    keys = args.cycles.split(",") if args.cycles else sorted({t.cycle for t in targets})
+    known = sorted({t.cycle for t in targets})
+    keys = _names(args.cycles, "--cycles") if args.cycles is not None else known
+    for k in keys:
+        if k not in known:
+            raise InputError(
+                f"--cycles: no target figure is on {k!r}; the targets' cycles: " + ", ".join(known)
+            )
     sources = dict(paper.CYCLE_ALIASES)
     for item in args.cycle or []:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise EvplanError(f"--cycle takes KEY=NAME_OR_PATH, got {item!r}")
+        if not sep or not key or not value:
+            raise InputError(f"--cycle takes KEY=NAME_OR_PATH, got {item!r}")
+        if key not in keys:
+            raise InputError(
+                f"--cycle: {key!r} is not a cycle being calibrated ({', '.join(keys)})"
+            )
         sources[key] = value
     cycles = {k: load_cycle(sources.get(k, k)).resample(args.dt_s) for k in keys}
     targets = [t for t in targets if t.cycle in cycles]
-    params = tuple(args.parameters.split(",")) if args.parameters else cal.DEFAULT_PARAMETERS
+    params = (
+        _names(args.parameters, "--parameters")
+        if args.parameters is not None
+        else cal.DEFAULT_PARAMETERS
+    )
     progress(
         f"calibrating {len(params)} parameters of {reference.name} to {len(targets)} "
         f"figures on {', '.join(keys)} (time step {args.dt_s:g} s)"
@@ -111,3 +125,14 @@ def run_calibrate(args) -> int:
         )
         commit_file(target, text)
     return 0 if result.success else 1
+
+
+def _names(text: str, flag: str) -> tuple[str, ...]:
+    """A comma-separated list of names: none empty, none repeated."""
+    names = tuple(x.strip() for x in text.split(","))
+    if not all(names):
+        raise InputError(f"{flag} takes comma-separated names, got {text!r}")
+    dup = next((n for n in names if names.count(n) > 1), None)
+    if dup:
+        raise InputError(f"{flag} names {dup!r} twice")
+    return names

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from evplan.cli.common import POSITIVE, commit_file, file_output, number_type, progress
-from evplan.errors import EvplanError, InputError
+from evplan.errors import InputError
 
 
 def add_parsers(sub) -> None:
@@ -58,11 +58,13 @@ def add_parsers(sub) -> None:
 def _catalogue(args, kind: str, names, title, load, show) -> int:
     """``list`` (one line per packaged item) or ``show NAME_OR_PATH`` for a kind of input."""
     if args.action == "list":
+        if args.name:
+            raise InputError(f"{kind}s list takes no name (got {args.name!r}); use {kind}s show")
         for name in names():
             print(f"{name}  {title(name)}")
         return 0
     if not args.name:
-        raise EvplanError(f"{kind}s {args.action} needs a {kind} name or path")
+        raise InputError(f"{kind}s {args.action} needs a {kind} name or path")
     show(load(args.name))
     return 0
 
@@ -87,6 +89,10 @@ def run_vehicles(args) -> int:
 
     if args.action == "import-fastsim":
         return _import_fastsim(args)
+    if args.out is not None and args.action in ("list", "show"):
+        raise InputError(
+            f"--out applies to vehicles template and import-fastsim, not {args.action}"
+        )
     given = [k for k in _IMPORT_OPTIONS if getattr(args, k) is not None]
     if given:
         flag = "--" + given[0].replace("_", "-")
@@ -134,7 +140,7 @@ def _import_fastsim(args) -> int:
     from evplan.importers.fastsim import import_fastsim
 
     if not args.name:
-        raise EvplanError("vehicles import-fastsim needs the FASTSim vehicle file (YAML)")
+        raise InputError("vehicles import-fastsim needs the FASTSim vehicle file (YAML)")
     target = file_output(args.out, ".toml")
     result = import_fastsim(
         args.name,

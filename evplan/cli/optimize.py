@@ -45,16 +45,14 @@ def add_parsers(sub) -> None:
     opt.add_argument(
         "--margin-s",
         type=common.number_type(lo=0.0, hi=59.0),
-        default=lights["margin_s"],
         help="routes with traffic lights: pass this far inside every green window [s] "
-        "(default: %(default)s)",
+        f"(default: {lights['margin_s']:g})",
     )
     opt.add_argument(
         "--max-sequences",
         type=common.number_type(lo=1, hi=10000, integer=True),
-        default=lights["max_sequences"],
         help="routes with traffic lights: solve every green-window sequence up to this "
-        "count, else the nearest ones (default: %(default)s)",
+        f"count, else the nearest ones (default: {lights['max_sequences']})",
     )
     common.add_ocp_options(opt)
     opt.set_defaults(func=run)
@@ -69,6 +67,10 @@ def run(args) -> int:
         raise InputError("give exactly one of --cycle or --route")
     vehicle = as_vehicle(args.vehicle)
     route = as_route(args.route, args.speed_limits) if args.route else None
+    lights = route is not None and bool(route.lights)
+    for flag, value in (("--margin-s", args.margin_s), ("--max-sequences", args.max_sequences)):
+        if value is not None and not lights:
+            raise InputError(f"{flag} applies to a --route with traffic lights")
     if route is not None and route.lights:
         from evplan.reports.lights import write_lights_report
 
@@ -92,8 +94,11 @@ def run(args) -> int:
         trip_time_s=args.trip_time_s,
         comfort=common.comfort(args),
         solver=args.solver,
-        margin_s=args.margin_s,
-        max_sequences=args.max_sequences,
+        **{
+            k: v
+            for k, v in (("margin_s", args.margin_s), ("max_sequences", args.max_sequences))
+            if v is not None
+        },
         progress=common.say(args),
     )
     return common.deliver(out, res, (name, lambda p: writer(res, p)))

@@ -19,8 +19,8 @@ def add_parsers(sub) -> None:
     par.add_argument(
         "--points",
         type=common.number_type(lo=2, hi=MAX_POINTS, integer=True),
-        default=common.defaults(pareto)["points"],
-        help="number of trip-time limits (default: %(default)s)",
+        help=f"number of trip-time limits (default: {common.defaults(pareto)['points']}; "
+        "not with --trip-times-s)",
     )
     par.add_argument(
         "--trip-times-s",
@@ -37,6 +37,8 @@ def run(args) -> int:
     from evplan.reports.eco import write_pareto_report
 
     times = None
+    if args.trip_times_s is not None and args.points is not None:
+        raise InputError("--points applies without --trip-times-s (the limits are given)")
     if args.trip_times_s is not None:
         try:
             times = [float(x) for x in args.trip_times_s.split(",")]
@@ -50,7 +52,7 @@ def run(args) -> int:
         args.vehicle,
         args.cycle,
         times,
-        points=args.points,
+        **({"points": args.points} if args.points is not None else {}),
         comfort=common.comfort(args),
         solver=args.solver,
         progress=common.say(args),

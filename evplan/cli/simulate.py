@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from evplan.cli import common
+from evplan.errors import InputError
 
 
 def add_parsers(sub) -> None:
@@ -26,14 +27,13 @@ def add_parsers(sub) -> None:
     sim.add_argument(
         "--bandwidth-radps",
         type=common.number_type(lo=0.0, lo_open=True, hi=100.0),
-        default=driver["bandwidth_radps"],
-        help="driver loop crossover [rad/s] (with --forward; default: %(default)s)",
+        help="driver loop crossover [rad/s] (with --forward; default: "
+        f"{driver['bandwidth_radps']:g})",
     )
     sim.add_argument(
         "--phase-margin-deg",
         type=common.number_type(lo=0.0, lo_open=True, hi=89.0),
-        default=driver["phase_margin_deg"],
-        help="driver phase margin [deg] (with --forward; default: %(default)s)",
+        help=f"driver phase margin [deg] (with --forward; default: {driver['phase_margin_deg']:g})",
     )
     sim.set_defaults(func=run_simulate)
 
@@ -61,6 +61,16 @@ def run_simulate(args) -> int:
     from evplan.model import simulate
     from evplan.model.simulate import SIMULATION_FILES
 
+    given = [
+        f
+        for f, v in (
+            ("--bandwidth-radps", args.bandwidth_radps),
+            ("--phase-margin-deg", args.phase_margin_deg),
+        )
+        if v is not None
+    ]
+    if given and not args.forward:
+        raise InputError(f"{given[0]} applies to simulate --forward (the driver model)")
     vehicle, cycle = _inputs(args)
     if args.forward:
         return _forward(args, vehicle, cycle)
@@ -80,9 +90,8 @@ def _forward(args, vehicle, cycle) -> int:
     if args.initial_soc is not None:
         vehicle = vehicle.replace(**{"battery.initial_soc": args.initial_soc})
     out = common.outputs(args, [*FORWARD_FILES, "forward_report.pdf"])
-    design = design_driver(
-        vehicle, bandwidth_radps=args.bandwidth_radps, phase_margin_deg=args.phase_margin_deg
-    )
+    tuning = {"bandwidth_radps": args.bandwidth_radps, "phase_margin_deg": args.phase_margin_deg}
+    design = design_driver(vehicle, **{k: v for k, v in tuning.items() if v is not None})
     fr = simulate_forward(vehicle, cycle, design)
     print(fr.report())
     common.warn(fr.warnings)
