@@ -332,6 +332,16 @@ class OutputSet:
                 source=str(path),
             )
 
+    def owns(self, name: str) -> bool:
+        """Whether ``name`` is in the folder as evplan wrote it (listed and unchanged)."""
+        return self._is_owned(name)
+
+    def holds(self, name: str, data: str | bytes) -> bool:
+        """Whether the folder already holds exactly ``data`` as evplan's file ``name``."""
+        raw = data.encode("utf-8") if isinstance(data, str) else data
+        path = self.dir / name
+        return self._is_owned(name) and _sha256(path) == hashlib.sha256(raw).hexdigest()
+
     # -------------------------------------------------------------- writing
     def path(self, name: str) -> Path:
         """A staging path to write ``name`` to (for writers that take a path, e.g. PDFs)."""

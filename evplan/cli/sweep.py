@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import re
+
 from evplan.cli.common import say, warn
-from evplan.errors import EXIT_FAILED, EvplanError
+from evplan.errors import EXIT_FAILED, EvplanError, InputError
 
 
 def add_parsers(sub) -> None:
@@ -31,9 +33,11 @@ def run_sweep(args) -> int:
     if args.scheduler:
         from dask.distributed import Client
 
+        if not re.fullmatch(r"(tcp|tls)://[^\s:/]+:[0-9]{1,5}", args.scheduler):
+            raise InputError(f"not a scheduler address: {args.scheduler!r}; give tcp://HOST:PORT")
         try:
             client = Client(args.scheduler, timeout="10s")
-        except OSError as exc:
+        except (OSError, ValueError, TimeoutError) as exc:
             raise EvplanError(f"cannot reach the Dask scheduler: {exc}") from None
         say(args)(f"Dask dashboard: {client.dashboard_link}")
     try:

@@ -33,7 +33,9 @@ import dataclasses
 import hashlib
 import itertools
 import json
+import logging
 import math
+import signal
 import sys
 import time
 from collections.abc import Callable
@@ -45,7 +47,7 @@ import pandas as pd
 
 from evplan.errors import InputError
 from evplan.io import OutputSet, atomic_write, parse_toml, read_text_file, to_json
-from evplan.validate import did_you_mean
+from evplan.validate import did_you_mean, is_number, number
 
 JOBS = ("simulate", "range", "optimize", "forward")
 _KEYS = {
@@ -53,6 +55,8 @@ _KEYS = {
     "grid": None,  # any parameter name
     "optimize": {"mode", "trip_time_factors"},
 }
+#: Most cases a study may hold (a grid beyond this is a typo, not a study).
+MAX_CASES = 1_000_000
 #: Figures reported per case and job.
 _SIM_COLUMNS = (
     "final_soc",
@@ -167,20 +171,24 @@ def read_study(path: str | Path) -> Study:
         if isinstance(spec, dict):
             if set(spec) != {"start", "stop", "num"}:
                 raise InputError("a range needs start, stop and num", source=where)
-            if not (isinstance(spec["num"], int) and spec["num"] >= 1):
-                raise InputError("num must be a whole number ≥ 1", source=where)
-            values = np.linspace(float(spec["start"]), float(spec["stop"]), spec["num"])
+            start = number(spec["start"], "start", source=where)
+            stop = number(spec["stop"], "stop", source=where)
+            num = number(spec["num"], "num", lo=1, hi=MAX_CASES, integer=True, source=where)
+            values = np.linspace(start, stop, int(num))
         elif isinstance(spec, list) and spec:
-            values = spec
+            if len(spec) > MAX_CASES:
+                raise InputError(f"at most {MAX_CASES} values", source=where)
+            values = [number(x, f"value {i + 1}", source=where) for i, x in enumerate(spec)]
         else:
             raise InputError("give a list of values or {start, stop, num}", source=where)
-        try:
-            vals = tuple(float(x) for x in values)
-        except (TypeError, ValueError):
-            raise InputError("values must be numbers", source=where) from None
-        if not all(math.isfinite(x) for x in vals):
-            raise InputError("values must be finite", source=where)
-        grid[name] = vals
+        grid[name] = tuple(float(x) for x in values)
+    cases = math.prod(len(v) for v in grid.values()) if combine == "product" else 1
+    if cases > MAX_CASES:
+        raise InputError(
+            f"the grid has {cases:.3g} cases, more than {MAX_CASES}; use combine = 'zip' or "
+            "fewer values",
+            source=_where(src, "grid"),
+        )
     if combine == "zip" and len({len(v) for v in grid.values()}) > 1:
         raise InputError(
             "with combine = 'zip' every grid list needs the same length", source=_where(src, "grid")
@@ -197,11 +205,14 @@ def read_study(path: str | Path) -> Study:
             f"must be 'same-schedule' or 'same-stops', got {mode!r}",
             source=_where(src, "optimize", "mode"),
         )
+    if mode == "same-schedule" and "trip_time_factors" in opt:
+        raise InputError(
+            "same-schedule keeps each cycle's timing: trip_time_factors apply to same-stops",
+            source=_where(src, "optimize", "trip_time_factors"),
+        )
     factors = opt.get("trip_time_factors", [1.0])
     if not (
-        isinstance(factors, list)
-        and factors
-        and all(isinstance(f, int | float) and 0 < f < 10 for f in factors)
+        isinstance(factors, list) and factors and all(is_number(f) and 0 < f < 10 for f in factors)
     ):
         raise InputError(
             "give a list of factors in (0, 10)", source=_where(src, "optimize", "trip_time_factors")
@@ -409,9 +420,12 @@ def sweep(
     progress : callable, optional
         Called with "done/total, elapsed, remaining" lines.
     """
-    from dask.distributed import Client, LocalCluster, as_completed
-
     if not isinstance(study, Study):
+        if not isinstance(study, str | Path):
+            raise InputError(
+                f"must be a Study or the path of a study file, got {type(study).__name__}",
+                source="study",
+            )
         study = read_study(study)
     say = progress or (lambda _msg: None)
     out = OutputSet(out_dir, RESULT_FILES) if out_dir is not None else None  # checked now
@@ -431,16 +445,10 @@ def sweep(
     say(f"{len(tasks)} tasks ({len(done)} already done), job {study.job}")
     own = client is None and todo
     cluster = None
+    if todo:  # Dask only when there is work (a resume that is done answers from records)
+        from dask.distributed import Client, LocalCluster, as_completed
     if own:
-        import os
-
-        cluster = LocalCluster(
-            n_workers=os.cpu_count() or 1,
-            threads_per_worker=1,
-            processes=True,
-            dashboard_address=None,
-        )
-        client = Client(cluster)
+        cluster, client = _local_cluster(LocalCluster, Client)
     t0 = time.perf_counter()
     try:
         if todo:
@@ -456,6 +464,9 @@ def sweep(
                     f"[{i}/{len(todo)}] {t['vehicle']} × {t['cycle']}: {el:.0f} s elapsed, "
                     f"~{el / i * (len(todo) - i):.0f} s left"
                 )
+    except KeyboardInterrupt:  # Ctrl-C: the workers ignore it; stop them without a word
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        raise
     finally:
         if own:
             client.close()
@@ -465,13 +476,39 @@ def sweep(
         address = "local cluster" if own or client is None else str(client.scheduler.address)
         from evplan.reports.sweep import write_sweep_report
 
+        files = result_files(study, table, address)
+        same = all(out.holds(n, d) for n, d in files.items() if n != "provenance.json")
+        if not todo and same and out.owns("provenance.json") and out.owns("study.pdf"):
+            say(f"nothing to do: every task is recorded and {out.dir} holds its results")
+            return table
         with out:
-            for name, data in result_files(study, table, address).items():
+            for name, data in files.items():
                 out.write(name, data)
             if table["success"].astype(bool).any():
                 write_sweep_report(table, study, out.path("study.pdf"))
         say(out.describe())
     return table
+
+
+def _local_cluster(local_cluster, client_type):
+    """A local cluster, one worker process per core, whose processes ignore Ctrl-C: only
+    this process stops (and then stops them), so an interrupt is one line, not a
+    traceback per worker."""
+    import os
+
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)  # inherited by the workers
+    # the workers log only errors (cancelled tasks at an interrupt are not news)
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+    try:
+        cluster = local_cluster(
+            n_workers=os.cpu_count() or 1,
+            threads_per_worker=1,
+            processes=True,
+            dashboard_address=None,
+        )
+        return cluster, client_type(cluster)
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def result_files(study: Study, table: pd.DataFrame, scheduler: str) -> dict[str, str | bytes]:
