@@ -320,3 +320,36 @@ def test_absurd_wind_is_an_input_error(tmp_path):
     p.write_text("time_s,speed_mps,wind_speed_mps\n0,0,0\n1,1,1000\n")
     with pytest.raises(InputError, match=r"line 3.*wind speed 1000"):
         read_csv(p)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "source", "match"),
+    [
+        ({"time_s": "0,1,2", "speed_mps": "0,1,0"}, "time_s", "real numbers"),
+        ({"time_s": [[0, 1], [2, 3]], "speed_mps": [[0, 1], [1, 0]]}, "time_s", "one-dimensional"),
+        ({"time_s": [0, 1, 2], "speed_mps": [0, 1j, 0]}, "speed_mps", "real numbers"),
+        ({"time_s": [0, 1, 2], "speed_mps": ["0", "1", "0"]}, "speed_mps", "real numbers"),
+        ({"time_s": [0.0, 1e308], "speed_mps": [0, 0]}, None, "more than a day"),
+    ],
+)
+def test_drive_cycle_refuses_what_is_not_a_trace(kwargs, source, match):
+    with pytest.raises(InputError, match=match) as exc:
+        DriveCycle(name="c", **kwargs)
+    if source is not None:
+        assert exc.value.source == source
+
+
+@pytest.mark.parametrize(
+    ("dt", "match"),
+    [
+        (1e6, "longer than the cycle"),
+        ("1", "finite number"),
+        (1e-7, "more than 1e\\+07"),
+        (0, "positive"),
+        (float("nan"), "finite"),
+    ],
+)
+def test_resample_refuses_a_step_that_makes_no_trace(dt, match):
+    with pytest.raises(InputError, match=match) as exc:
+        load("udds").resample(dt)
+    assert exc.value.source == "dt_s"

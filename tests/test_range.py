@@ -53,3 +53,11 @@ def test_range_of_a_charging_cycle_is_refused():
     veh = make_vehicle(**{"battery.initial_soc": 0.5})
     with pytest.raises(InfeasibleError, match="unbounded"):
         estimate_range(veh, _ramp_cycle(10.0, 300, grade=-0.06))
+
+
+def test_a_cycle_that_never_moves_has_no_range():
+    """Was: 145 182 cycles (121 h) simulated for 0 km."""
+    still = evplan.DriveCycle(name="still", time_s=[0.0, 1.0, 2.0], speed_mps=[0.0, 0.0, 0.0])
+    with pytest.raises(evplan.InputError, match="never moves") as exc:
+        estimate_range(evplan.load_vehicle("nissan_leaf_30kwh"), still)
+    assert exc.value.source == "cycle"

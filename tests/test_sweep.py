@@ -216,3 +216,45 @@ def test_a_study_names_its_file_and_key_for_a_bad_name(tmp_path, lists, match):
     p.write_text(f"[study]\n{lists}\n", encoding="utf-8")
     with pytest.raises(InputError, match=match):
         read_study(p)
+
+
+@pytest.mark.parametrize("study", [{"study": {}}, 5, None])
+def test_sweep_refuses_what_is_not_a_study(study, tmp_path):
+    with pytest.raises(InputError, match="study file") as exc:
+        sweep(study, tmp_path / "out")
+    assert exc.value.source == "study"
+
+
+def test_a_finished_study_answers_from_its_records_without_dask(tmp_path, monkeypatch):
+    """Was: a re-run into a finished folder started a local cluster (7 s)."""
+    study = tmp_path / "s.toml"
+    study.write_text('[study]\nvehicles = ["nissan_leaf_30kwh"]\ncycles = ["udds"]\n')
+    first = sweep(study, tmp_path / "out", client=None)
+    import dask.distributed
+
+    def refuse(*a, **k):
+        raise AssertionError("a cluster was started for nothing")
+
+    monkeypatch.setattr(dask.distributed, "LocalCluster", refuse)
+    monkeypatch.setattr(dask.distributed, "Client", refuse)
+    again = sweep(study, tmp_path / "out")
+    assert again.equals(first)
+
+
+@pytest.mark.slow
+def test_ctrl_c_in_a_sweep_is_one_line(tmp_path):
+    """Was: four Dask tracebacks before exit 130."""
+    study = tmp_path / "long.toml"
+    study.write_text(
+        '[study]\njob = "optimize"\nvehicles = ["nissan_leaf_30kwh"]\n'
+        'cycles = ["udds", "nedc", "hwfet", "us06"]\n[grid]\n"body.mass_kg" = [1400, 1500, 1600]\n'
+        '[optimize]\nmode = "same-stops"\ntrip_time_factors = [1.0, 1.1]\n'
+    )
+    cmd = [sys.executable, "-m", "evplan", "sweep", str(study), "--out", str(tmp_path / "o")]
+    p = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
+    time.sleep(8)
+    os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 130
+    assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("evplan: interrupted")
+    assert not any(ln.startswith("20") for ln in err.splitlines())  # no worker log lines

@@ -45,7 +45,7 @@ import pandas as pd
 
 from evplan.cycles import DriveCycle
 from evplan.driving.rules import on_road
-from evplan.errors import InfeasibleError, InputError
+from evplan.errors import InputError
 from evplan.io import to_json
 from evplan.model.equations import model_functions
 from evplan.model.params import Vehicle
@@ -455,6 +455,8 @@ class ReplanResult(PlanResult):
     @property
     def message(self) -> str:
         """Why the closed loop failed (empty on success), in words."""
+        if not self.plan.success:
+            return f"no full-horizon plan to track: {self.plan.message or self.plan.status}"
         if not self.arrived:
             return (
                 f"the closed loop did not reach the end of {self.route.name} within the "
@@ -517,7 +519,9 @@ class ReplanResult(PlanResult):
         return clean(s)
 
     def files(self) -> dict[str, str]:
-        out = {"closed_loop.csv": self.trace.to_csv(index=False)}
+        """``closed_loop.csv`` (when the loop ran: on failure it shows where it broke a
+        rule), ``timeseries.csv`` on success, ``summary.json``."""
+        out = {"closed_loop.csv": self.trace.to_csv(index=False)} if len(self.trace) else {}
         if self.success:
             out["timeseries.csv"] = self.simulation.timeseries.to_csv(index=False)
         out["summary.json"] = to_json(self.summary())
@@ -526,6 +530,8 @@ class ReplanResult(PlanResult):
     def report(self) -> str:
         """The closed loop against the plan and the replan solve times, for the console."""
         s = self.summary()
+        if not self.plan.success:
+            return f"{self.route.name}: {self.message}"
         lines = [f"{self.route.name}: {s['replans']} replans of {self.horizon_s:g} s"]
         if self.success:
             lines.append(
@@ -616,8 +622,21 @@ def replan(
         # plan the loop tracks lies strictly inside the windows the horizon enforces
         plan_margin = margin_s + 0.5 * step_s if route.lights else margin_s
         plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=plan_margin)
-    if not plan.success:
-        raise InfeasibleError(f"no full-horizon plan to track: {plan.message or plan.status}")
+    if not plan.success:  # nothing to drive: the result says why (summary.json only)
+        return ReplanResult(
+            route=route,
+            vehicle=vehicle,
+            trip_time_limit_s=float(trip_time_s),
+            horizon_s=float(horizon_s),
+            step_s=float(step_s),
+            disturbances=disturbances,
+            plan=plan,
+            trace=pd.DataFrame(columns=["time_s", *_SOLVE_COLUMNS]),
+            simulation=None,
+            plant_soc_drop=math.nan,
+            arrived=False,
+            build_time_s=0.0,
+        )
     nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
     prof = plan.as_cycle()
     pt, pd_, pv = prof.time_s, prof.distance_m, prof.speed_mps
