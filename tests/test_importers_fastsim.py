@@ -238,8 +238,11 @@ def test_missing_numbers_are_named(tmp_path):
     f.write_text(text.replace("mass_kilograms: 1600.0", "mass_kilograms: ~"))
     with pytest.raises(InputError, match="mass_kilograms is not given"):
         fsi.import_fastsim(f)
-    with pytest.raises(InputError, match="positive"):
+    with pytest.raises(InputError, match=r"gear_ratio: must be in \(0, 30\]"):
         fsi.import_fastsim(DATA / "2022_renault_zoe_ze50_r135.yaml", gear_ratio=0)
+    f.write_text(text.replace("energy_capacity_joules: ", "energy_capacity_joules: -"))
+    with pytest.raises(InputError, match="energy_capacity_joules must be positive"):
+        fsi.import_fastsim(f)
 
 
 def test_import_options_belong_to_the_import(capsys):

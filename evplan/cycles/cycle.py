@@ -359,17 +359,19 @@ class DriveCycle:
         def interp(y):
             return np.interp(t, self.time_s, y)
 
-        road = (
-            {"elevation_m": interp(self.elevation_m)}
-            if self.elevation_m is not None
-            else {"grade": interp(self.grade)}
+        speed, wind = interp(self.speed_mps), interp(self.wind_speed_mps)
+        if self.elevation_m is None:
+            return self.replace(
+                time_s=t, speed_mps=speed, wind_speed_mps=wind, grade=interp(self.grade)
+            )
+        # elevation is a property of the road: read it at the new samples' positions (in
+        # time it would climb while the vehicle hardly moves, a wall)
+        d, first = np.unique(self.distance_m, return_index=True)
+        flat = self.replace(
+            time_s=t, speed_mps=speed, wind_speed_mps=wind, elevation_m=None, grade=np.zeros(t.size)
         )
-        return self.replace(
-            time_s=t,
-            speed_mps=interp(self.speed_mps),
-            wind_speed_mps=interp(self.wind_speed_mps),
-            **road,
-        )
+        z = np.interp(flat.distance_m, d, np.asarray(self.elevation_m)[first])
+        return flat.replace(grade=None, elevation_m=z)
 
     def repeat(self, n: int) -> DriveCycle:
         """Return the cycle driven ``n`` times back to back (see :func:`concat`)."""

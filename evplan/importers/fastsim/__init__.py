@@ -83,6 +83,14 @@ DEFAULT_PACK_VOLTAGE_V = 360.0
 DEFAULT_CELLS_IN_SERIES = 96
 #: Cell resistance standing for "none" when the efficiency carries the loss [Ω].
 NEGLIGIBLE_CELL_RESISTANCE_OHM = 1e-7
+#: The importer's options: (exclusive lower, upper) bounds, those of the evplan parameters.
+OPTION_RANGES = {
+    "gear_ratio": (0.0, 30.0),
+    "peak_torque_nm": (0.0, 5000.0),
+    "max_speed_rpm": (0.0, 30000.0),
+    "pack_voltage_v": (0.0, 2000.0),
+    "cells_in_series": (0.0, 400.0),
+}
 #: FASTSim's battery temperature when the file gives none [K].
 DEFAULT_BATTERY_TEMPERATURE_K = 295.15
 
@@ -315,9 +323,10 @@ def import_fastsim(
         "pack_voltage_v": pack_voltage_v,
         "cells_in_series": cells_in_series,
     }
-    for key, x in given.items():
+    for key, x in given.items():  # the ranges of the evplan parameters they become
         if x is not None:
-            number(x, key, lo=0.0, lo_open=True, integer=key == "cells_in_series")
+            lo, hi = OPTION_RANGES[key]
+            number(x, key, lo=lo, lo_open=True, hi=hi, integer=key == "cells_in_series")
     path = Path(path)
     source = str(path)
     d = read_fastsim_yaml(read_text_file(path), source)

@@ -28,7 +28,22 @@ def read_fastsim_yaml(text: str, source: str = "<fastsim>") -> dict:
     return data
 
 
+#: Keys of a FASTSim BEV that must be positive numbers, and those that are fractions.
+POSITIVE_KEYS = (
+    "mass_kilograms",
+    "chassis.drag_coef",
+    "chassis.frontal_area_square_meters",
+    "chassis.wheel_radius_meters",
+    "pt_type.BEV.em.pwr_out_max_watts",
+    "pt_type.BEV.res.pwr_out_max_watts",
+    "pt_type.BEV.res.energy_capacity_joules",
+)
+FRACTION_KEYS = ("pt_type.BEV.res.min_soc", "pt_type.BEV.res.max_soc")
+
+
 def get_value(d: dict, path: str, source: str, *, kind: type | tuple = (int, float)):
+    """The value at a dotted ``path`` of the file, checked (a number by default: positive
+    or a fraction for the keys that must be; a located error names the key)."""
     node = d
     for key in path.split("."):
         if not isinstance(node, dict) or key not in node:
@@ -36,6 +51,10 @@ def get_value(d: dict, path: str, source: str, *, kind: type | tuple = (int, flo
         node = node[key]
     if kind in ((int, float), float) and (not is_finite(node)):
         raise InputError(f"{path} must be a finite number, got {node!r}", source=source)
+    if path in POSITIVE_KEYS and not node > 0:
+        raise InputError(f"{path} must be positive, got {node!r}", source=source)
+    if path in FRACTION_KEYS and not 0 <= node <= 1:
+        raise InputError(f"{path} must be in [0, 1], got {node!r}", source=source)
     if kind is dict and not isinstance(node, dict):
         raise InputError(f"{path} must be a mapping, got {node!r}", source=source)
     return float(node) if kind in ((int, float), float) else node
