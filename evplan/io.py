@@ -440,7 +440,8 @@ class OutputSet:
         for tmp in self._staged.values():
             tmp.unlink(missing_ok=True)
         self._staged.clear()
-        for d in self._created:  # deepest first: folders this set created, if still empty
+        deepest_first = sorted(set(self._created), key=lambda d: len(d.parts), reverse=True)
+        for d in deepest_first:  # the folders this set created, if still empty
             if d.is_dir() and not any(d.iterdir()):
                 d.rmdir()
         self._created.clear()

@@ -101,3 +101,13 @@ def test_a_folder_never_holds_two_runs(tmp_path, capsys):
     assert names == ["car.toml", "per_cycle.csv", "summary.json", "timeseries.csv"]
     assert (out / "per_cycle.csv").read_text() == "mine\n"
     assert json.loads((out / "summary.json").read_text())["summary"]["cycle"] == "hwfet"
+
+
+def test_an_aborted_set_removes_the_folders_it_created(tmp_path):
+    """Was: an interrupted reproduce left its empty output folder."""
+    out = tmp_path / "new" / "run"
+    with pytest.raises(RuntimeError), OutputSet(out, ["a/x.csv", "b/y.csv"]) as s:
+        s.write("a/x.csv", "1")
+        s.write("b/y.csv", "2")
+        raise RuntimeError("interrupted")
+    assert not (tmp_path / "new").exists()

@@ -184,7 +184,10 @@ def _read_gpx(text: str, src: str):
     where = [f"track point {i + 1}" for i in range(len(pts))]
     missing = [i for i, p in enumerate(pts) if p.time is None]
     if missing:
-        raise InputError(f"{where[missing[0]]}: no time", source=src)
+        raise InputError(
+            f"{where[missing[0]]}: no time (or one that is not an ISO 8601 time stamp)",
+            source=src,
+        )
     t0 = pts[0].time
     t = np.array([(p.time - t0).total_seconds() for p in pts])
     lat = np.array([p.latitude for p in pts], float)

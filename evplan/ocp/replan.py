@@ -115,6 +115,11 @@ class Disturbance:
                 f"speed must be in [0, 250] km/h, got {mps_to_kmh(self.value):g}",
                 source=self.kind if self.kind in ("gust", "lead", "light") else "disturbance",
             )
+        if self.kind == "light" and abs(self.value) > 3600:
+            raise InputError(
+                f"a timing shift must be at most an hour either way, got {self.value:g} s",
+                source="light",
+            )
         if self.start_s < 0:
             raise InputError(
                 f"the time must not be negative, got {self.start_s:g} s",
