@@ -236,7 +236,7 @@ def test_nearest_windows_choice_equals_full_enumeration(trip_time_s):
     best of the nearest 3 is the best of all (11 and 32 feasible sequences)."""
     r = load_route("three_lights")
     few = optimize_lights(LEAF, r, trip_time_s, max_sequences=3, baselines=False)
-    every = optimize_lights(LEAF, r, trip_time_s, max_sequences=1000, baselines=False)
+    every = optimize_lights(LEAF, r, trip_time_s, max_sequences=200, baselines=False)
     assert len(every.candidates) == every.n_sequences > 3
     assert few.windows == every.windows
     drops = every.candidates["soc_drop"].dropna()

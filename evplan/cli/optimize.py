@@ -50,7 +50,7 @@ def add_parsers(sub) -> None:
     )
     opt.add_argument(
         "--max-sequences",
-        type=common.number_type(lo=1, hi=10000, integer=True),
+        type=common.number_type(lo=1, hi=200, integer=True),
         help="routes with traffic lights: solve every green-window sequence up to this "
         f"count, else the nearest ones (default: {lights['max_sequences']})",
     )

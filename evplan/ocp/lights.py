@@ -54,6 +54,9 @@ from evplan.validate import number
 DEFAULT_MARGIN_S = 1.0
 #: Window sequences solved exhaustively up to this count; beyond it the nearest ones.
 DEFAULT_MAX_SEQUENCES = 12
+#: The most sequences one search may solve (each is an NLP solve; beyond this the search
+#: would run for hours, and the nearest sequences hold the optimum: docs/ocp_formulation.md).
+MAX_SEQUENCES = 200
 #: At most this many partial window sequences are carried from one light to the next
 #: (the nearest to the lights-blind optimum; see :func:`window_sequences`).
 MAX_PARTIAL_SEQUENCES = 2000
@@ -416,7 +419,7 @@ def optimize_lights(
     """
     check_trip_time(trip_time_s)
     number(margin_s, "margin_s", lo=0.0, hi=60.0, hi_open=True, unit="s")
-    number(max_sequences, "max_sequences", lo=1, integer=True)
+    number(max_sequences, "max_sequences", lo=1, hi=MAX_SEQUENCES, integer=True)
     say = progress or (lambda _m: None)
     trip, grade_fn = trip_from_route(route, trip_time_s)
     nlp = TripNLP(vehicle, trip, comfort)
