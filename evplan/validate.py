@@ -11,20 +11,25 @@ import csv
 import difflib
 import io
 import math
+import numbers
 import re
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass
-
-import numpy as np
+from typing import TYPE_CHECKING
 
 from evplan.errors import InputError
+
+if TYPE_CHECKING:  # numpy is imported where a table is read (the CLI's parser does not)
+    import numpy as np
+
+#: The longest trip-time limit accepted [s]: a week, beyond any trip a plan is made for
+#: (a looser limit changes nothing: the optimum's own pace is slower than any need).
+MAX_TRIP_TIME_S = 7 * 86400.0
 
 
 def is_number(x: object) -> bool:
     """A real number (int or float, numpy scalars included), not a bool."""
-    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(
-        x, bool | np.bool_
-    )
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
 
 
 def is_finite(x: object) -> bool:
@@ -253,6 +258,8 @@ def read_table(
             raise InputError(
                 f"{len(r)} fields but the header has {len(header)}", source=source, row=ln
             )
+    import numpy as np
+
     values = {}
     for role, (col, conv, raw) in found.items():
         arr = np.empty(len(data))

@@ -69,19 +69,38 @@ def _terminate(_signum, _frame):
     raise _Terminated
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The argument parser of the ``evplan`` command (defaults read from the library)."""
+def build_parser(command: str | None = None) -> argparse.ArgumentParser:
+    """The argument parser of the ``evplan`` command (defaults read from the library).
+
+    With ``command``, only the module of that command builds its options (and imports
+    what their defaults come from); the others are listed by name and help line, so
+    ``evplan --help`` and a bad command name answer at once. Without it, every command is
+    built.
+    """
     parser = _Parser(
         prog="evplan",
         description="Battery-electric vehicle energy simulation and eco-driving planning.",
         epilog="Exit codes: 0 done; 1 solver failure or infeasible run; 2 bad input; "
-        "3 internal error; 130 interrupted.",
+        "3 internal error; 130 interrupted; 143 terminated.",
     )
     parser.add_argument("--version", action="version", version=f"evplan {_version()}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for module in COMMANDS:
-        module.add_parsers(sub)
+        if command is None or command in module.HELP:
+            module.add_parsers(sub)
+        else:
+            for name, text in module.HELP.items():
+                sub.add_parser(name, help=text)
     return parser
+
+
+def _command_of(argv: Sequence[str]) -> str:
+    """The command an argument list names ("" if none: the top-level help or an error)."""
+    names = {name for module in COMMANDS for name in module.HELP}
+    for token in argv:
+        if not token.startswith("-"):
+            return token if token in names else ""
+    return ""
 
 
 def _message(exc: EvplanError, parser: argparse.ArgumentParser) -> str:
@@ -99,7 +118,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if argv in (["--version"], ["-V"]):  # answered without building every parser
         print(f"evplan {_version()}")
         return 0
-    parser = build_parser()
+    parser = build_parser(_command_of(argv) or "")
     try:
         for token in argv:  # argparse would drop the value of --option=-- (end of options)
             if token.startswith("--") and token.endswith("=--"):

@@ -7,13 +7,19 @@ import shlex
 from evplan.cli.common import commit_file, file_output, number_type, progress
 from evplan.errors import InputError
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "calibrate": "estimate vehicle parameters from reported figures",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.studies import urazel_keskin as paper
 
     cal = sub.add_parser(
         "calibrate",
-        help="estimate vehicle parameters from reported figures",
+        help=HELP["calibrate"],
         description="Estimate vehicle parameters from target figures (peak powers, currents, "
         "SOC drop per cycle) by a CasADi/IPOPT fit over the simulation model, with a "
         "reference vehicle as prior and plausible bounds. Prints the fit per target and the "

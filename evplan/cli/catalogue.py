@@ -5,16 +5,24 @@ from __future__ import annotations
 from evplan.cli.common import POSITIVE, commit_file, file_output, number_type, progress
 from evplan.errors import InputError
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "cycles": "list or inspect drive cycles",
+    "vehicles": "list, inspect or start vehicles",
+    "routes": "list or inspect eco-driving routes",
+}
+
 
 def add_parsers(sub) -> None:
-    cyc = sub.add_parser("cycles", help="list or inspect drive cycles")
+    cyc = sub.add_parser("cycles", help=HELP["cycles"])
     cyc.add_argument("action", choices=["list", "show"])
     cyc.add_argument("name", nargs="?", help="cycle name or CSV path (for show)")
     cyc.set_defaults(func=run_cycles)
 
     veh = sub.add_parser(
         "vehicles",
-        help="list, inspect or start vehicles",
+        help=HELP["vehicles"],
         description="list: packaged vehicles; show NAME_OR_PATH: every parameter with its "
         "source; template [NAME] --out FILE: a commented vehicle file to start from (the "
         "values of NAME, default nissan_leaf_30kwh); import-fastsim FILE.yaml --out FILE: "
@@ -49,7 +57,7 @@ def add_parsers(sub) -> None:
     )
     veh.set_defaults(func=run_vehicles)
 
-    rou = sub.add_parser("routes", help="list or inspect eco-driving routes")
+    rou = sub.add_parser("routes", help=HELP["routes"])
     rou.add_argument("action", choices=["list", "show"])
     rou.add_argument("name", nargs="?", help="route name or TOML path (for show)")
     rou.set_defaults(func=run_routes)

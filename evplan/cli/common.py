@@ -14,7 +14,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 from evplan.errors import EXIT_FAILED, OutputError
-from evplan.ocp.trip import MAX_TRIP_TIME_S
+from evplan.validate import MAX_TRIP_TIME_S
 
 
 # ------------------------------------------------------------ output and console
@@ -144,7 +144,7 @@ def number_type(
 POSITIVE = number_type(lo=0.0, lo_open=True)
 #: Zero or a positive finite number.
 NON_NEGATIVE = number_type(lo=0.0)
-#: A trip time [s]: positive, at most :data:`evplan.ocp.trip.MAX_TRIP_TIME_S`.
+#: A trip time [s]: positive, at most :data:`evplan.validate.MAX_TRIP_TIME_S`.
 TRIP_TIME_S = number_type(lo=0.0, lo_open=True, hi=MAX_TRIP_TIME_S)
 #: A SOC: 0 to 1.
 SOC = number_type(lo=0.0, hi=1.0)

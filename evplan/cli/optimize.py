@@ -5,13 +5,19 @@ from __future__ import annotations
 
 from evplan.cli import common
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "optimize": "eco-driving: the speed profile with the smallest SOC drop",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.ocp import optimize_lights
 
     opt = sub.add_parser(
         "optimize",
-        help="eco-driving: the speed profile with the smallest SOC drop",
+        help=HELP["optimize"],
         description="Find the speed profile with the smallest SOC drop for a cycle "
         "(same-schedule: every micro-trip keeps distance and duration; same-stops: stops and "
         "dwell times stay, total time at most --trip-time-s), a route file (through its "

@@ -5,13 +5,19 @@ from __future__ import annotations
 
 from evplan.cli import common
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "pareto": "SOC drop vs trip time (same stops), warm-started sweep",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.ocp.pareto import MAX_POINTS, pareto
 
     par = sub.add_parser(
         "pareto",
-        help="SOC drop vs trip time (same stops), warm-started sweep",
+        help=HELP["pareto"],
         description="Solve the same-stops problem for a range of trip-time limits.",
     )
     par.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")

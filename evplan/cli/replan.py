@@ -5,13 +5,19 @@ from __future__ import annotations
 
 from evplan.cli import common
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "replan": "receding-horizon replanning along a route, with optional disturbances",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.ocp.replan import replan
 
     rp = sub.add_parser(
         "replan",
-        help="receding-horizon replanning along a route, with optional disturbances",
+        help=HELP["replan"],
         description="Plan the whole route (through its traffic lights), then drive it in "
         "closed loop: every --step-s re-solve a --horizon-s horizon from the measured state "
         "(terminal condition on the full plan), apply its first step to the plant, repeat. "

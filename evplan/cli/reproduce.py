@@ -4,13 +4,19 @@ from __future__ import annotations
 
 from evplan.cli.common import progress
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "reproduce": "reproduce Urazel & Keskin: three cycles, CSV/JSON and a PDF report",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.studies import urazel_keskin as paper
 
     rep = sub.add_parser(
         "reproduce",
-        help="reproduce Urazel & Keskin: three cycles, CSV/JSON and a PDF report",
+        help=HELP["reproduce"],
         description="Simulate the paper vehicle on NEDC, UDDS and the NREL Class 3 cycle "
         "(the packaged surrogate unless --nrel-class3 gives the real DriveCAT CSV) and write "
         "paper_reproduction.pdf, comparison.csv and <cycle>/timeseries.csv + summary.json.",

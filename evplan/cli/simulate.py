@@ -5,13 +5,20 @@ from __future__ import annotations
 from evplan.cli import common
 from evplan.errors import InputError
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "simulate": "simulate a vehicle following a drive cycle (backward-facing)",
+    "range": "driving range: repeat a cycle until the battery reaches min_soc",
+}
+
 
 def add_parsers(sub) -> None:
     from evplan.driving.driver import design_driver
 
     sim = sub.add_parser(
         "simulate",
-        help="simulate a vehicle following a drive cycle (backward-facing)",
+        help=HELP["simulate"],
         description="Simulate a vehicle following a drive cycle and write timeseries.csv "
         "and summary.json.",
     )
@@ -39,7 +46,7 @@ def add_parsers(sub) -> None:
 
     rng = sub.add_parser(
         "range",
-        help="driving range: repeat a cycle until the battery reaches min_soc",
+        help=HELP["range"],
         description="Drive a cycle back to back (SAE J1634 multi-cycle style) from the start "
         "SOC until the battery reaches its lower limit (min_soc) and report the range in km "
         "and the SOC trace.",

@@ -7,11 +7,17 @@ import re
 from evplan.cli.common import say, warn
 from evplan.errors import EXIT_FAILED, EvplanError, InputError
 
+#: The commands this module adds, with their one-line help (``evplan --help`` lists them
+#: without importing what the commands need).
+HELP = {
+    "sweep": "run a study file (vehicles x cycles x parameter grid) on Dask",
+}
+
 
 def add_parsers(sub) -> None:
     swp = sub.add_parser(
         "sweep",
-        help="run a study file (vehicles x cycles x parameter grid) on Dask",
+        help=HELP["sweep"],
         description="Run a study (TOML; see evplan.studies.sweep) on a local Dask cluster "
         "(one worker process per core) or an existing one (--scheduler). Writes "
         "results.csv/.parquet, the study file and provenance; a re-run into the same folder "

@@ -11,11 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from evplan.validate import number
-
-#: The longest trip-time limit accepted [s]: a week, beyond any trip a plan is made for
-#: (a looser limit changes nothing: the optimum's own pace is slower than any need).
-MAX_TRIP_TIME_S = 7 * 86400.0
+from evplan.validate import MAX_TRIP_TIME_S, number
 
 
 def check_trip_time(trip_time_s: object, name: str = "trip_time_s") -> float:

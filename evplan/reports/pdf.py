@@ -21,24 +21,25 @@ FOOTER_CHAR_WIDTH_PT = 3.6
 
 
 def software_versions() -> dict[str, str]:
-    """Versions of evplan and the libraries behind a result."""
-    import casadi
-    import control
-    import matplotlib
-    import numpy
-    import pandas
+    """Versions of evplan, Python and the libraries behind a result (read from the
+    installed distributions: nothing is imported to learn its version)."""
+    from importlib.metadata import PackageNotFoundError, version
 
     from evplan import __version__
 
-    return {
-        "evplan": __version__,
-        "python": platform.python_version(),
-        "casadi": casadi.__version__,
-        "numpy": numpy.__version__,
-        "pandas": pandas.__version__,
-        "matplotlib": matplotlib.__version__,
-        "control": control.__version__,
-    }
+    out = {"evplan": __version__, "python": platform.python_version()}
+    for name, dist in (
+        ("casadi", "casadi"),
+        ("numpy", "numpy"),
+        ("pandas", "pandas"),
+        ("matplotlib", "matplotlib"),
+        ("control", "control"),
+    ):
+        try:
+            out[name] = version(dist)
+        except PackageNotFoundError:  # pragma: no cover - a source tree without it installed
+            out[name] = "not installed"
+    return out
 
 
 #: Print margins of every page: left/right, bottom (above the footer), top [inch].
@@ -61,10 +62,18 @@ def write_pdf(path: str | Path, figures: Iterable[Figure], *, title: str, footer
     path.parent.mkdir(parents=True, exist_ok=True)
     buf = io.BytesIO()
     stamp = f"evplan {__version__} · {now_text()}"
+    check = os.environ.get("EVPLAN_LAYOUT_CHECK", "") == "1"
+    problems = []
     with PdfPages(buf, metadata={"Title": title, "Creator": "evplan"}) as pdf:
         for i, fig in enumerate(pages, start=1):
             _furnish(fig, [x for x in (footer, stamp) if x], f"page {i}/{len(pages)}")
+            if check:
+                from evplan.reports.layout import check_page
+
+                problems += check_page(fig, f"{path.name} page {i}")
             pdf.savefig(fig)
+    if problems:  # EVPLAN_LAYOUT_CHECK=1 (the tests): a page a reader would reject
+        raise AssertionError("layout:\n" + "\n".join(problems))
     atomic_write(path, buf.getvalue())
     return len(pages)
 
@@ -81,8 +90,9 @@ def _furnish(fig: Figure, left: list[str], right: str) -> None:
     fits = len(one_line) + len(right) + 6 < (w - 2 * side) * POINTS_PER_INCH / FOOTER_CHAR_WIDTH_PT
     text = one_line if fits else "\n".join(left)
     y = 0.22 / h
-    fig.text(side / w, y, text, fontsize=7, color="#555555", ha="left", va="bottom")
-    fig.text(1 - side / w, y, right, fontsize=7, color="#555555", ha="right", va="bottom")
+    kw = {"fontsize": 7, "color": "#555555", "va": "bottom", "gid": "footer"}
+    fig.text(side / w, y, text, ha="left", **kw)
+    fig.text(1 - side / w, y, right, ha="right", **kw)
 
 
 def count_pages(path: str | Path) -> int:
