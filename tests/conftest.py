@@ -3,11 +3,17 @@ parameters in the code cannot be hidden by equal numbers."""
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 import pytest
 
 from evplan.cycles import DriveCycle
 from evplan.model import vehicle_from_dict
+
+#: Every PDF a test writes is checked page by page (evplan.reports.layout): a clipped,
+#: covered or tiny text fails the test that made the report.
+os.environ["EVPLAN_LAYOUT_CHECK"] = "1"
 
 FLAT_OCV = [3.7, 3.7]
 

@@ -15,6 +15,7 @@ from evplan.calibration.fit import (
     calibrate,
     calibrated_vehicle_toml,
     constant_ocv,
+    deviation_percent,
     implied_battery_model,
     load_targets,
 )
@@ -31,6 +32,7 @@ __all__ = [
     "calibrate",
     "calibrated_vehicle_toml",
     "constant_ocv",
+    "deviation_percent",
     "implied_battery_model",
     "load_targets",
 ]

@@ -97,6 +97,14 @@ MINIMAX_PRIOR_WEIGHT = 1e-4
 SIGMA = 0.05
 
 
+def deviation_percent(value: float, reference: float) -> float:
+    """How far ``value`` is from ``reference``, in percent of its magnitude, compared as
+    magnitudes: ``(|value| − |reference|)/|reference|``. Positive: a larger figure (a
+    higher peak, a deeper regenerative peak, a larger SOC drop); the one convention of
+    every comparison evplan prints."""
+    return 100.0 * (abs(value) - abs(reference)) / abs(reference)
+
+
 @dataclass(frozen=True)
 class Target:
     """One reported figure: ``metric`` of the simulation of ``cycle`` should be ``value``."""
@@ -338,11 +346,12 @@ def calibrate(
                 "label": t.label,
                 "target": t.value,
                 "fitted": s[t.metric],
-                "deviation_percent": 100 * (s[t.metric] - t.value) / abs(t.value),
+                "deviation_percent": deviation_percent(s[t.metric], t.value),
             }
         )
     rtab = pd.DataFrame(rows)
-    if not np.allclose(rtab["deviation_percent"].to_numpy() / 100, rv, atol=1e-6):
+    signs = np.sign([t.value for t in targets])  # the residual is signed: (fitted − target)/|t|
+    if not np.allclose(signs * rtab["deviation_percent"].to_numpy() / 100, rv, atol=1e-6):
         raise EvplanError("internal check failed: symbolic and simulated figures disagree")
     return CalibrationResult(
         vehicle=fitted,

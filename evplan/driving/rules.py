@@ -28,17 +28,19 @@ REFERENCE_DECELERATION_MPS2 = 1.5
 def reference_drive(
     route: Route,
     *,
+    speed_factor: float = 1.0,
     acceleration_mps2: float = REFERENCE_ACCELERATION_MPS2,
     deceleration_mps2: float = REFERENCE_DECELERATION_MPS2,
     grade_fn: Callable | None = None,
 ) -> DriveCycle:
     """A typical drive of a route, to quote an eco-driving saving against.
 
-    The driver goes at the posted limit, accelerates at ``acceleration_mps2`` and brakes
-    at ``deceleration_mps2`` for every stop and every lower limit ahead, stops for each
-    dwell time. Built on a 1-m grid (forward pass to the limit, backward pass for the
-    braking), timed by the trapezoidal rule. ``grade_fn`` (position -> grade) is the one
-    the optimiser used, so both drives see the same road.
+    The driver goes at the posted limit (times ``speed_factor``), accelerates at
+    ``acceleration_mps2`` and brakes at ``deceleration_mps2`` for every stop and every
+    lower limit ahead, stops for each dwell time. Built on a 1-m grid (forward pass to
+    the limit, backward pass for the braking), timed by the trapezoidal rule.
+    ``grade_fn`` (position -> grade) is the one the optimiser used, so both drives see
+    the same road.
 
     Returns
     -------
@@ -46,7 +48,7 @@ def reference_drive(
     """
     s = np.linspace(0.0, route.length_m, int(np.ceil(route.length_m)) + 1)
     ds = np.diff(s)
-    v = route.limit_at(s).astype(float)
+    v = speed_factor * route.limit_at(s).astype(float)
     stops = {int(np.argmin(np.abs(s - x))): dw for x, dw in route.stops}
     rest = {0, s.size - 1, *stops}
     for i in rest:
@@ -73,12 +75,47 @@ def reference_drive(
         time_s=tt,
         speed_mps=vv,
         provenance=(
-            f"reference drive of route {route.name}: at the posted limit, accelerating at "
+            f"reference drive of route {route.name}: at "
+            + (
+                "the posted limit"
+                if speed_factor == 1
+                else f"{speed_factor:.1%} of the posted limit"
+            )
+            + f", accelerating at "
             f"{acceleration_mps2:g} m/s² and braking at {deceleration_mps2:g} m/s², "
             "stopping for each dwell"
         ),
     )
     return cycle if grade_fn is None else on_road(cycle, grade_fn)
+
+
+def reference_drive_lasting(
+    route: Route, duration_s: float, *, grade_fn: Callable | None = None
+) -> DriveCycle | None:
+    """The reference driver of :func:`reference_drive`, at one fraction of every posted
+    limit, taking ``duration_s`` [s] (to 0.1 s): the baseline at a plan's own trip time.
+    None when the drive at the limit already takes that long or longer (a slower plan
+    than the limit drive is the only way to compare at one time; a faster one has none).
+    """
+
+    def duration(k: float) -> float:
+        return reference_drive(route, speed_factor=k).duration_s
+
+    if duration(1.0) >= duration_s:
+        return None
+    lo, hi = 1e-3, 1.0  # duration falls as the factor grows
+    if duration(lo) < duration_s:
+        return None
+    while hi - lo > 1e-6:
+        mid = 0.5 * (lo + hi)
+        d = duration(mid)
+        if abs(d - duration_s) < 0.1:
+            lo = hi = mid
+        elif d > duration_s:
+            lo = mid
+        else:
+            hi = mid
+    return reference_drive(route, speed_factor=0.5 * (lo + hi), grade_fn=grade_fn)
 
 
 def on_road(cycle: DriveCycle, grade_fn: Callable) -> DriveCycle:

@@ -728,6 +728,20 @@ def _toml_key(k: str) -> str:
     return k if k and k.replace("_", "").isalnum() and k.isascii() else _toml_string(k)
 
 
+def parameter_title(key: str) -> str:
+    """A vehicle parameter key (``section.field``) as a reader's name with its unit, from
+    the field's documentation: ``motor.peak_power_w`` -> ``motor: peak power [W]``."""
+    sec, _, name = key.partition(".")
+    cls = _SECTIONS.get(sec)
+    f = next((x for x in dataclasses.fields(cls) if x.name == name), None) if cls else None
+    doc = f.metadata.get("doc", "") if f is not None else ""
+    if not doc:
+        from evplan.units import label
+
+        return f"{sec}: {label(name)}" if name else key
+    return f"{sec}: {doc}"
+
+
 def _field_comment(sec: str, f) -> str:
     doc = f.metadata.get("doc", "")
     lo, hi, lo_open = f.metadata.get("range", (None, None, False))

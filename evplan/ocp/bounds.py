@@ -12,7 +12,13 @@ is converted to SOC at the starting open-circuit voltage (the highest of the tri
 * **no-stop bound**: the whole trip as one constant-speed drive over the full trip time;
 * **same-stops bound**: per stop-to-stop phase, constant speed over its driving time;
   with free timing the best split of the driving time gives all phases the same speed,
-  which is the formula with the total distance and the total driving time.
+  which is the formula with the total distance and the total driving time;
+* **fixed-schedule bound** (only when every phase has a fixed duration, as in the
+  same-schedule mode): each phase at constant speed over its own duration. It is at
+  least the same-stops bound of the same trip time (the same stops, less freedom).
+
+Each bound has one name and one value for a given trip and trip time, whichever mode
+the optimum was found in.
 """
 
 from __future__ import annotations
@@ -37,7 +43,8 @@ def _ocv(vehicle: Vehicle, soc: float) -> float:
 
 
 def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
-    """No-stop and same-stops lower bounds on the SOC drop, and their energies.
+    """No-stop, same-stops and (for fixed phase durations) fixed-schedule lower bounds on
+    the SOC drop, and their energies.
 
     Parameters
     ----------
@@ -50,7 +57,8 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
     Returns
     -------
     dict
-        ``no_stop_soc_drop``, ``same_stops_soc_drop`` and the energies ``*_wh`` [Wh].
+        ``no_stop_soc_drop``, ``same_stops_soc_drop``, ``fixed_schedule_soc_drop`` (None
+        unless every phase has a fixed duration) and the energies ``*_wh`` [Wh].
     """
     rl = road_load(vehicle)
     # rolling force C_rr m g cos θ: at least its value on the steepest grade of the trip
@@ -65,12 +73,10 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
 
     no_stop = wheel(d_total, trip_time_s) + rise_j + aux
     drive_time = trip_time_s - trip.dwell_total_s
-    fixed = [ph.duration_s for ph in trip.phases]
-    if all(t is not None for t in fixed):
-        same = sum(wheel(ph.distance_m, ph.duration_s) for ph in trip.phases)
-    else:
-        same = wheel(d_total, drive_time)
-    same += rise_j + aux
+    same = wheel(d_total, drive_time) + rise_j + aux
+    fixed = None
+    if all(ph.duration_s is not None for ph in trip.phases):
+        fixed = sum(wheel(ph.distance_m, ph.duration_s) for ph in trip.phases) + rise_j + aux
     b = vehicle.battery
     # J -> SOC (Ah·V = 3600 J): a drain at the highest OCV of the trip (the start: the SOC
     # only falls), a net gain at the lowest OCV the battery may reach (charging at a
@@ -83,8 +89,10 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
     return {
         "no_stop_wh": no_stop / J_PER_WH,
         "same_stops_wh": same / J_PER_WH,
+        "fixed_schedule_wh": None if fixed is None else fixed / J_PER_WH,
         "no_stop_soc_drop": soc(no_stop),
         "same_stops_soc_drop": soc(same),
+        "fixed_schedule_soc_drop": None if fixed is None else soc(fixed),
     }
 
 

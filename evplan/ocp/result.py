@@ -105,6 +105,10 @@ class OcpResult(PlanResult):
         disagreed with the smoothed one by more than :data:`POLISH_MISMATCH_PERCENT`.
     comfort_weight, comfort_term : float
         The comfort weight and its value in the objective (0 when off).
+    same_time_baseline : SimulationResult or None
+        When the baseline takes another trip time than the optimum (a route's reference
+        drive at the posted limits): the same driver slowed to the optimum's trip time,
+        the saving at equal time (:attr:`same_time_saving_percent`).
     """
 
     success: bool
@@ -138,6 +142,9 @@ class OcpResult(PlanResult):
     route_toml: str = ""
     #: the constraints the re-simulated drive breaks, one line each (a failure)
     violations: tuple[str, ...] = ()
+    #: when the baseline takes another time than the optimum: the route's reference
+    #: driver slowed to the optimum's trip time (None: same time, or none exists)
+    same_time_baseline: SimulationResult | None = None
 
     #: Files :meth:`write` may write.
     FILES: ClassVar[tuple[str, ...]] = (
@@ -166,6 +173,23 @@ class OcpResult(PlanResult):
         if not (self.baseline and self.simulation):
             return math.nan
         b = self.baseline.summary["soc_drop"]
+        return 100 * (b - self.resimulated_soc_drop) / b
+
+    @property
+    def same_time_as_baseline(self) -> bool:
+        """Whether the baseline takes the optimum's trip time (within 0.5 s or 0.5 %):
+        only then is :attr:`saving_percent` a saving at equal trip time."""
+        if not (self.baseline and self.simulation):
+            return True
+        a, b = self.baseline.summary["duration_s"], self.simulation.summary["duration_s"]
+        return abs(a - b) <= max(0.5, 0.005 * b)
+
+    @property
+    def same_time_saving_percent(self) -> float:
+        """Saving in SOC drop against :attr:`same_time_baseline` [%] (NaN without one)."""
+        if not (self.same_time_baseline and self.simulation):
+            return math.nan
+        b = self.same_time_baseline.summary["soc_drop"]
         return 100 * (b - self.resimulated_soc_drop) / b
 
     @property
@@ -202,6 +226,15 @@ class OcpResult(PlanResult):
             "baseline": self.baseline_name if self.baseline else None,
             "baseline_soc_drop": self.baseline.summary["soc_drop"] if self.baseline else None,
             "saving_percent": self.saving_percent,
+            "baseline_duration_s": self.baseline.summary["duration_s"] if self.baseline else None,
+            "baseline_same_time": self.same_time_as_baseline if self.baseline else None,
+            "same_time_baseline": (
+                self.same_time_baseline.cycle.provenance if self.same_time_baseline else None
+            ),
+            "same_time_baseline_soc_drop": (
+                self.same_time_baseline.summary["soc_drop"] if self.same_time_baseline else None
+            ),
+            "same_time_saving_percent": self.same_time_saving_percent,
             "solve_time_s": self.solve_time_s,
             "build_time_s": self.build_time_s,
             "iterations": self.iterations,
@@ -214,15 +247,27 @@ class OcpResult(PlanResult):
             "violations": list(self.violations),
         }
         if not self.success:  # the solver's last iterate is no result: no SOC figures
-            for k in ("predicted_soc_drop", "soc_drop", "mismatch_percent", "saving_percent"):
+            for k in (
+                "predicted_soc_drop",
+                "soc_drop",
+                "mismatch_percent",
+                "saving_percent",
+                "same_time_saving_percent",
+            ):
                 s[k] = None
         return clean(s)
 
     def comparison(self) -> pd.DataFrame:
         """Baseline vs optimal: trip time, distance, SOC drop, Wh/km, peak/min current and
-        power, and ``change_percent`` = (optimal − baseline)/|baseline| (negative: less)."""
+        power, and ``change_percent`` = (optimal − baseline)/|baseline| (negative: less);
+        with a :attr:`same_time_baseline`, its row and ``same_time_change_percent``."""
         rows = {}
-        for label, res in (("baseline", self.baseline), ("optimal", self.simulation)):
+        runs = (
+            ("baseline", self.baseline),
+            ("same_time_baseline", self.same_time_baseline),
+            ("optimal", self.simulation),
+        )
+        for label, res in runs:
             if res is None:
                 continue
             s = res.summary
@@ -236,10 +281,12 @@ class OcpResult(PlanResult):
                 "max_battery_power_w": s["max_battery_power_w"],
             }
         df = pd.DataFrame(rows).T
-        if "baseline" in rows and "optimal" in rows:
-            df.loc["change_percent"] = (
-                100 * (df.loc["optimal"] - df.loc["baseline"]) / df.loc["baseline"].abs()
-            )
+        for base, name in (
+            ("baseline", "change_percent"),
+            ("same_time_baseline", "same_time_change_percent"),
+        ):
+            if base in rows and "optimal" in rows:
+                df.loc[name] = 100 * (df.loc["optimal"] - df.loc[base]) / df.loc[base].abs()
         return df
 
     def files(self) -> dict[str, str]:
@@ -267,21 +314,47 @@ class OcpResult(PlanResult):
             f"SOC drop: optimal {s['predicted_soc_drop'] * 100:.4f} %-pt (re-simulated "
             f"{s['soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)",
         ]
-        if s["baseline_soc_drop"] is not None:
-            lines.append(
-                f"{s['baseline']} {s['baseline_soc_drop'] * 100:.4f} %-pt, saving "
-                f"{s['saving_percent']:.2f} %"
-            )
-        b = s["bounds"]
-        lines.append(
-            f"lower bounds: same-stops {b['same_stops_soc_drop'] * 100:.4f}, no-stop "
-            f"{b['no_stop_soc_drop'] * 100:.4f} %-pt"
-        )
+        lines += self.baseline_lines()
+        lines.append(f"lower bounds: {bounds_text(s['bounds'])}")
         lines.append(
             f"solver {s['solver']}: {s['status']}, {s['iterations']} iterations, "
             f"{s['solve_time_s']:.2f} s (+ {s['build_time_s']:.2f} s to build the NLP)"
         )
         return "\n".join(lines)
+
+    def baseline_lines(self) -> list[str]:
+        """What the optimum saves against its baseline, with the baseline's trip time
+        when it is not the optimum's, and the saving at equal time where one exists."""
+        s = self.summary()
+        if s["baseline_soc_drop"] is None or not self.success:
+            return []
+        head = (
+            f"{s['baseline']}: SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt in "
+            f"{s['baseline_duration_s']:.0f} s; the optimum saves {s['saving_percent']:.2f} %"
+        )
+        if s["baseline_same_time"]:
+            return [head + " (the same trip time)"]
+        lines = [
+            head + f", but NOT at the same trip time (the optimum takes {s['duration_s']:.0f} s)"
+        ]
+        if s["same_time_baseline_soc_drop"] is not None:
+            lines.append(
+                "at the same trip time (the reference driver slowed to it): SOC drop "
+                f"{s['same_time_baseline_soc_drop'] * 100:.4f} %-pt; the optimum saves "
+                f"{s['same_time_saving_percent']:.2f} %"
+            )
+        else:
+            lines.append("no baseline at the optimum's trip time exists to quote a saving against")
+        return lines
+
+
+def bounds_text(b: dict) -> str:
+    """The lower bounds of a result's ``bounds`` on one line [%-pt], each by its name."""
+    parts = [f"no-stop {b['no_stop_soc_drop'] * 100:.4f}"]
+    parts.append(f"same-stops {b['same_stops_soc_drop'] * 100:.4f}")
+    if b.get("fixed_schedule_soc_drop") is not None:
+        parts.append(f"fixed-schedule {b['fixed_schedule_soc_drop'] * 100:.4f}")
+    return ", ".join(parts) + " %-pt (ideal drivetrain, constant speed, auxiliaries included)"
 
 
 #: Files :meth:`OcpResult.write` may write.

@@ -15,7 +15,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from evplan.driving.rules import on_road, reference_drive
+from evplan.driving.rules import on_road, reference_drive, reference_drive_lasting
 from evplan.errors import InputError
 from evplan.model.params import Vehicle
 from evplan.model.simulate import simulate
@@ -131,4 +131,8 @@ def optimize_route(
     )
     if route.logged is not None:
         res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
+    if res.success and reference is not None and not res.same_time_as_baseline:
+        same = reference_drive_lasting(route, res.duration_s, grade_fn=grade_fn)
+        if same is not None:  # the saving at the optimum's own trip time
+            res = dataclasses.replace(res, same_time_baseline=simulate(vehicle, same))
     return res

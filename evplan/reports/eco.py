@@ -8,6 +8,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
+from evplan.ocp.result import bounds_text
 from evplan.reports import figures as F
 from evplan.reports.pdf import now_text, software_versions
 from evplan.units import m_to_km, mps_to_kmh, w_to_kw
@@ -47,17 +48,9 @@ def _stats_lines(res) -> list[str]:
         ref = res.baseline.cycle
         what = ref.provenance if res.mode == "route" else f"the cycle {ref.name} as driven"
         lines.append(f"Reference: {what}")
-        lines.append(
-            f"  SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt in "
-            f"{res.baseline.summary['duration_s']:.0f} s; the optimum's SOC drop changes by "
-            f"{-s['saving_percent']:+.2f} % against it (negative: less energy)"
-        )
+        lines += ["  " + line for line in res.baseline_lines()]
     if b:
-        lines.append(
-            f"Lower bounds: same-stops {b['same_stops_soc_drop'] * 100:.4f} %-pt, "
-            f"no-stop {b['no_stop_soc_drop'] * 100:.4f} %-pt (ideal drivetrain, "
-            "constant speed; auxiliaries included)"
-        )
+        lines.append(f"Lower bounds: {bounds_text(b)}")
     lines.append(
         f"Comfort weight: {res.comfort_weight:g}"
         + (f" (term {res.comfort_term:.4g} in the objective)" if res.comfort_weight else " (off)")
@@ -65,17 +58,16 @@ def _stats_lines(res) -> list[str]:
     return lines
 
 
-def summary_page(res: OcpResult, title: str) -> Figure:
-    fig = F.new_figure(F.A4_LANDSCAPE)
+def summary_page(res: OcpResult, title: str, route: Route | None = None) -> Figure:
+    fig = F.new_figure(F.A4_LANDSCAPE, title=title)
     gs = fig.add_gridspec(2, 1, height_ratios=[1, 1.4])
     ax = fig.add_subplot(gs[0])
     vers = software_versions()
     F.text_block(
         ax,
         [
-            title,
-            "",
             *(_stats_lines(res) if res.success else [f"FAILED: {res.message or res.status}"]),
+            *(f"Route: {note}" for note in (route.notes if route is not None else ())),
             "",
             f"Run {now_text()}; evplan {vers['evplan']}, casadi {vers['casadi']}",
         ],
@@ -83,20 +75,40 @@ def summary_page(res: OcpResult, title: str) -> Figure:
     )
     if res.success and res.baseline is not None:
         comp = res.comparison()
+        same = "same_time_baseline" in comp.index
+        ref = _ref_label(res)
+        if not res.same_time_as_baseline:
+            ref += f" ({comp.loc['baseline', 'trip_time_s']:.0f} s: another trip time)"
+        header = ["", ref, "optimal", "change [%]"]
+        if same:
+            header += [
+                f"reference at the optimum's trip time "
+                f"({comp.loc['same_time_baseline', 'trip_time_s']:.0f} s)",
+                "change [%]",
+            ]
         rows = []
         for col, (name, scale, digits) in _COMPARISON_ROWS.items():
             b, o = comp.loc["baseline", col] * scale, comp.loc["optimal", col] * scale
-            change = 100 * (o - b) / abs(b) if b else float("nan")
-            rows.append([name, _fmt(b, digits), _fmt(o, digits), _fmt(change, 1, signed=True)])
+            row = [name, _fmt(b, digits), _fmt(o, digits), _fmt(_change(o, b), 1, signed=True)]
+            if same:
+                r = comp.loc["same_time_baseline", col] * scale
+                row += [_fmt(r, digits), _fmt(_change(o, r), 1, signed=True)]
+            rows.append(row)
         F.draw_table(
             fig.add_subplot(gs[1]),
             rows,
-            ["", _ref_label(res), "optimal", "change [%]"],
-            fontsize=9,
-            title="Reference vs optimal "
-            "(change = (optimal − reference)/|reference|; negative: less)",
+            header,
+            fontsize=F.BODY_PT,
+            col_widths=[0.28, 0.17, 0.12, 0.1, 0.23, 0.1] if same else [0.34, 0.26, 0.2, 0.2],
+            title="Reference vs optimal: change [%] = (optimal − reference)/|reference|, "
+            "negative: less",
         )
     return fig
+
+
+def _change(new: float, old: float) -> float:
+    """(new − old)/|old| [%] (NaN for a zero reference)."""
+    return 100 * (new - old) / abs(old) if old else float("nan")
 
 
 #: The comparison table: column of OcpResult.comparison -> (label with unit, scale, digits).
@@ -120,10 +132,9 @@ def _fmt(x: float, digits: int, *, signed: bool = False) -> str:
 
 
 def overlay_page(res: OcpResult) -> Figure:
-    fig = F.new_figure(F.A4_LANDSCAPE)
-    axes = fig.subplots(len(_SIGNALS), 1, sharex=True)
     what = f"{_ref_label(res)} vs eco-driving optimum" if res.baseline else "eco-driving optimum"
-    fig.suptitle(f"{res.name}: {what}, against time", fontsize=12, fontweight="bold")
+    fig = F.new_figure(F.A4_LANDSCAPE, title=f"{res.name}: {what}, against time")
+    axes = fig.subplots(len(_SIGNALS), 1, sharex=True)
     for ax, (col, scale, lab) in zip(axes, _SIGNALS, strict=True):
         if res.baseline is not None:
             F.plot_series(
@@ -145,15 +156,14 @@ def overlay_page(res: OcpResult) -> Figure:
             name="optimal",
         )
         ax.label_outer()
-    axes[0].legend(loc="upper right", fontsize=8)
+    F.legend(axes[0])
     return fig
 
 
 def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
     """Speed, acceleration and jerk against distance, stops marked, comfort bounds drawn."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(F.A4_LANDSCAPE, title=f"{res.name}: the drive against distance")
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
-    fig.suptitle(f"{res.name}: the drive against distance", fontsize=12, fontweight="bold")
     runs = [("optimal", res.simulation, F.COLORS["optimal"])]
     if res.baseline is not None:
         runs.insert(0, (_ref_label(res), res.baseline, F.COLORS["baseline"]))
@@ -179,7 +189,7 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
             color="k",
             ls="--",
             lw=0.8,
-            label="speed limit",
+            label=route.limit_label,
         )
     c = res.comfort
     F.mark_level(ax2, c.max_acceleration_mps2, f"+{c.max_acceleration_mps2:g} m/s² bound")
@@ -191,7 +201,7 @@ def distance_page(res: OcpResult, route: Route | None = None) -> Figure:
     ax2.set_ylabel("Acceleration [m/s²]")
     ax3.set_ylabel("Jerk [m/s³]")
     ax3.set_xlabel("Distance [km]  (dotted: stops)")
-    ax1.legend(loc="upper right", fontsize=8)
+    F.legend(ax1)
     ax3.text(
         0.0,
         -0.42,
@@ -217,19 +227,19 @@ def _stop_positions_km(res: OcpResult, route: Route | None) -> list[float]:
 
 
 def route_page(res: OcpResult, route: Route) -> Figure:
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(F.A4_LANDSCAPE, title=f"Route {route.name}: speed and elevation")
     ax1, ax2 = fig.subplots(2, 1, sharex=True)
     ts = res.simulation.timeseries
     d = ts["distance_m"].to_numpy()
     ax1.plot(d, mps_to_kmh(ts["speed_mps"]), color=F.COLORS["optimal"], label="optimal speed")
     s = np.linspace(0, route.length_m, 2000)
-    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label="speed limit")
+    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label=route.limit_label)
     for x, _ in route.stops:
         ax1.axvline(x, color=F.COLORS["power"], lw=0.8, ls=":")
     ax1.set_ylabel("Speed [km/h]")
-    ax1.legend(loc="upper right", fontsize=8)
+    F.legend(ax1)
     ax1.grid(True, lw=0.3)
-    ax1.set_title(f"Route {route.name}: speed along the route (stop signs dotted)", loc="left")
+    ax1.set_title("Speed along the route (dotted: stops)", loc="left", fontsize=F.PANEL_PT)
     if route.elevation_m:
         ax2.plot(route.elevation_distance_m, route.elevation_m, color="#8c564b")
     ax2.set_ylabel("Elevation [m]")
@@ -239,8 +249,13 @@ def route_page(res: OcpResult, route: Route) -> Figure:
 
 
 def audit_page(res: OcpResult) -> Figure:
-    fig = F.new_figure(F.A4_LANDSCAPE)
-    gs = fig.add_gridspec(2, 1, height_ratios=[1.6, 1])
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"{res.name}: energy audit side by side, where the saving comes from"
+        if res.baseline is not None
+        else f"{res.name}: energy audit of the optimum",
+    )
+    gs = fig.add_gridspec(2, 1, height_ratios=[1, 1.1])
     audits, dists = {}, {}
     ref = _ref_label(res)
     if res.baseline is not None:
@@ -248,13 +263,6 @@ def audit_page(res: OcpResult) -> Figure:
     audits["optimal"], dists["optimal"] = res.simulation.audit, res.simulation.summary["distance_m"]
     ax = fig.add_subplot(gs[0])
     F.energy_audit_bars(ax, audits, dists)
-    ax.set_title(
-        "Energy audit side by side: where the saving comes from"
-        if res.baseline is not None
-        else "Energy audit of the optimum",
-        loc="left",
-        fontweight="bold",
-    )
     if res.baseline is not None:
         rows = []
         for key, name in (
@@ -280,7 +288,7 @@ def pareto_page(
     fastest_trip_time_s: float | None = None,
     same_schedule: OcpResult | None = None,
 ) -> Figure:
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(F.A4_LANDSCAPE, title=title)
     gs = fig.add_gridspec(2, 1, height_ratios=[2, 1])
     ax = fig.add_subplot(gs[0])
     ok = [r for r in results if r.success]
@@ -334,13 +342,12 @@ def pareto_page(
             xycoords=("data", "axes fraction"),
             xytext=(4, -12),
             textcoords="offset points",
-            fontsize=7,
+            fontsize=F.NOTE_PT,
         )
     ax.set_xlabel("Trip time [s]")
     ax.set_ylabel("SOC drop [%-pt]")
     ax.grid(True, lw=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title, loc="left", fontweight="bold")
+    F.legend(ax)
     rows = [
         [
             f"{r.trip_time_limit_s or r.duration_s:.0f}",
@@ -377,7 +384,7 @@ def write_eco_report(res: OcpResult, path: str | Path, *, route: Route | None = 
     from evplan.reports.pdf import write_pdf
 
     def pages():
-        yield summary_page(res, f"Eco-driving: {res.name} ({res.mode})")
+        yield summary_page(res, f"Eco-driving: {res.name} ({res.mode})", route)
         if res.success:
             if res.mode != "same-schedule":  # the stops are kept: show it against distance
                 yield distance_page(res, route)

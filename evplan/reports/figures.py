@@ -14,6 +14,8 @@ import numpy as np
 import pandas as pd
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
+from matplotlib.table import Cell, Table
+from matplotlib.text import Text
 
 from evplan.units import label, m_to_km
 
@@ -33,10 +35,76 @@ COLORS = {
 }
 
 
-def new_figure(size: tuple[float, float] = A4_LANDSCAPE) -> Figure:
-    """A new figure (no pyplot), sized for a PDF page [inch]."""
+#: Type sizes [pt]: the page title (bold), panel titles, body text, notes (annotations,
+#: legends, dense tables: the smallest body text :mod:`evplan.reports.layout` accepts).
+TITLE_PT = 13.0
+PANEL_PT = 10.0
+BODY_PT = 9.0
+NOTE_PT = 8.0
+
+
+def new_figure(size: tuple[float, float] = A4_LANDSCAPE, *, title: str) -> Figure:
+    """A new page (no pyplot) [inch] with its title: bold, :data:`TITLE_PT`, wrapped to the
+    page width; :func:`evplan.reports.pdf.write_pdf` places it inside the print margins
+    and lays the page out below it."""
     fig = Figure(figsize=size, layout="constrained")
+    # zorder below the axes: drawn first, so the PDF text (and a screen reader) starts with it
+    fig.text(0, 1, title, fontsize=TITLE_PT, fontweight="bold", gid="title", va="top", zorder=-1)
     return fig
+
+
+def wrap(text: str, width_in: float, fontsize: float, *, bold: bool = False) -> str:
+    """``text`` wrapped (each of its lines) at word boundaries to ``width_in`` at
+    ``fontsize`` [inch, pt], measured with the font's own metrics. A word longer than the
+    width (a list, a path) is broken after its commas and slashes, never inside a name."""
+    import re
+
+    limit_pt = width_in * 72.0
+
+    def fits(s: str) -> bool:
+        return text_width_pt(s, fontsize, bold=bold) <= limit_pt
+
+    out = []
+    for line in text.split("\n"):
+        indent = line[: len(line) - len(line.lstrip(" "))]
+        pieces = []  # (text, joined to the previous piece without a space)
+        for word in line.split():
+            parts = [word] if fits(word) else [p for p in re.split(r"(?<=[,/])", word) if p]
+            pieces += [(p, k > 0) for k, p in enumerate(parts)]
+        current = ""
+        for piece, joined in pieces:
+            candidate = (
+                (current + piece if joined else f"{current} {piece}") if current else indent + piece
+            )
+            if current and not fits(candidate):
+                out.append(current)
+                current = indent + piece
+            else:
+                current = candidate
+        out.append(current)
+    return "\n".join(out)
+
+
+def text_width_pt(text: str, fontsize: float, *, bold: bool = False) -> float:
+    """The width of one line of text in the report font [pt]."""
+    from matplotlib.backends.backend_agg import RendererAgg
+    from matplotlib.font_manager import FontProperties
+
+    global _MEASURE
+    if _MEASURE is None:
+        _MEASURE = RendererAgg(1, 1, 72.0)  # at 72 dpi a pixel is a point
+    prop = FontProperties(family="DejaVu Sans", size=fontsize, weight="bold" if bold else "normal")
+    w, _, _ = _MEASURE.get_text_width_height_descent(text, prop, ismath=False)
+    return float(w)
+
+
+_MEASURE = None
+
+
+def legend(ax: Axes, **kw: Any):
+    """The legend of ``ax`` beside it (right of the frame), where it cannot cover data."""
+    kw = {"loc": "upper left", "bbox_to_anchor": (1.01, 1.0), "fontsize": NOTE_PT, **kw}
+    return ax.legend(borderaxespad=0.0, frameon=False, **kw)
 
 
 def plot_series(
@@ -89,7 +157,7 @@ def mark_level(
         textcoords="offset points",
         ha=side,
         va="bottom",
-        fontsize=7,
+        fontsize=NOTE_PT,
         color=color,
     )
 
@@ -101,37 +169,142 @@ def draw_table(
     *,
     title: str | None = None,
     col_widths: Sequence[float] | None = None,
-    fontsize: float = 8.0,
+    fontsize: float = NOTE_PT,
     highlight: Sequence[int] = (),
 ) -> None:
-    """Render a table of strings into ``ax`` (axis hidden)."""
+    """Render a table of strings into ``ax`` (axis hidden).
+
+    When the page is drawn, every cell's text is wrapped to its column (``col_widths``:
+    fractions of the axes width; default equal) and each row made as tall as its longest
+    cell, so nothing is cut: a table longer than its axes runs past it (and
+    :mod:`evplan.reports.layout` reports it).
+    """
     ax.axis("off")
     if title:
-        ax.set_title(title, loc="left", fontsize=fontsize + 2, fontweight="bold")
-    cells = [[str(c) for c in r] for r in rows]
-    tab = ax.table(
-        cellText=cells,
-        colLabels=list(header),
-        loc="upper left",
-        colWidths=col_widths,
-        cellLoc="left",
-    )
+        size = fontsize + 2
+        width_in = ax.get_position().width * ax.get_figure().get_size_inches()[0]
+        ax.set_title(
+            wrap(title, 0.9 * width_in, size, bold=True),
+            loc="left",
+            fontsize=size,
+            fontweight="bold",
+        )
+    widths = list(col_widths) if col_widths is not None else [1.0 / len(header)] * len(header)
+    tab = _SizedTable(ax, loc="upper left")
+    for r, row in enumerate([list(header), *rows]):
+        for c, text in enumerate(row):
+            cell = tab.add_cell(r, c, width=widths[c], height=0.05, text=str(text), loc="left")
+            cell.set_linewidth(0.3)
+            if r == 0:
+                cell.set_facecolor("#e8e8e8")
+                cell.set_text_props(fontweight="bold")
+            elif r - 1 in highlight:
+                cell.set_facecolor("#fde0dd")
+    tab.raw = {k: cell.get_text().get_text() for k, cell in tab.get_celld().items()}
     tab.auto_set_font_size(False)
     tab.set_fontsize(fontsize)
-    tab.scale(1.0, 1.25)
-    for (r, _), cell in tab.get_celld().items():
-        cell.set_linewidth(0.3)
-        if r == 0:
-            cell.set_facecolor("#e8e8e8")
-            cell.set_text_props(fontweight="bold")
-        elif r - 1 in highlight:
-            cell.set_facecolor("#fde0dd")
+    tab.set_in_layout(False)  # it fills its axes; its rows are sized when drawn
+    ax.add_table(tab)
 
 
-def text_block(ax: Axes, lines: Sequence[str], *, fontsize: float = 9.0, y0: float = 1.0) -> None:
-    """Write lines of text top-down into an axis-less ``ax``."""
+def table_pages(
+    title: str,
+    rows: Sequence[Sequence],
+    header: Sequence[str],
+    *,
+    size: tuple[float, float] = A4_PORTRAIT,
+    col_widths: Sequence[float] | None = None,
+    fontsize: float = NOTE_PT,
+    highlight: Sequence[int] = (),
+    room_in: float = 1.6,
+):
+    """A table on as many pages as its rows need (``title``, with "(k/n)" when it takes
+    more than one); ``room_in`` is the page height kept for margins, title and footer
+    [inch]."""
+    from evplan.reports.pdf import MARGINS_IN
+
+    side = MARGINS_IN[0]
+    width_in = 0.8 * (size[0] - 2 * side)  # as draw_table wraps: before the layout
+    widths = list(col_widths) if col_widths is not None else [1.0 / len(header)] * len(header)
+
+    def height(row: Sequence, bold: bool = False) -> float:
+        cells = [
+            wrap(str(c), width_in * w * (1 - 2 * Cell.PAD), fontsize, bold=bold)
+            for c, w in zip(row, widths, strict=True)
+        ]
+        return row_height_in(cells, fontsize)
+
+    free = size[1] - room_in - height(header, bold=True)
+    chunks, start, used = [], 0, 0.0
+    for i, row in enumerate(rows):
+        h = height(row)
+        if used + h > free and i > start:
+            chunks.append((start, i))
+            start, used = i, 0.0
+        used += h
+    chunks.append((start, len(rows)))
+    for k, (a, b) in enumerate(chunks, start=1):
+        part = f" ({k}/{len(chunks)})" if len(chunks) > 1 else ""
+        fig = new_figure(size, title=title + part)
+        draw_table(
+            fig.add_subplot(),
+            rows[a:b],
+            header,
+            col_widths=widths,
+            fontsize=fontsize,
+            highlight=[i - a for i in highlight if a <= i < b],
+        )
+        yield fig
+
+
+def row_height_in(row: Sequence[str], fontsize: float) -> float:
+    """The height of a table row whose cells hold ``row`` (wrapped text) [inch]."""
+    lines = max(str(t).count("\n") + 1 for t in row)
+    return (lines * 1.25 + 0.9) * fontsize / 72.0
+
+
+class _SizedTable(Table):
+    """A table wrapped and sized when it is drawn, from its axes' final size: each cell's
+    text (:attr:`raw`) wrapped to its column, each row as tall as its longest cell."""
+
+    raw: dict = {}  # noqa: RUF012 - set per instance by draw_table
+
+    def draw(self, renderer) -> None:
+        dpi = self.figure.dpi
+        ax_w_in, ax_h_in = self.axes.bbox.width / dpi, self.axes.bbox.height / dpi
+        cells = self.get_celld()
+        lines: dict[int, int] = {}
+        for (r, c), cell in cells.items():
+            text = cell.get_text()
+            bold = str(text.get_fontweight()) == "bold"
+            width_in = cell.get_width() * ax_w_in * (1 - 2 * Cell.PAD)
+            text.set_text(wrap(self.raw[(r, c)], width_in, text.get_fontsize(), bold=bold))
+            lines[r] = max(lines.get(r, 1), text.get_text().count("\n") + 1)
+        for (r, _), cell in cells.items():
+            size = cell.get_text().get_fontsize()
+            cell.set_height(row_height_in(["\n" * (lines[r] - 1)], size) / max(ax_h_in, 1e-3))
+        super().draw(renderer)
+
+
+class _WrappedText(Text):
+    """Text wrapped to the width of its axes when it is drawn (:attr:`raw` lines)."""
+
+    raw: tuple[str, ...] = ()
+
+    def draw(self, renderer) -> None:
+        width_in = self.axes.bbox.width / self.figure.dpi
+        size = self.get_fontsize()
+        self.set_text("\n".join(wrap(line, width_in, size) for line in self.raw))
+        super().draw(renderer)
+
+
+def text_block(
+    ax: Axes, lines: Sequence[str], *, fontsize: float = BODY_PT, y0: float = 1.0
+) -> None:
+    """Write lines of text top-down into an axis-less ``ax``, each wrapped to its width
+    when the page is drawn."""
     ax.axis("off")
-    ax.text(
+    text = _WrappedText(
         0.0,
         y0,
         "\n".join(lines),
@@ -140,9 +313,11 @@ def text_block(ax: Axes, lines: Sequence[str], *, fontsize: float = 9.0, y0: flo
         fontsize=fontsize,
         family="DejaVu Sans",
         linespacing=1.45,
-        wrap=True,
         transform=ax.transAxes,
     )
+    text.raw = tuple(lines)
+    text.set_in_layout(False)
+    ax._add_text(text)
 
 
 #: Energy-audit parts shown as sinks, with display names.
@@ -201,7 +376,7 @@ def energy_audit_bars(ax: Axes, audits: dict[str, dict], distances_m: dict[str, 
                     f"{w:.0f}",
                     ha="center",
                     va="center",
-                    fontsize=7,
+                    fontsize=NOTE_PT,
                     color="white",
                 )
             left += w
@@ -230,6 +405,8 @@ def energy_audit_bars(ax: Axes, audits: dict[str, dict], distances_m: dict[str, 
         "(Voc·I); Wh/km elsewhere in evplan is at the terminals"
     )
     ax.grid(True, axis="x", lw=0.3)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), fontsize=7, ncols=5, frameon=False)
+    ax.legend(
+        loc="upper center", bbox_to_anchor=(0.5, -0.14), fontsize=NOTE_PT, ncols=5, frameon=False
+    )
     ax.margins(x=0.12)
     return ax

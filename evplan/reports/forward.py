@@ -20,7 +20,11 @@ if TYPE_CHECKING:
 
 def tracking_page(fr: ForwardResult) -> Figure:
     """Target vs driven speed, tracking error, SOC forward vs backward, J2951 metrics."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"{fr.target.name}: target vs driven speed"
+        + (f", behind in {len(fr.misses)} stretches (shaded)" if len(fr.misses) else ""),
+    )
     gs = fig.add_gridspec(3, 2, width_ratios=[2.2, 1], height_ratios=[1.2, 1, 1])
     tr = fr.tracking
     ax = fig.add_subplot(gs[0, 0])
@@ -43,13 +47,8 @@ def tracking_page(fr: ForwardResult) -> Figure:
     for r in fr.misses.itertuples():
         ax.axvspan(r.start_s, r.end_s, color=F.COLORS["power"], alpha=0.15)
     ax.set_ylabel("Speed [km/h]")
-    ax.set_title(
-        f"{fr.target.name}: target vs driven"
-        + (f" — falls behind in {len(fr.misses)} stretches (shaded)" if len(fr.misses) else ""),
-        loc="left",
-        fontsize=10,
-    )
-    ax.legend(fontsize=8, loc="upper right")
+    ax.set_xlabel("Time [s]")
+    ax.legend(fontsize=F.NOTE_PT, loc="lower left", bbox_to_anchor=(0, 1.0), ncols=2, frameon=False)
     ax.grid(True, lw=0.3)
     ax = fig.add_subplot(gs[1, 0], sharex=ax)
     F.plot_series(
@@ -66,6 +65,7 @@ def tracking_page(fr: ForwardResult) -> Figure:
     F.mark_level(ax, -band, f"−2 mph ({band:.2f} km/h)", color="#2ca02c")
     lo, hi = ax.get_ylim()
     ax.set_ylim(min(lo, -1.4 * band), max(hi, 1.4 * band))
+    ax.set_xlabel("Time [s]")
     ax = fig.add_subplot(gs[2, 0], sharex=ax)
     fwd, bwd = fr.result.timeseries, fr.backward.timeseries
     n = min(len(fwd), len(bwd))
@@ -95,7 +95,7 @@ def tracking_page(fr: ForwardResult) -> Figure:
         fig.add_subplot(gs[:2, 1]),
         rows,
         ["SAE J2951", "value", "EPA band"],
-        fontsize=7.5,
+        fontsize=F.NOTE_PT,
         col_widths=[0.5, 0.28, 0.22],
         highlight=[i for i, r in enumerate(rows) if r[2] == "OUT"],
     )
@@ -103,13 +103,27 @@ def tracking_page(fr: ForwardResult) -> Figure:
 
 
 def battery_page(fr: ForwardResult) -> Figure:
-    """Battery power and current of the driven run, with the battery's limits and the
-    steps where the vehicle cannot follow (trace misses) marked."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
-    ax1, ax2 = fig.subplots(2, 1, sharex=True)
+    """Motor shaft power, battery power and current of the driven run, each with its
+    limits, and the steps where the vehicle cannot follow (trace misses) marked: the
+    reader sees which limit binds."""
+    behind = f", behind the target in {len(fr.misses)} stretches (shaded)" if len(fr.misses) else ""
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"{fr.target.name}: motor and battery of the driven run{behind}",
+    )
+    axm, ax1, ax2 = fig.subplots(3, 1, sharex=True)
     ts = fr.result.timeseries
-    b = fr.result.vehicle.battery
+    veh = fr.result.vehicle
+    b, m = veh.battery, veh.motor
     t = ts["time_s"].to_numpy()
+    miss = ts["trace_miss"].to_numpy()
+    axm.plot(t, w_to_kw(ts["motor_mechanical_power_w"]), color=F.COLORS["speed"], lw=0.8)
+    F.mark_level(
+        axm,
+        w_to_kw(m.peak_power_w),
+        f"motor peak power {w_to_kw(m.peak_power_w):g} kW",
+        side="left",
+    )
     ax1.plot(t, w_to_kw(ts["battery_power_w"]), color=F.COLORS["power"], lw=0.8)
     F.mark_level(
         ax1,
@@ -123,43 +137,38 @@ def battery_page(fr: ForwardResult) -> Figure:
         f"charge limit −{w_to_kw(b.max_charge_power_w):g} kW",
         side="left",
     )
-    ax1.axhline(0, color="k", lw=0.4)
     ax2.plot(t, ts["battery_current_a"], color=F.COLORS["current"], lw=0.8)
-    ax2.axhline(0, color="k", lw=0.4)
-    miss = ts["trace_miss"].to_numpy()
-    for ax in (ax1, ax2):
+    for ax in (axm, ax1, ax2):
+        ax.axhline(0, color="k", lw=0.4)
         for r in fr.misses.itertuples():
             ax.axvspan(r.start_s, r.end_s, color=F.COLORS["power"], alpha=0.12, lw=0)
         ax.grid(True, lw=0.3)
         lo, hi = ax.get_ylim()
-        ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))
+        ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.12 * (hi - lo))
+        ax.set_xlabel("Time [s]")
+        ax.label_outer()
     if miss.any():
-        ax1.plot(
-            t[miss],
-            w_to_kw(ts["battery_power_w"].to_numpy()[miss]),
-            "x",
-            color="k",
-            ms=3,
-            label="step beyond a limit (trace miss)",
-        )
-        ax1.legend(fontsize=8, loc="upper right")
+        for ax, col in ((axm, "motor_mechanical_power_w"), (ax1, "battery_power_w")):
+            ax.plot(
+                t[miss],
+                w_to_kw(ts[col].to_numpy()[miss]),
+                "x",
+                color="k",
+                ms=3,
+                label="step beyond a limit (trace miss)",
+            )
+        F.legend(axm)
+    axm.set_ylabel("Motor shaft power [kW]")
     ax1.set_ylabel("Battery power [kW]")
     ax2.set_ylabel("Battery current [A]")
-    ax2.set_xlabel("Time [s]")
-    behind = (
-        f" — behind the target in {len(fr.misses)} stretches (shaded)" if len(fr.misses) else ""
-    )
-    ax1.set_title(
-        f"{fr.target.name}: battery power and current of the driven run{behind}",
-        loc="left",
-        fontsize=10,
-    )
     return fig
 
 
 def design_page(design: DriverDesign) -> Figure:
     """Driver design: Bode plot, closed-loop step response, margins over speed."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE, title="The driver (speed PI, gain-scheduled): design and margins"
+    )
     gs = fig.add_gridspec(2, 2)
     axm, axs = fig.add_subplot(gs[0, 0]), fig.add_subplot(gs[0, 1])
     axp = fig.add_subplot(gs[1, 0], sharex=axm)
@@ -172,12 +181,13 @@ def design_page(design: DriverDesign) -> Figure:
     axm.axhline(0, color="k", lw=0.5)
     axm.axvline(design.bandwidth_radps, color="k", ls=":", lw=0.6)
     axm.set_ylabel("|L(jω)| [dB]")
+    axm.set_xlabel("Angular frequency [rad/s]")
     axm.set_title(
         f"Open loop (PI × plant), crossover {design.bandwidth_radps:g} rad/s",
         loc="left",
         fontsize=10,
     )
-    axm.legend(fontsize=7)
+    F.legend(axm, title="design speed")
     F.mark_level(
         axp,
         -180 + design.phase_margin_deg,
@@ -212,7 +222,7 @@ def design_page(design: DriverDesign) -> Figure:
         fig.add_subplot(gs[1, 1]),
         rows,
         ["v [m/s]", "Kp [N·s/m]", "Ki [N/m]", "GM", "PM [°]", "ω_c [rad/s]"],
-        fontsize=7,
+        fontsize=F.NOTE_PT,
         title=f"Gains and margins (GM gain, PM phase margin, requested "
         f"{design.phase_margin_deg:g}°; ω_c crossover)",
     )

@@ -36,10 +36,25 @@ MIN_TITLE_PT = 12.0
 SLACK_PX = 1.0
 
 
+def _undrawn_tick_labels(fig: Figure) -> set[int]:
+    """The tick labels matplotlib keeps but does not draw (ticks outside the view)."""
+    out = set()
+    for ax in fig.axes:
+        for axis in (ax.xaxis, ax.yaxis):
+            shown = ax.axison and axis.get_visible()
+            drawn = {id(t) for t in axis._update_ticks()} if shown else set()
+            for tick in (*axis.get_major_ticks(), *axis.get_minor_ticks()):
+                if id(tick) not in drawn:
+                    out.update((id(tick.label1), id(tick.label2)))
+    return out
+
+
 def _texts(fig: Figure) -> list[Text]:
     out = []
-    for t in fig.findobj(Text):
-        if not t.get_visible() or not t.get_text().strip():
+    undrawn = _undrawn_tick_labels(fig)
+    cell_texts = [c.get_text() for c in _cells(fig)]  # not children of the table: added here
+    for t in [*fig.findobj(Text), *cell_texts]:
+        if not t.get_visible() or not t.get_text().strip() or id(t) in undrawn:
             continue
         if t.axes is not None and not t.axes.get_visible():
             continue
@@ -95,7 +110,12 @@ def check_page(fig: Figure, page: str = "page") -> list[str]:
         cell = cell_of.get(id(t))
         if cell is not None:
             c = cell.get_window_extent(renderer)
-            if b.width > c.width + SLACK_PX or b.height > c.height + SLACK_PX:
+            if not (
+                b.x0 >= c.x0 - SLACK_PX
+                and b.x1 <= c.x1 + SLACK_PX
+                and b.y0 >= c.y0 - SLACK_PX
+                and b.y1 <= c.y1 + SLACK_PX
+            ):
                 out.append(f"{page}: {_label(t)} does not fit its table cell")
     # overlapping texts (a cell's text against its own cell's neighbours is enough)
     for a, b in itertools.combinations(texts, 2):
@@ -113,36 +133,45 @@ def check_page(fig: Figure, page: str = "page") -> list[str]:
 
 
 def _legends_over_data(fig: Figure, renderer, page: str) -> list[str]:
+    """Every legend (of an axes or of the page) against the lines of every axes."""
+    legends = [ax.get_legend() for ax in fig.axes] + list(fig.legends)
     out = []
-    for ax in fig.axes:
-        legend = ax.get_legend()
+    for legend in legends:
         if not isinstance(legend, Legend) or not legend.get_visible():
             continue
         box = legend.get_window_extent(renderer)
-        view = ax.bbox
-        for line in ax.get_lines():
-            if not line.get_visible() or not isinstance(line, Line2D):
-                continue
-            xy = np.column_stack(line.get_data(orig=False)).astype(float)
-            if xy.size == 0:
-                continue
-            pts = _dense(line.get_transform().transform(xy))
-            ok = np.isfinite(pts).all(axis=1)
-            ok &= (pts[:, 0] >= view.x0) & (pts[:, 0] <= view.x1)
-            ok &= (pts[:, 1] >= view.y0) & (pts[:, 1] <= view.y1)
-            pts = pts[ok]
-            inside = (
-                (pts[:, 0] > box.x0 + SLACK_PX)
-                & (pts[:, 0] < box.x1 - SLACK_PX)
-                & (pts[:, 1] > box.y0 + SLACK_PX)
-                & (pts[:, 1] < box.y1 - SLACK_PX)
-            )
-            if inside.any():
-                name = line.get_label()
-                name = name if name and not name.startswith("_") else "a line"
+        for ax in fig.axes:
+            name = _covered(ax, box)
+            if name is not None:
                 out.append(f"{page}: the legend covers data of {name!r}")
                 break
     return out
+
+
+def _covered(ax, box: Bbox) -> str | None:
+    """The name of a line of ``ax`` with a point inside ``box`` (None: none)."""
+    view = ax.bbox
+    for line in ax.get_lines():
+        if not line.get_visible() or not isinstance(line, Line2D):
+            continue
+        xy = np.column_stack(line.get_data(orig=False)).astype(float)
+        if xy.size == 0:
+            continue
+        pts = _dense(line.get_transform().transform(xy))
+        ok = np.isfinite(pts).all(axis=1)
+        ok &= (pts[:, 0] >= view.x0) & (pts[:, 0] <= view.x1)
+        ok &= (pts[:, 1] >= view.y0) & (pts[:, 1] <= view.y1)
+        pts = pts[ok]
+        inside = (
+            (pts[:, 0] > box.x0 + SLACK_PX)
+            & (pts[:, 0] < box.x1 - SLACK_PX)
+            & (pts[:, 1] > box.y0 + SLACK_PX)
+            & (pts[:, 1] < box.y1 - SLACK_PX)
+        )
+        if inside.any():
+            name = line.get_label()
+            return name if name and not name.startswith("_") else "a line"
+    return None
 
 
 def _dense(pts: np.ndarray, step_px: float = 2.0) -> np.ndarray:

@@ -61,7 +61,7 @@ def signal_bands(ax, route: Route, t_max_s: float, *, km: bool = False) -> None:
             (t_max_s, y),
             xytext=(3, 0),
             textcoords="offset points",
-            fontsize=7,
+            fontsize=F.NOTE_PT,
             va="center",
         )
 
@@ -77,7 +77,9 @@ def _drives(res: LightsResult) -> list[tuple[str, object]]:
 
 def distance_time_page(res: LightsResult) -> Figure:
     """The drives on the distance-time plane through the signal phases."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE, title=f"{res.route.name}: the drives through the signal phases"
+    )
     ax = fig.subplots()
     drives = _drives(res)
     t_max = max([s.summary["duration_s"] for _, s in drives] + [res.trip_time_limit_s]) * 1.03
@@ -106,23 +108,25 @@ def distance_time_page(res: LightsResult) -> Figure:
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Distance [m]")
     ax.grid(True, lw=0.3)
-    ax.legend(loc="upper left", fontsize=8)
+    F.legend(ax)
     ax.set_title(
-        f"{res.route.name}: drives through the signal phases (bars at each light: green, "
-        f"amber, red; pale columns: the chosen green windows, {res.margin_s:g} s margins)",
+        "Bars at each light: green, amber, red; pale columns: the chosen green windows "
+        f"({res.margin_s:g} s margins)",
         loc="left",
-        fontsize=10,
+        fontsize=F.PANEL_PT,
     )
     return fig
 
 
 def speed_distance_page(res: LightsResult) -> Figure:
     """Speed against distance for the three drives, lights and limits marked."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE, title=f"{res.route.name}: speed and battery power along the route"
+    )
     ax1, ax2 = fig.subplots(2, 1, sharex=True, height_ratios=[2, 1])
     route = res.route
     s = np.linspace(0, route.length_m, 2000)
-    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label="speed limit")
+    ax1.plot(s, mps_to_kmh(route.limit_at(s)), color="k", ls="--", lw=0.8, label=route.limit_label)
     for name, sim in _drives(res):
         label, color = DRIVES[name]
         ts = sim.timeseries
@@ -136,22 +140,22 @@ def speed_distance_page(res: LightsResult) -> Figure:
         ax.grid(True, lw=0.3)
     ax1.set_ylabel("Speed [km/h]")
     ax2.set_ylabel("Battery power [kW]")
-    ax2.set_xlabel("Distance [m]  (red dotted: lights; black dotted: stop signs)")
-    ax1.legend(loc="lower right", fontsize=8)
-    ax1.set_title(f"{route.name}: speed and battery power along the route", loc="left")
+    ax2.set_xlabel("Distance [m]  (red dotted: lights; black dotted: stops)")
+    F.legend(ax1)
     return fig
 
 
 def lights_summary_page(res: LightsResult) -> Figure:
     """What was compared: the three drives, the window choice and the sequences tried."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"Eco-driving through traffic lights: {res.route.name}, {res.vehicle.name}, "
+        f"trip-time limit {res.trip_time_limit_s:.0f} s",
+    )
     gs = fig.add_gridspec(3, 1, height_ratios=[1.1, 0.8, 1.3])
     s = res.summary()
     vers = software_versions()
     head = [
-        f"Eco-driving through traffic lights: {res.route.name}, {res.vehicle.name}, "
-        f"trip-time limit {res.trip_time_limit_s:.0f} s",
-        "",
         f"Window choice: {res.method}.",
         f"Each light is passed only while green, {res.margin_s:g} s from either end of the "
         "window (amber counts as red); the re-simulated drive is checked at every light.",
@@ -222,7 +226,7 @@ def lights_summary_page(res: LightsResult) -> Figure:
             fig.add_subplot(gs[2]),
             rows,
             [f"{n}: pass in [s]" for n in names] + ["SOC drop [%-pt]", "iterations", "solve [s]"],
-            fontsize=7,
+            fontsize=F.NOTE_PT,
             title=f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
             + (", first 16 shown)" if len(cand) > 16 else ")"),
         )
@@ -239,7 +243,7 @@ def write_lights_report(res: LightsResult, path: str | Path) -> int:
         yield distance_time_page(res)
         yield speed_distance_page(res)
         if res.success:
-            yield summary_page(res.optimum, f"The optimum in detail: {res.route.name}")
+            yield summary_page(res.optimum, f"The optimum in detail: {res.route.name}", res.route)
             yield audit_page(res.optimum)
 
     return write_pdf(
@@ -253,15 +257,16 @@ def write_lights_report(res: LightsResult, path: str | Path) -> int:
 # ---------------------------------------------------------------- replanning
 def replan_summary_page(res) -> Figure:
     """The closed loop against the full-horizon plan, and the per-replan solve times."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"Receding-horizon replanning: {res.route.name}, {res.vehicle.name}, "
+        f"trip-time limit {res.trip_time_limit_s:.0f} s",
+    )
     gs = fig.add_gridspec(2, 2, height_ratios=[1, 1.2])
     s = res.summary()
     vers = software_versions()
     dist = s["disturbances"] or ["none"]
     lines = [
-        f"Receding-horizon replanning: {res.route.name}, {res.vehicle.name}, trip-time limit "
-        f"{res.trip_time_limit_s:.0f} s",
-        "",
         f"Horizon {res.horizon_s:g} s at {res.step_s:g} s steps, re-solved every step from "
         "the measured state, warm-started from the previous plan shifted by one step.",
         "Terminal condition: on the full-horizon plan (position at least, speed equal; "
@@ -319,7 +324,9 @@ def replan_summary_page(res) -> Figure:
 
 def replan_drive_page(res) -> Figure:
     """Distance-time plane (signal bands) and speed: closed loop against the plan."""
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(
+        F.A4_LANDSCAPE, title=f"{res.route.name}: the closed loop against the full-horizon plan"
+    )
     ax1, ax2 = fig.subplots(1, 2)
     plan = res.plan.simulation.timeseries
     runs = [("plan", plan)]
@@ -347,7 +354,7 @@ def replan_drive_page(res) -> Figure:
     ax2.set_title("Speed", loc="left", fontsize=10)
     for ax in (ax1, ax2):
         ax.grid(True, lw=0.3)
-        ax.legend(loc="upper left", fontsize=8)
+    F.legend(ax2)
     return fig
 
 

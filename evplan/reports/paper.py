@@ -14,7 +14,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.figure import Figure
 
-from evplan.calibration import implied_battery_model
+from evplan.calibration import deviation_percent, implied_battery_model
 from evplan.reports import figures as F
 from evplan.reports.pdf import now_text, software_versions, write_pdf
 from evplan.units import label, m_to_km, mps_to_kmh
@@ -39,7 +39,7 @@ def _paper_value(rep, folder: str, metric: str) -> float | None:
 def report_pages(rep: Reproduction) -> Iterator[Figure]:
     """Yield the report's figures, page by page."""
     yield _title_page(rep)
-    yield _parameters_page(rep)
+    yield from _parameters_pages(rep)
     yield _signal_page(
         rep,
         "speed_mps",
@@ -120,17 +120,18 @@ def _summary_lines(rep) -> list[str]:
 
 
 def _title_page(rep):
-    fig = F.new_figure(F.A4_PORTRAIT)
+    fig = F.new_figure(
+        F.A4_PORTRAIT,
+        title="Reproduction of Urazel & Keskin, “Electric Drive Vehicle Model and "
+        "Simulation with MATLAB”",
+    )
     gs = fig.add_gridspec(1, 1)
     v = rep.vehicle
     vers = software_versions()
     lines = [
-        "Reproduction of Urazel & Keskin,",
-        "“Electric Drive Vehicle Model and Simulation with MATLAB”",
-        "",
         *_summary_lines(rep),
         "",
-        f"Cited: {rep.citation} (the target file gives no venue or year)",
+        f"Cited: {rep.citation}",
         f"Run: {now_text()} with evplan {vers['evplan']}",
         "Cycles: " + ", ".join(rep.results) + f"; time step {rep.time_step_s:g} s "
         "(continuous-time peaks as in the paper's model)",
@@ -148,34 +149,13 @@ def _title_page(rep):
         "",
         "Software: " + ", ".join(f"{k} {x}" for k, x in vers.items()),
     ]
-    ax = fig.add_subplot(gs[0])
-    ax.axis("off")
-    ax.text(
-        0,
-        1,
-        lines[0] + "\n" + lines[1],
-        va="top",
-        fontsize=15,
-        fontweight="bold",
-        transform=ax.transAxes,
-    )
-    ax.text(
-        0,
-        0.62,
-        "\n".join(lines[3:]),
-        va="top",
-        fontsize=8.5,
-        wrap=True,
-        transform=ax.transAxes,
-        linespacing=1.5,
-    )
+    F.text_block(fig.add_subplot(gs[0]), lines, fontsize=F.BODY_PT)
     return fig
 
 
-def _parameters_page(rep):
+def _parameters_pages(rep):
     """Every vehicle parameter with its value, unit and source (calibrated ones shaded)."""
     v = rep.vehicle
-    fig = F.new_figure(F.A4_PORTRAIT)
     rows = []
     sources = v.meta.get("sources", {})
     keys = []
@@ -191,57 +171,48 @@ def _parameters_page(rep):
                 [
                     f"{sec}: {label(k)}".replace(" [-]", ""),
                     f"{val:.6g}" if isinstance(val, float) else str(val),
-                    src[:68] + ("…" if len(src) > 68 else ""),
+                    src,
                 ]
             )
     calibrated = [i for i, k in enumerate(keys) if sources.get(k, "").startswith("CALIBRATED")]
-    F.draw_table(
-        fig.add_subplot(),
+    yield from F.table_pages(
+        "Vehicle parameters and their provenance (calibrated ones shaded)",
         rows,
         ["parameter", "value", "source"],
-        col_widths=[0.33, 0.1, 0.57],
-        fontsize=7,
-        title="Vehicle parameters and their provenance (calibrated ones shaded)",
+        col_widths=[0.3, 0.13, 0.57],
         highlight=calibrated,
     )
-    return fig
 
 
 def _signal_page(rep, column, scale, ylabel, color, title, paper):
-    fig = F.new_figure(F.A4_LANDSCAPE)
+    fig = F.new_figure(F.A4_LANDSCAPE, title=title)
     axes = fig.subplots(len(rep.results), 1, sharex=False)
-    fig.suptitle(title, fontsize=12, fontweight="bold")
     for ax, (folder, res) in zip(axes, rep.results.items(), strict=True):
         ts = res.timeseries
         F.plot_series(ax, ts, column, scale=scale, unit_label=ylabel, color=color)
-        ax.set_title(_title(rep, folder), loc="left", fontsize=9)
+        ax.set_title(_title(rep, folder), loc="left", fontsize=F.BODY_PT)
+        notes = []  # evplan's figures against the paper's: the panel's right-hand title
         if column == "battery_power_w":
             ax.axhline(0, color="k", lw=0.5)
         surrogate = res.cycle.surrogate  # no paper line against a stand-in trace
         if paper == "soc":
             pv = _paper_value(rep, folder, "soc_drop")
             drop = res.summary["soc_drop"]
-            note = f"evplan final SOC {res.summary['final_soc'] * 100:.1f} %"
+            note = (
+                f"evplan: final SOC {res.summary['final_soc'] * 100:.1f} %, "
+                f"SOC drop {drop * 100:.2f} %-pt"
+            )
             if pv is not None and not surrogate:
                 soc0 = ts["soc"].iloc[0]
                 F.mark_level(
                     ax, (soc0 - pv) * 100, f"paper final SOC {(soc0 - pv) * 100:.1f} %", side="left"
                 )
-                note += f" (drop {100 * (drop - pv) / pv:+.1f} %)"
-            t_end, s_end = ts["time_s"].iloc[-1], ts["soc"].iloc[-1] * 100
-            ax.plot(t_end, s_end, "o", color="k", ms=3)
-            box = {"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none"}
-            ax.annotate(
-                note,
-                xy=(t_end, s_end),
-                xytext=(-6, 10),
-                textcoords="offset points",
-                ha="right",
-                fontsize=7,
-                bbox=box,
-            )
-            lo, hi = ax.get_ylim()
-            ax.set_ylim(lo - 0.1 * (hi - lo), hi + 0.05 * (hi - lo))
+                note += (
+                    f"; paper {pv * 100:.2f} %-pt: drop {deviation_percent(drop, pv):+.1f} % "
+                    "against the paper's"
+                )
+            notes.append(note)
+            ax.plot(ts["time_s"].iloc[-1], ts["soc"].iloc[-1] * 100, "o", color="k", ms=3)
         elif paper and paper != "soc":
             for metric, text in paper:
                 pv = _paper_value(rep, folder, metric)
@@ -253,24 +224,17 @@ def _signal_page(rep, column, scale, ylabel, color, title, paper):
                     ts["time_s"].iloc[-1] - ts["time_s"].iloc[0]
                 )
                 unit = ylabel[ylabel.find("[") + 1 : ylabel.find("]")]
-                note = f"evplan {ours * scale:.4g} {unit}"
+                note = f"{_FIG_NAMES[metric][0]} {ours * scale:.4g} {unit}"
                 if pv is not None and not surrogate:  # the paper's label away from our peak
                     side = "left" if late else "right"
                     F.mark_level(ax, pv * scale, f"{text} {pv * scale:.4g} {unit}", side=side)
-                    note += f" ({100 * (ours - pv) / abs(pv):+.1f} %)"
+                    note += f" (paper {pv * scale:.4g}: {deviation_percent(ours, pv):+.1f} %)"
+                notes.append(note)
                 ax.plot(t_k, ts[column][k] * scale, "o", color="k", ms=3)
-                ax.annotate(
-                    note,
-                    xy=(t_k, ts[column][k] * scale),
-                    xytext=(-6 if late else 6, 0),
-                    textcoords="offset points",
-                    fontsize=7,
-                    va="center",
-                    ha="right" if late else "left",
-                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.8},
-                )
             lo, hi = ax.get_ylim()
             ax.set_ylim(lo - 0.08 * (hi - lo), hi + 0.08 * (hi - lo))  # headroom for the labels
+        if notes:
+            ax.set_title("evplan " + "; ".join(notes), loc="right", fontsize=F.NOTE_PT)
         ax.set_xlim(ts["time_s"].iloc[0], ts["time_s"].iloc[-1])
     return fig
 
@@ -308,14 +272,16 @@ _CYCLE_CLAIMS = (
 def _assumptions_page(rep):
     """The model and its assumptions (standing in for the paper's Figs 1-5), and the
     paper's cycle claims against the traces used."""
-    fig = F.new_figure(F.A4_PORTRAIT)
+    fig = F.new_figure(
+        F.A4_PORTRAIT,
+        title="Model and assumptions (the paper's Figs 1-5: what evplan computes, and how "
+        "it differs)",
+    )
     gs = fig.add_gridspec(2, 1, height_ratios=[2.2, 1])
     v = rep.vehicle
     b = v.battery
     ocv = b.cells_in_series * np.asarray(b.cell_ocv_v)
     lines = [
-        "Model and assumptions (the paper's Figs 1-5: what evplan computes, and how it differs)",
-        "",
         "Road: F = ½ρC_dA(v+v_w)|v+v_w| + C_rr·m·g·cos θ + m·g·sin θ + m_eff·a,"
         "  m_eff = m + J_w/r² + J_m·G²/r²",
         "Driveline: T_m = T_w/(G η_t) in traction; in braking the motor takes the braking "
@@ -337,7 +303,7 @@ def _assumptions_page(rep):
         "calibration page lists each estimate, its prior, its range and how much the "
         "figures (rather than the prior) determine it.",
     ]
-    F.text_block(fig.add_subplot(gs[0]), lines, fontsize=8.5)
+    F.text_block(fig.add_subplot(gs[0]), lines, fontsize=F.BODY_PT)
     rows = []
     cycles = {rep.target_keys[f]: res.cycle for f, res in rep.results.items()}
     for key, what, paper, ours in _CYCLE_CLAIMS:
@@ -393,7 +359,9 @@ def _assumptions_page(rep):
 def _fits_page(rep):
     """Which calibration (least squares or minimax, SOC-dependent or constant Voc) gives
     which deviation per figure, and at which parameters."""
-    fig = F.new_figure(F.A4_PORTRAIT)
+    fig = F.new_figure(
+        F.A4_PORTRAIT, title="Four calibrations of the paper vehicle: deviation per figure"
+    )
     gs = fig.add_gridspec(2, 1, height_ratios=[2.0, 1.2])
     f = rep.fits
     fits = list(dict.fromkeys(zip(f["objective"], f["ocv"], strict=True)))
@@ -421,7 +389,6 @@ def _fits_page(rep):
             "figure [deviation %]",
             *(f"{o}\n{v.replace('SOC-dependent', 'SOC-dep.')}" for o, v in fits),
         ],
-        title="Four calibrations of the paper vehicle: deviation per figure",
         col_widths=[0.36, 0.16, 0.16, 0.16, 0.16],
         fontsize=8,
         highlight=shade,
@@ -432,20 +399,22 @@ def _fits_page(rep):
         notes.append(f"  {obj}, {ocv}: {b or 'none'}")
     notes += [
         "",
-        "Answer to the open question: within the plausible ranges, no calibration puts all",
-        "ten NEDC/UDDS figures within ±5 %. The best worst-case miss is that of the minimax",
-        "fit (with the paper's constant Voc it is lower), and it needs six parameters on their",
-        "bounds (auxiliaries, motor losses, cell resistance, C_d, A, η_t) — not a vehicle a",
-        "reviewer would accept. The least-squares fits keep plausible parameters and miss one",
-        "figure (the UDDS peak current), as the paper's current figures imply two batteries.",
+        "Can a calibration with plausible parameters match all ten NEDC/UDDS figures within "
+        "±5 %? No. The best worst-case miss is that of the minimax fit (with the paper's "
+        "constant Voc it is lower), and it needs six parameters on their bounds (auxiliaries, "
+        "motor losses, cell resistance, C_d, A, η_t): not a vehicle a reviewer would accept. "
+        "The least-squares fits keep plausible parameters and miss one figure (the UDDS peak "
+        "current), as the paper's current figures imply two batteries.",
         "The report's other pages use the least-squares fit with SOC-dependent Voc.",
+        "Deviation = (|evplan| − |paper|)/|paper|: positive is a larger figure (a higher "
+        "peak, a deeper regenerative peak, a larger SOC drop).",
     ]
-    F.text_block(fig.add_subplot(gs[1]), notes, fontsize=8.5)
+    F.text_block(fig.add_subplot(gs[1]), notes, fontsize=F.BODY_PT)
     return fig
 
 
 def _tables_page(rep):
-    fig = F.new_figure(F.A4_PORTRAIT)
+    fig = F.new_figure(F.A4_PORTRAIT, title="The paper's figures against evplan")
     gs = fig.add_gridspec(3, 1, height_ratios=[0.8, 2.2, 0.9])
     # Table 1 of the paper: max/min current per cycle
     rows = []
@@ -493,7 +462,8 @@ def _tables_page(rep):
         highlight=bad,
     )
     notes = [
-        "Deviation = (evplan − paper)/|paper|; for SOC it is relative to the SOC drop.",
+        "Deviation = (|evplan| − |paper|)/|paper|: positive is a larger figure (a higher peak, "
+        "a deeper regenerative peak, a larger SOC drop).",
         "Peak regenerative power is the most negative battery power.",
     ]
     if rep.nrel_is_surrogate:
@@ -518,23 +488,21 @@ def _tables_page(rep):
             "  no single battery with an OCV rising with SOC gives all four "
             "current figures, so one of them must miss."
         )
-    F.text_block(fig.add_subplot(gs[2]), notes, fontsize=8)
+    F.text_block(fig.add_subplot(gs[2]), notes, fontsize=F.NOTE_PT)
     return fig
 
 
 def _audit_page(rep):
-    fig = F.new_figure(F.A4_LANDSCAPE)
-    gs = fig.add_gridspec(2, 1, height_ratios=[2.2, 1])
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title="Energy audit: where the battery's energy goes (sum = Voc·I energy drawn from "
+        "the cells)",
+    )
+    gs = fig.add_gridspec(2, 1, height_ratios=[1, 1.1])
     ax = fig.add_subplot(gs[0])
     audits = {f: r.audit for f, r in rep.results.items()}
     dists = {f: r.summary["distance_m"] for f, r in rep.results.items()}
     F.energy_audit_bars(ax, audits, dists)
-    ax.set_title(
-        "Energy audit: where the battery's energy goes (sum = Voc·I energy drawn from the cells)",
-        loc="left",
-        fontsize=11,
-        fontweight="bold",
-    )
     keys = {
         "traction_wh": "traction at the wheels",
         "aero_wh": "aerodynamic drag",
@@ -581,14 +549,11 @@ def _audit_page(rep):
 def _calibration_page(rep):
     v = rep.vehicle
     cal = v.meta["calibration"]
-    fig = F.new_figure(F.A4_PORTRAIT)
-    gs = fig.add_gridspec(3, 1, height_ratios=[0.7, 1.5, 1.3])
+    fig = F.new_figure(F.A4_PORTRAIT, title=f"How {v.name} was obtained")
+    gs = fig.add_gridspec(4, 1, height_ratios=[1.0, 1.5, 0.4, 1.1])
     sv = ", ".join(f"{s:.3g}" for s in cal["singular_values"])
-    import textwrap
-
     text = [
-        f"How {v.name} was obtained",
-        *textwrap.wrap(f"Command: {cal['command']}", 110, break_long_words=True),
+        f"Command: {cal['command']}",
         f"Prior: {cal['reference_vehicle']}; targets: {cal['targets']}; time step "
         f"{cal['time_step_s']} s; σ = {cal['sigma'] * 100:.0f} %; solver: {cal['status']}, "
         f"{cal['iterations']} IPOPT iterations.",
@@ -598,15 +563,20 @@ def _calibration_page(rep):
         "A value near 0 is a parameter combination the targets cannot see (e.g. C_d vs frontal "
         "area: only C_d·A matters); the prior fixes it.",
     ]
-    F.text_block(fig.add_subplot(gs[0]), text, fontsize=7.5)
-    rows = []
+    F.text_block(fig.add_subplot(gs[0]), text, fontsize=F.NOTE_PT)
+    rows, flag = [], []
     for k, r in v.meta["calibration_parameters"].items():
         sec, _, key = k.partition(".")
+        ratio = r["estimate"] / r["prior"] if r["prior"] else float("nan")
+        moved = not 0.5 <= ratio <= 2.0
+        if r["at_bound"] or moved:
+            flag.append(len(rows))
         rows.append(
             [
                 f"{sec}: {label(key)}".replace(" [-]", ""),
                 f"{r['prior']:.5g}",
                 f"{r['estimate']:.5g}",
+                f"{ratio:.2f}" + (" (far)" if moved else ""),
                 f"[{r['lower']:g}, {r['upper']:g}]",
                 f"{r['data_share']:.2f}",
                 "yes" if r["at_bound"] else "",
@@ -615,11 +585,31 @@ def _calibration_page(rep):
     F.draw_table(
         fig.add_subplot(gs[1]),
         rows,
-        ["parameter", "prior", "estimate", "plausible range", "data\nshare", "at\nbound"],
-        title="Estimated parameters (data share 1 = set by the targets, 0 = by the prior)",
-        col_widths=[0.4, 0.1, 0.12, 0.2, 0.09, 0.09],
-        fontsize=7.5,
-        highlight=[i for i, r in enumerate(rows) if r[5]],
+        [
+            "parameter",
+            "prior",
+            "estimate",
+            "estimate\n/ prior",
+            "plausible range",
+            "data\nshare",
+            "at\nbound",
+        ],
+        title="Estimated parameters (shaded: on a bound, or more than 2× from the prior)",
+        col_widths=[0.3, 0.12, 0.12, 0.12, 0.16, 0.09, 0.09],
+        fontsize=F.NOTE_PT,
+        highlight=flag,
+    )
+    F.text_block(
+        fig.add_subplot(gs[2]),
+        [
+            "Data share: how much of the estimate's certainty comes from the targets rather "
+            "than from the prior, from the curvature at the estimate (1: the targets alone, "
+            "0: the prior alone). It is local: a parameter far from its prior with a small "
+            "data share was moved by the fit, but the targets do not pin it down there; "
+            "other values fit them almost as well. Such a value is a fitted number, not a "
+            "measurement of the vehicle.",
+        ],
+        fontsize=F.NOTE_PT,
     )
     rows = []
     for k, r in v.meta["calibration_fit"].items():
@@ -630,16 +620,16 @@ def _calibration_page(rep):
                 f"{cyc.upper()} {name} [{unit}]",
                 f"{r['target'] * scale:.4g}",
                 f"{r['fitted'] * scale:.4g}",
-                f"{r['deviation_percent']:+.2f} %",
+                f"{deviation_percent(r['fitted'], r['target']):+.2f} %",
             ]
         )
     F.draw_table(
-        fig.add_subplot(gs[2]),
+        fig.add_subplot(gs[3]),
         rows,
         ["target", "paper", "fitted", "deviation"],
         title="Fit per target at the calibration",
         col_widths=[0.46, 0.18, 0.18, 0.18],
-        fontsize=7.5,
+        fontsize=F.NOTE_PT,
         highlight=[
             i
             for i, r in enumerate(v.meta["calibration_fit"].values())

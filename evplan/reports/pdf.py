@@ -81,8 +81,17 @@ def write_pdf(path: str | Path, figures: Iterable[Figure], *, title: str, footer
 def _furnish(fig: Figure, left: list[str], right: str) -> None:
     """Margins and the footer of one page: ``left`` parts on one line when the page is
     wide enough (about 1.4 characters per point of width at 7 pt), else one per line."""
+    from evplan.reports.figures import wrap
+
     w, h = fig.get_size_inches()
     side, bottom, top = MARGINS_IN
+    for title in [t for t in fig.texts if t.get_gid() == "title"][:1]:
+        size = title.get_fontsize()
+        title.set_text(wrap(title.get_text(), w - 2 * side, size, bold=True))
+        title.set_position((side / w, 1 - top / h))
+        title.set_in_layout(False)
+        lines = title.get_text().count("\n") + 1
+        top += (lines * 1.25 * size + 8) / POINTS_PER_INCH  # and a gap below it
     engine = fig.get_layout_engine()
     if engine is not None and hasattr(engine, "set"):
         engine.set(rect=(side / w, bottom / h, 1 - 2 * side / w, 1 - (bottom + top) / h))

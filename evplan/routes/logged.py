@@ -27,13 +27,14 @@ import dataclasses
 import itertools
 import json
 import math
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from evplan.cycles import DriveCycle
 from evplan.cycles.gps import GpsLog, read_gps_log
-from evplan.errors import InputError
+from evplan.errors import EvplanWarning, InputError
 from evplan.io import read_text_file
 from evplan.routes.route import MAX_KMH, Route, read_route_text
 from evplan.units import mps_to_kmh
@@ -173,6 +174,7 @@ def route_from_log(
     trip = DriveCycle(
         name=f"{name or cyc.name}_logged",
         provenance=f"logged drive ({src}), first departure to last arrival",
+        notes=tuple(cyc.notes),
         **keep,
     )
     s = trip.distance_m
@@ -245,7 +247,26 @@ def route_from_log(
         ]
     text = "\n".join(lines) + "\n"
     route = read_route_text(text, source=f"{src} (route derived from the log)")
-    return dataclasses.replace(route, logged=trip, source=src, toml=text)
+    notes = [limit_note, *trip.notes]
+    over = trip.speed_mps - route.limit_at(s)
+    if over.max() > 0.5:  # the logged drive above a posted limit: say where and how much
+        ds = np.r_[0.0, np.diff(s)]
+        k = int(np.argmax(over))
+        note = (
+            f"the logged drive is above the posted limit over {float(ds[over > 0.5].sum()):.0f} m, "
+            f"by up to {mps_to_kmh(float(over[k])):.0f} km/h (at {float(s[k]):.0f} m): part "
+            "of a saving against it comes from keeping to the limits"
+        )
+        notes.append(note)
+        warnings.warn(f"{src}: {note}", EvplanWarning, stacklevel=2)
+    return dataclasses.replace(
+        route,
+        logged=trip,
+        source=src,
+        toml=text,
+        notes=tuple(notes),
+        limits_inferred=limit_note.startswith("no posted limits"),
+    )
 
 
 def load_logged_route(

@@ -151,6 +151,16 @@ class Route:
     logged: DriveCycle | None = field(default=None, compare=False, repr=False)
     #: the route file text, when the route was derived rather than read
     toml: str = field(default="", compare=False, repr=False)
+    #: how a derived route was made (where its limits come from, the log's cleaning, a
+    #: logged drive above the posted limits), one line each; reports print them
+    notes: tuple[str, ...] = field(default=(), compare=False)
+    #: the limits are not posted ones but inferred from the logged speeds
+    limits_inferred: bool = field(default=False, compare=False)
+
+    @property
+    def limit_label(self) -> str:
+        """What the route's limit line is, for a plot legend."""
+        return "speed limit (inferred from the log)" if self.limits_inferred else "speed limit"
 
     def limit_at(self, s: ArrayLike) -> np.ndarray:
         """Posted speed limit at positions ``s`` [m/s] (piecewise constant, numpy)."""

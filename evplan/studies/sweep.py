@@ -485,7 +485,8 @@ def sweep(
             for name, data in files.items():
                 out.write(name, data)
             if table["success"].astype(bool).any():
-                write_sweep_report(table, study, out.path("study.pdf"))
+                prov = json.loads(files["provenance.json"])
+                write_sweep_report(table, study, out.path("study.pdf"), provenance=prov)
         say(out.describe())
     return table
 

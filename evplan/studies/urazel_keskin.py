@@ -16,7 +16,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from evplan.calibration import Target, load_targets
+from evplan.calibration import Target, deviation_percent, load_targets
 from evplan.cycles import DriveCycle, load_cycle, read_csv
 from evplan.errors import InputError
 from evplan.io import OutputSet
@@ -61,8 +61,8 @@ class Reproduction:
         ``nrel_class3`` when the real DriveCAT file was given).
     comparison : pandas.DataFrame
         ``cycle``, ``figure``, ``paper``, ``evplan``, ``deviation_percent`` for every
-        figure the paper reports (SOC as ``soc_drop``; its deviation is relative to the
-        drop).
+        figure the paper reports (SOC as ``soc_drop``), compared as magnitudes
+        (:func:`evplan.calibration.deviation_percent`: positive is a larger figure).
     targets : list of Target
         The paper's figures.
     citation : str
@@ -160,7 +160,7 @@ def _run(veh, cycles, time_step_s, progress) -> Reproduction:
                 "figure": t.metric,
                 "paper": t.value,
                 "evplan": ours,
-                "deviation_percent": 100 * (ours - t.value) / abs(t.value),
+                "deviation_percent": deviation_percent(ours, t.value),
             }
         )
     fits = compare_fits({k: cycles[k][1].resample(time_step_s) for k in ("nedc", "udds")}, targets)
@@ -195,7 +195,7 @@ def compare_fits(cycles: dict[str, DriveCycle], targets: list[Target]) -> pd.Dat
                         "vehicle": name,
                         "cycle": t.cycle,
                         "figure": t.metric,
-                        "deviation_percent": 100 * (ours - t.value) / abs(t.value),
+                        "deviation_percent": deviation_percent(ours, t.value),
                         "at_bound": ", ".join(bounds),
                     }
                 )
