@@ -330,7 +330,7 @@ class OcpResult(PlanResult):
             return []
         head = (
             f"{s['baseline']}: SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt in "
-            f"{s['baseline_duration_s']:.0f} s; the optimum saves {s['saving_percent']:.2f} %"
+            f"{s['baseline_duration_s']:.0f} s; the optimum {_saves(s['saving_percent'])}"
         )
         if s["baseline_same_time"]:
             return [head + " (the same trip time)"]
@@ -340,12 +340,19 @@ class OcpResult(PlanResult):
         if s["same_time_baseline_soc_drop"] is not None:
             lines.append(
                 "at the same trip time (the reference driver slowed to it): SOC drop "
-                f"{s['same_time_baseline_soc_drop'] * 100:.4f} %-pt; the optimum saves "
-                f"{s['same_time_saving_percent']:.2f} %"
+                f"{s['same_time_baseline_soc_drop'] * 100:.4f} %-pt; the optimum "
+                f"{_saves(s['same_time_saving_percent'])}"
             )
         else:
             lines.append("no baseline at the optimum's trip time exists to quote a saving against")
         return lines
+
+
+def _saves(saving_percent: float) -> str:
+    """``saves x %`` or, for a negative saving, ``uses x % more``."""
+    if saving_percent >= 0:
+        return f"saves {saving_percent:.2f} %"
+    return f"uses {-saving_percent:.2f} % more"
 
 
 def bounds_text(b: dict) -> str:

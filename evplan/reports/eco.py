@@ -289,7 +289,11 @@ def pareto_page(
     same_schedule: OcpResult | None = None,
 ) -> Figure:
     fig = F.new_figure(F.A4_LANDSCAPE, title=title)
-    gs = fig.add_gridspec(2, 1, height_ratios=[2, 1])
+    table_in = F.row_height_in(["\n\n\n"], F.NOTE_PT) + len(results) * F.row_height_in(
+        [""], F.NOTE_PT
+    )
+    # the table's share of the page from its rows (the plot keeps what its labels need)
+    gs = fig.add_gridspec(2, 1, height_ratios=[max(2.5, 6.0 - table_in), 1.2 * table_in + 0.4])
     ax = fig.add_subplot(gs[0])
     ok = [r for r in results if r.success]
     t = np.array([r.duration_s for r in ok])
@@ -338,9 +342,9 @@ def pareto_page(
         ax.axvline(fastest_trip_time_s, color="k", lw=0.8, ls="-.")
         ax.annotate(
             f"fastest feasible trip {fastest_trip_time_s:.0f} s",
-            xy=(fastest_trip_time_s, 1.0),
+            xy=(fastest_trip_time_s, 0.0),
             xycoords=("data", "axes fraction"),
-            xytext=(4, -12),
+            xytext=(4, 4),
             textcoords="offset points",
             fontsize=F.NOTE_PT,
         )
@@ -354,13 +358,19 @@ def pareto_page(
             "converged" if r.success else (r.failure or "failed"),
             _fmt(r.resimulated_soc_drop * 100, 4) if r.success else "–",
             _fmt(r.simulation.summary["energy_wh_per_km"], 1) if r.success else "–",
-            _fmt(r.saving_percent, 1) if r.success else "–",
+            _fmt(-r.saving_percent, 1, signed=True) if r.success else "–",
             _fmt(r.mismatch_percent, 3, signed=True) if r.success else "–",
             str(r.iterations),
             f"{r.solve_time_s:.2f}",
         ]
         for r in results
     ]
+    ref_change = "SOC drop change vs the reference [%] (negative: less)"
+    if ok and ok[0].baseline is not None:
+        ref_change = (
+            "SOC drop change [%] vs the reference cycle "
+            f"({ok[0].baseline.summary['duration_s']:.0f} s; negative: less)"
+        )
     F.draw_table(
         fig.add_subplot(gs[1]),
         rows,
@@ -369,12 +379,13 @@ def pareto_page(
             "status",
             "SOC drop [%-pt]",
             "energy [Wh/km]",
-            "saving vs ref. [%]",
+            ref_change,
             "mismatch [%]",
             "iterations",
             "solve [s]",
         ],
-        fontsize=8,
+        col_widths=[0.1, 0.12, 0.1, 0.1, 0.24, 0.1, 0.1, 0.1],
+        fontsize=F.NOTE_PT,
     )
     return fig
 

@@ -162,13 +162,15 @@ def lights_summary_page(res: LightsResult) -> Figure:
     ]
     if res.success:
         head.append(
-            f"Saving of the optimum: {s['saving_vs_stop_at_red_percent']:.1f} % against the "
-            f"rule driver ({res.rule_stops} red-light stops)"
-            + (
-                f", {s['saving_vs_lights_blind_percent']:.1f} % against the lights-blind "
-                f"optimum ({res.blind_stops} red-light stops)"
-                if s["saving_vs_lights_blind_percent"] is not None
-                else ""
+            "Saving of the optimum (its SOC drop, re-simulated, in "
+            f"{s['duration_s']:.0f} s): "
+            + "; ".join(
+                _against(s, name, what, stops)
+                for name, what, stops in (
+                    ("stop_at_red", "the rule driver", res.rule_stops),
+                    ("lights_blind", "the lights-blind optimum", res.blind_stops),
+                )
+                if s[f"{name}_soc_drop"] is not None
             )
             + f"; the optimum stops at {int(s['optimal_red_light_stops'])} lights."
         )
@@ -187,7 +189,7 @@ def lights_summary_page(res: LightsResult) -> Figure:
                 f"{r['soc_drop'] * 100:.4f}",
                 f"{r['energy_wh_per_km']:.1f}",
                 f"{int(r['red_light_stops'])}",
-                f"{r['saving_of_optimal_percent']:.1f}",
+                f"{-r['saving_of_optimal_percent']:+.1f}",
             ]
         )
     F.draw_table(
@@ -199,7 +201,7 @@ def lights_summary_page(res: LightsResult) -> Figure:
             "SOC drop [%-pt]",
             "energy [Wh/km]",
             "red-light stops",
-            "optimum saves [%]",
+            "the optimum's SOC drop against it: change [%] (negative: less)",
         ],
         fontsize=8,
         title="The three drives (SOC drops re-simulated)",
@@ -231,6 +233,20 @@ def lights_summary_page(res: LightsResult) -> Figure:
             + (", first 16 shown)" if len(cand) > 16 else ")"),
         )
     return fig
+
+
+def _against(s: dict, name: str, what: str, stops: int) -> str:
+    """The optimum's saving against one baseline, with the baseline's trip time (a time
+    other than the optimum's is said), or why no saving is quoted."""
+    t, t_opt = s[f"{name}_trip_time_s"], s["duration_s"]
+    when = f"{t:.0f} s" + (
+        "" if abs(t - t_opt) <= max(0.5, 0.005 * t_opt) else ", another trip time"
+    )
+    if s[f"saving_vs_{name}_percent"] is None:
+        return f"none quoted against {what} ({when}): it breaks a rule"
+    return (
+        f"{s[f'saving_vs_{name}_percent']:.1f} % against {what} ({when}, {stops} red-light stops)"
+    )
 
 
 def write_lights_report(res: LightsResult, path: str | Path) -> int:

@@ -199,8 +199,7 @@ def _signal_page(rep, column, scale, ylabel, color, title, paper):
             pv = _paper_value(rep, folder, "soc_drop")
             drop = res.summary["soc_drop"]
             note = (
-                f"evplan: final SOC {res.summary['final_soc'] * 100:.1f} %, "
-                f"SOC drop {drop * 100:.2f} %-pt"
+                f"final SOC {res.summary['final_soc'] * 100:.1f} %, SOC drop {drop * 100:.2f} %-pt"
             )
             if pv is not None and not surrogate:
                 soc0 = ts["soc"].iloc[0]
