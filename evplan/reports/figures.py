@@ -7,6 +7,7 @@ data.
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Sequence
 from typing import Any
 
@@ -59,42 +60,54 @@ def wrap(text: str, width_in: float, fontsize: float, *, bold: bool = False) -> 
     width (a list, a path) is broken after its commas and slashes, never inside a name."""
     import re
 
-    limit_pt = width_in * 72.0
-
-    def fits(s: str) -> bool:
-        return text_width_pt(s, fontsize, bold=bold) <= limit_pt
-
+    limit_pt = 0.98 * width_in * 72.0  # kerning across words is not measured: a margin
+    space = _word_width_pt(" ", fontsize, bold)
     out = []
     for line in text.split("\n"):
         indent = line[: len(line) - len(line.lstrip(" "))]
         pieces = []  # (text, joined to the previous piece without a space)
         for word in line.split():
-            parts = [word] if fits(word) else [p for p in re.split(r"(?<=[,/])", word) if p]
-            pieces += [(p, k > 0) for k, p in enumerate(parts)]
-        current = ""
-        for piece, joined in pieces:
-            candidate = (
-                (current + piece if joined else f"{current} {piece}") if current else indent + piece
-            )
-            if current and not fits(candidate):
-                out.append(current)
-                current = indent + piece
+            if _word_width_pt(word, fontsize, bold) <= limit_pt:
+                pieces.append((word, False))
             else:
-                current = candidate
+                parts = [p for p in re.split(r"(?<=[,/])", word) if p]
+                pieces += [(p, k > 0) for k, p in enumerate(parts)]
+        current, used = "", 0.0
+        for piece, joined in pieces:
+            w = _word_width_pt(piece, fontsize, bold)
+            if not current:
+                current, used = indent + piece, len(indent) * space + w
+                continue
+            extra = w if joined else space + w
+            if used + extra > limit_pt:
+                out.append(current)
+                current, used = indent + piece, len(indent) * space + w
+            else:
+                current += piece if joined else " " + piece
+                used += extra
         out.append(current)
     return "\n".join(out)
 
 
 def text_width_pt(text: str, fontsize: float, *, bold: bool = False) -> float:
-    """The width of one line of text in the report font [pt]."""
+    """The width of one line of text in the report font [pt] (words measured once)."""
+    space = _word_width_pt(" ", fontsize, bold)
+    words = text.split(" ")
+    return sum(_word_width_pt(w, fontsize, bold) for w in words) + space * (len(words) - 1)
+
+
+@functools.lru_cache(maxsize=65536)
+def _word_width_pt(word: str, fontsize: float, bold: bool) -> float:
     from matplotlib.backends.backend_agg import RendererAgg
     from matplotlib.font_manager import FontProperties
 
     global _MEASURE
     if _MEASURE is None:
         _MEASURE = RendererAgg(1, 1, 72.0)  # at 72 dpi a pixel is a point
+    if word == " ":  # the advance of a space: the difference it makes between two letters
+        return _word_width_pt("a a", fontsize, bold) - _word_width_pt("aa", fontsize, bold)
     prop = FontProperties(family="DejaVu Sans", size=fontsize, weight="bold" if bold else "normal")
-    w, _, _ = _MEASURE.get_text_width_height_descent(text, prop, ismath=False)
+    w, _, _ = _MEASURE.get_text_width_height_descent(word, prop, ismath=False)
     return float(w)
 
 

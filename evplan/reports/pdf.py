@@ -67,6 +67,7 @@ def write_pdf(path: str | Path, figures: Iterable[Figure], *, title: str, footer
     with PdfPages(buf, metadata={"Title": title, "Creator": "evplan"}) as pdf:
         for i, fig in enumerate(pages, start=1):
             _furnish(fig, [x for x in (footer, stamp) if x], f"page {i}/{len(pages)}")
+            _freeze_layout(fig)
             if check:
                 from evplan.reports.layout import check_page
 
@@ -76,6 +77,15 @@ def write_pdf(path: str | Path, figures: Iterable[Figure], *, title: str, footer
         raise AssertionError("layout:\n" + "\n".join(problems))
     atomic_write(path, buf.getvalue())
     return len(pages)
+
+
+def _freeze_layout(fig: Figure) -> None:
+    """Lay the page out once and keep it: matplotlib would otherwise run the constrained
+    layout again in every draw (the check's and the PDF's), each a pass over every text."""
+    engine = fig.get_layout_engine()
+    if engine is not None and hasattr(engine, "execute"):
+        engine.execute(fig)
+        fig.set_layout_engine("none")
 
 
 def _furnish(fig: Figure, left: list[str], right: str) -> None:
