@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter, NullFormatter
 
 from evplan.driving.forward import TRACE_TOLERANCE_MPS
 from evplan.driving.quality import J2951_METRICS
@@ -206,6 +207,9 @@ def design_page(design: DriverDesign) -> Figure:
     )
     for a in (axm, axp, axs):
         a.grid(True, which="both", lw=0.3)
+    for a in (axm, axp):  # plain numbers: no mathtext (its parser costs a first page 0.3 s)
+        a.xaxis.set_major_formatter(FuncFormatter(lambda x, _: f"{x:g}"))
+        a.xaxis.set_minor_formatter(NullFormatter())
     mg = design.margins
     rows = [
         [
