@@ -173,9 +173,8 @@ def test_packaged_imports_are_the_importers_output():
     )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    for name, (file, numbers, sources) in mod.VEHICLES.items():
-        fresh = fsi.import_fastsim(DATA / file, name=name, sources=sources, **numbers)
-        assert evplan.load_vehicle(name) == fresh.vehicle
+    for name in mod.VEHICLES:
+        assert evplan.load_vehicle(name) == mod.build(name).vehicle
 
 
 def test_cli_import_writes_a_loadable_vehicle(tmp_path, capsys):

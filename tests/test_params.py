@@ -32,8 +32,15 @@ def test_packaged_vehicle_loads_and_every_number_has_a_source(name):
             if f.name.startswith("map_") or getattr(getattr(v, sec), f.name) == ():
                 continue  # numerical settings of the lookup table, or no numbers at all
             assert f"{sec}.{f.name}" in sources, f"{name}: no source for {sec}.{f.name}"
-    for key in sources:
-        v.get(key)  # every source names a real parameter
+    if v.charging is not None:  # the optional [charging] table: every key sourced too
+        for f in dataclasses.fields(v.charging):
+            assert f"charging.{f.name}" in sources, f"{name}: no source for charging.{f.name}"
+    for key in sources:  # every source names a real parameter
+        sec, _, field = key.partition(".")
+        if sec == "charging":
+            assert v.charging is not None and hasattr(v.charging, field), key
+        else:
+            v.get(key)
 
 
 def test_packaged_leaf_matches_its_published_specification():

@@ -247,9 +247,10 @@ def test_ctrl_c_in_a_sweep_is_one_line(tmp_path):
     study = tmp_path / "long.toml"
     study.write_text(
         '[study]\njob = "optimize"\nvehicles = ["nissan_leaf_30kwh"]\n'
-        'cycles = ["udds", "nedc", "hwfet", "us06"]\n[grid]\n"body.mass_kg" = [1400, 1500, 1600]\n'
+        'cycles = ["udds", "nedc", "hwfet", "us06"]\n[grid]\n'
+        '"body.mass_kg" = { start = 1400.0, stop = 2500.0, num = 12 }\n'
         '[optimize]\nmode = "same-stops"\ntrip_time_factors = [1.0, 1.1]\n'
-    )
+    )  # 96 plans: a minute or more of work, so the interrupt lands while it runs
     cmd = [sys.executable, "-m", "evplan", "sweep", str(study), "--out", str(tmp_path / "o")]
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
     time.sleep(8)

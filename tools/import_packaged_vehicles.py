@@ -6,9 +6,11 @@ ratio, motor torque and speed limits, pack layout) are given here with their sou
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 from evplan.importers.fastsim import import_fastsim
+from evplan.model.params import Charging
 
 ROOT = Path(__file__).resolve().parents[1]
 SRC = ROOT / "tests" / "data" / "fastsim"
@@ -58,9 +60,58 @@ VEHICLES = {
 }
 
 
+#: Where the DC curves come from (the README credits it, as its licence asks).
+OPEN_EV_DATA = (
+    "Open EV Data (https://github.com/KilowattApp/open-ev-data), data/ev-data.json at "
+    "commit 32d7dc5, MIT licence with attribution"
+)
+#: The DC charging curves (SOC -> kW at the charger) of the packaged vehicles, with the
+#: entry they come from; FASTSim files have none. Displayed SOC is taken as evplan's SOC.
+CHARGING = {
+    "fastsim_chevrolet_bolt_ev_2020": (
+        [0.0, 0.56, 0.68, 0.85, 1.0],
+        [55.0, 38.0, 24.0, 16.0, 7.0],
+        "entry 'Chevrolet Bolt 2020 66 kWh' (curated curve)",
+    ),
+    "fastsim_tesla_model_3_rwd_2022": (
+        [0.0, 1.0],
+        [170.0, 25.0],
+        "entry 'Tesla Model 3 2022 RWD' (curated, two points only: a linear taper)",
+    ),
+    "fastsim_renault_zoe_ze50_2022": (
+        [0.0, 0.52, 0.8, 1.0],
+        [41.0, 46.0, 27.0, 22.0],
+        "entry 'Renault Zoe 2019 R135 ZE50' (curated curve)",
+    ),
+}
+CHARGING_ASSUMPTIONS = {
+    "charging.charging_efficiency": "assumption: 95 % of a DC charger's output reaches the "
+    "battery terminals (cable and contactor losses; evplan default)",
+    "charging.ac_power_w": "assumption: 7.4 kW single-phase AC (evplan default)",
+}
+
+
+def build(name: str):
+    """The packaged vehicle ``name``: the FASTSim import, with its charging curve."""
+    file, numbers, sources = VEHICLES[name]
+    r = import_fastsim(SRC / file, name=name, sources=sources, **numbers)
+    soc, kw, entry = CHARGING[name]
+    meta = dict(r.vehicle.meta)
+    meta["sources"] = {
+        **meta.get("sources", {}),
+        "charging.dc_soc": f"{OPEN_EV_DATA}: {entry}",
+        "charging.dc_power_w": f"{OPEN_EV_DATA}: {entry}",
+        **CHARGING_ASSUMPTIONS,
+    }
+    charging = Charging(dc_soc=tuple(soc), dc_power_w=tuple(1000.0 * k for k in kw))
+    return dataclasses.replace(
+        r, vehicle=dataclasses.replace(r.vehicle, charging=charging, meta=meta)
+    )
+
+
 def main() -> None:
-    for name, (file, numbers, sources) in VEHICLES.items():
-        r = import_fastsim(SRC / file, name=name, sources=sources, **numbers)
+    for name in VEHICLES:
+        r = build(name)
         (OUT / f"{name}.toml").write_text(r.toml())
         print(f"{name}:\n{r.report()}\n")
 

@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
@@ -219,6 +220,60 @@ class Auxiliaries:
     power_w: float = field(default=0.0, metadata=_p(0, 20000, doc="constant auxiliary power [W]"))
 
 
+@dataclass(frozen=True, kw_only=True)
+class Charging:
+    """How the vehicle charges (the optional ``[charging]`` table): the DC power it accepts
+    against SOC, the share of the charger's output that reaches the battery, the AC limit.
+
+    Not part of the parameter vector: charging runs through the catalogue's battery
+    Function (:func:`evplan.model.charging.charge_time_s`) at the power these give.
+    """
+
+    dc_soc: tuple[float, ...] = field(metadata={"doc": "SOC breakpoints of the DC curve [-]"})
+    dc_power_w: tuple[float, ...] = field(
+        metadata={"doc": "DC power accepted at each breakpoint, at the charger [W]"}
+    )
+    charging_efficiency: float = field(
+        default=0.95,
+        metadata={"doc": "share of the charger's output reaching the battery terminals [-]"},
+    )
+    ac_power_w: float = field(default=7400.0, metadata={"doc": "AC (on-board charger) limit [W]"})
+
+    def dc_power_at(self, soc: ArrayLike) -> np.ndarray:
+        """DC power the vehicle accepts at ``soc``, at the charger [W] (linear between
+        breakpoints)."""
+        return np.interp(np.asarray(soc, float), self.dc_soc, self.dc_power_w)
+
+
+def _validate_charging(c: Charging, source: str) -> None:
+    soc, pw = np.asarray(c.dc_soc, float), np.asarray(c.dc_power_w, float)
+    where = "[charging]"
+    if soc.size < 2 or soc.size != pw.size:
+        raise InputError(
+            f"{where}: dc_soc and dc_power_w must be lists of the same length, at least 2 "
+            f"(got {soc.size} and {pw.size})",
+            source=source,
+        )
+    if not (np.isfinite(soc).all() and np.isfinite(pw).all()):
+        raise InputError(f"{where}: dc_soc and dc_power_w must be finite numbers", source=source)
+    if soc[0] != 0.0 or soc[-1] != 1.0 or np.any(np.diff(soc) <= 0):
+        raise InputError(
+            f"{where}: dc_soc must increase strictly from 0 to 1 (got {list(c.dc_soc)})",
+            source=source,
+        )
+    if np.any(pw <= 0) or pw.max() > 1e6:
+        raise InputError(
+            f"{where}: dc_power_w must be positive and at most 1 MW at every breakpoint",
+            source=source,
+        )
+    for key, lo, hi in (("charging_efficiency", 0.5, 1.0), ("ac_power_w", 0.0, 50000.0)):
+        v = getattr(c, key)
+        if not is_finite(v) or not lo < v <= hi:
+            raise InputError(
+                f"{where}: {key} must be in ({lo:g}, {hi:g}], got {v!r}", source=source
+            )
+
+
 #: The optional polarisation (RC) tables of [battery].
 RC_KEYS = ("cell_rc_soc", "cell_r1_ohm", "cell_c1_f", "cell_r2_ohm", "cell_c2_f")
 
@@ -278,6 +333,8 @@ class Vehicle:
     battery: Battery
     environment: Environment = field(default_factory=Environment)
     auxiliaries: Auxiliaries = field(default_factory=Auxiliaries)
+    #: how it charges (the optional [charging] table; None: not given)
+    charging: Charging | None = None
     meta: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
@@ -287,6 +344,8 @@ class Vehicle:
         _validate_rc(self.battery, source=self.name)
         _validate_soc_limits(self.battery, source=self.name)
         _validate_loss_map(self.motor, source=self.name)
+        if self.charging is not None:
+            _validate_charging(self.charging, source=self.name)
 
     # ----------------------------------------------------------------- vector
     def parameter_vector(self) -> np.ndarray:
@@ -365,6 +424,11 @@ class Vehicle:
                 k: (list(v) if isinstance(v, tuple) else v)
                 for k, v in d.items()
                 if v != ()  # an optional table not given
+            }
+        if self.charging is not None:
+            out["charging"] = {
+                k: (list(v) if isinstance(v, tuple) else v)
+                for k, v in dataclasses.asdict(self.charging).items()
             }
         return out
 
@@ -663,8 +727,11 @@ def vehicle_from_dict(
         )
     kw: dict[str, Any] = {}
     for sec, table in data.items():
+        if sec == "charging":
+            kw["charging"] = _charging_from(table, source)
+            continue
         if sec not in _SECTIONS:
-            raise InputError(unknown(sec, ["meta", *_SECTIONS], "table"), source=source)
+            raise InputError(unknown(sec, ["meta", *_SECTIONS, "charging"], "table"), source=source)
         if not isinstance(table, dict):
             raise InputError(f"[{sec}] must be a table", source=source)
         cls = _SECTIONS[sec]
@@ -698,6 +765,24 @@ def vehicle_from_dict(
         return Vehicle(name=str(meta["name"]), meta=meta, **kw)
     except InputError as exc:
         raise InputError(str(exc).removeprefix(f"{meta['name']}: "), source=source) from None
+
+
+def _charging_from(table, source: str) -> Charging:
+    """The ``[charging]`` table: known keys, the two curve lists, numbers."""
+    if not isinstance(table, dict):
+        raise InputError("[charging] must be a table", source=source)
+    fields = {f.name for f in dataclasses.fields(Charging)}
+    for key in table:
+        if key not in fields:
+            raise InputError(unknown(key, sorted(fields), "key in [charging]"), source=source)
+    for key in ("dc_soc", "dc_power_w"):
+        v = table.get(key)
+        if not isinstance(v, list) or not all(is_finite(x) for x in v):
+            raise InputError(
+                f"[charging] {key} must be a list of numbers, got {v!r}"[:200], source=source
+            )
+    values = {k: tuple(float(x) for x in v) if isinstance(v, list) else v for k, v in table.items()}
+    return Charging(**values)
 
 
 def _toml_value(v) -> str:
@@ -772,10 +857,11 @@ def vehicle_to_toml(vehicle: Vehicle, header: str = "", *, comments: bool = Fals
         lines.append(f"\n[meta.{_toml_key(name)}]")
         lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items()]
     for sec, table in d.items():
+        cls = _SECTIONS.get(sec, Charging)
         lines.append(f"\n[{sec}]")
-        if comments and _SECTIONS[sec].__doc__:
-            lines.append(f"# {_SECTIONS[sec].__doc__.splitlines()[0]}")
-        fields = {f.name: f for f in dataclasses.fields(_SECTIONS[sec])}
+        if comments and cls.__doc__:
+            lines.append(f"# {cls.__doc__.splitlines()[0]}")
+        fields = {f.name: f for f in dataclasses.fields(cls)}
         for k, v in table.items():
             note = _field_comment(sec, fields[k]) if comments else ""
             lines += [note] if note else []

@@ -1,4 +1,5 @@
-"""Routes: road data for planning (speed limits, stop signs, traffic lights, elevation),
+"""Routes: road data for planning (speed limits, stop signs, traffic lights, chargers,
+elevation),
 read from route TOML or derived from a logged trip; where a drive passes the lights.
 
 numpy only: the smooth CasADi forms the optimiser needs live in :mod:`evplan.ocp.road`.
@@ -6,6 +7,7 @@ numpy only: the smooth CasADi forms the optimiser needs live in :mod:`evplan.ocp
 
 from evplan.routes.logged import is_log, load_logged_route, read_speed_limits, route_from_log
 from evplan.routes.route import (
+    Charger,
     Route,
     TrafficLight,
     available_routes,
@@ -15,6 +17,7 @@ from evplan.routes.route import (
 from evplan.routes.signals import crossings
 
 __all__ = [
+    "Charger",
     "Route",
     "TrafficLight",
     "available_routes",

@@ -25,6 +25,12 @@ Format (all keys optional except ``[route] length_m``)::
     offset_s = 10.0                  # the light turns green at offset_s + k·cycle [s]
     cycle_s = 60.0                   # optional: must equal green + amber + red
 
+    [[charger]]                      # a DC charger beside the road (for `evplan trip`)
+    position_m = 120000.0            # sorted by position, inside the route
+    max_power_kw = 150.0             # what the charger delivers at most
+    name = "Services North"          # optional
+    overhead_s = 300.0               # optional: detour, parking, plugging in (default 300)
+
     [elevation]                      # piecewise-linear profile
     distance_m = [0.0, 1500.0, 3000.0]
     elevation_m = [120.0, 160.0, 135.0]
@@ -45,12 +51,16 @@ from numpy.typing import ArrayLike
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
-from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh
+from evplan.units import kmh_to_mps, kw_to_w, m_to_km, mps_to_kmh, w_to_kw
 from evplan.validate import did_you_mean, is_finite
 
 #: The highest speed limit a route may post [km/h] and the longest route [m].
 MAX_KMH = 250.0
 MAX_LENGTH_M = 5_000_000.0
+#: Time a charging stop costs beyond the charging (detour, parking, plugging in) [s].
+DEFAULT_CHARGER_OVERHEAD_S = 300.0
+#: The most a charger may deliver [kW].
+MAX_CHARGER_KW = 1000.0
 
 _KEYS = {
     "route": {
@@ -63,6 +73,7 @@ _KEYS = {
     },
     "speed_limit": {"start_m", "end_m", "limit_kmh"},
     "stop": {"position_m", "dwell_s"},
+    "charger": {"position_m", "max_power_kw", "name", "overhead_s"},
     "light": {"position_m", "green_s", "amber_s", "red_s", "offset_s", "cycle_s", "name"},
     "elevation": {"distance_m", "elevation_m"},
 }
@@ -130,6 +141,21 @@ class TrafficLight:
 
 
 @dataclass(frozen=True)
+class Charger:
+    """A DC charger along a route: position [m], the most it delivers [W], a name, and
+    the time a stop there costs beyond the charging itself (detour, parking, plugging
+    in) [s]."""
+
+    position_m: float
+    max_power_w: float
+    name: str = ""
+    overhead_s: float = DEFAULT_CHARGER_OVERHEAD_S
+
+    def label(self) -> str:
+        return self.name or f"charger at {m_to_km(self.position_m):.1f} km"
+
+
+@dataclass(frozen=True)
 class Route:
     """A route: length, speed-limit segments, stops, elevation profile (SI units)."""
 
@@ -147,6 +173,8 @@ class Route:
     synthetic: bool = False
     #: fixed-time traffic lights, sorted by position
     lights: tuple[TrafficLight, ...] = ()
+    #: DC chargers, sorted by position (``evplan trip``)
+    chargers: tuple[Charger, ...] = ()
     #: the logged drive a route was derived from (:mod:`evplan.ocp.logged`), or None
     logged: DriveCycle | None = field(default=None, compare=False, repr=False)
     #: the route file text, when the route was derived rather than read
@@ -206,6 +234,11 @@ class Route:
                 f"  {lt.label()}: at {lt.position_m:.0f} m, green {lt.green_s:g} s, amber "
                 f"{lt.amber_s:g} s, red {lt.red_s:g} s (cycle {lt.cycle_s:g} s), green from "
                 f"{lt.offset_s:g} s"
+            )
+        for ch in self.chargers:
+            lines.append(
+                f"  {ch.label()}: at {m_to_km(ch.position_m):.1f} km, up to "
+                f"{w_to_kw(ch.max_power_w):g} kW, {ch.overhead_s:g} s per stop"
             )
         if len(self.elevation_m) > 1:
             lines.append(
@@ -415,6 +448,34 @@ class _RouteReader:
             lights.append(TrafficLight(x, green, amber, red, offset, name))
         return lights
 
+    def chargers(self, length: float) -> list[Charger]:
+        """``[[charger]]``: sorted, inside the route, with a positive power."""
+        out, prev = [], 0.0
+        for i, ch in enumerate(self.entries("charger")):
+            where = f"[[charger]] #{i + 1}"
+            self.check_keys("charger", ch, where)
+            x = self.num(ch, "position_m", where, positive=True)
+            if not 1.0 < x < length - 1.0:
+                raise InputError(
+                    f"{where}: position_m ({x:g}) must lie inside the route, more than 1 m "
+                    f"from its ends (0 and {length:g} m)",
+                    source=self.source,
+                )
+            prev = self.after_previous(x, prev, where, "charger")
+            kw = self.num(ch, "max_power_kw", where, positive=True, hi=MAX_CHARGER_KW)
+            overhead = (
+                self.num(ch, "overhead_s", where, nonneg=True, hi=86400.0)
+                if "overhead_s" in ch
+                else DEFAULT_CHARGER_OVERHEAD_S
+            )
+            name = ch.get("name", "")
+            if not isinstance(name, str):
+                raise InputError(
+                    f"{where}: name must be a string, got {name!r}", source=self.source
+                )
+            out.append(Charger(x, kw_to_w(kw), name, overhead))
+        return out
+
     def elevation(self, length: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
         """``[elevation]``: distances and elevations covering the route, grades ≤ 30 %."""
         elev = self.data.get("elevation", {})
@@ -483,4 +544,5 @@ def read_route_text(text: str, source: str = "<route>") -> Route:
         description=str(head.get("description", "")),
         synthetic=bool(head.get("synthetic", False)),
         lights=tuple(r.lights(length, stops)),
+        chargers=tuple(r.chargers(length)),
     )
