@@ -42,6 +42,7 @@ _EXPORTS = {
     "optimize": "evplan.ocp",
     "pareto": "evplan.ocp",
     "replan": "evplan.ocp",
+    "plan_trip": "evplan.ocp.charging",
     "sweep": "evplan.studies.sweep",
 }
 
@@ -62,6 +63,7 @@ __all__ = [
     "load_vehicle",
     "optimize",
     "pareto",
+    "plan_trip",
     "replan",
     "simulate",
     "simulate_batch",
@@ -88,5 +90,6 @@ if TYPE_CHECKING:  # for type checkers and IDEs: the same names, imported eagerl
     from evplan.model import SimulationResult, Vehicle, load_vehicle, simulate, simulate_batch
     from evplan.model.range import estimate_range
     from evplan.ocp import Comfort, optimize, pareto, replan
+    from evplan.ocp.charging import plan_trip
     from evplan.routes import Route, load_route
     from evplan.studies.sweep import sweep

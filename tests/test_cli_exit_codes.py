@@ -58,6 +58,8 @@ BAD_INPUT = [
     ["vehicles", "show", "nope"],
     ["routes", "show", "nope"],
     ["sweep", "missing.toml"],
+    ["trip", *LEAF, "--route", "hilly_commute", "--max-charge-soc", "0.05"],
+    ["trip", "--vehicle", "urazel_keskin_calibrated", "--route", "long_highway"],
 ]
 
 

@@ -19,6 +19,7 @@ REQUIRED = {
     "optimize": ["--vehicle", "v", "--cycle", "c"],
     "replan": ["--route", "r", "--trip-time-s", "300"],
     "pareto": ["--vehicle", "v", "--cycle", "c"],
+    "trip": ["--vehicle", "v", "--route", "r"],
     "reproduce": ["--out", "o"],
     "calibrate": [],
     "cycles": ["list"],

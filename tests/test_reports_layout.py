@@ -149,6 +149,7 @@ def test_text_is_wrapped_at_word_boundaries_and_lists_after_commas():
         ["simulate", "--forward", "--vehicle", "nissan_leaf_30kwh", "--cycle", "us06"],
         ["replan", "--route", "three_lights", "--trip-time-s", "300", "--gust", "30,60,8"],
         ["sweep", "SWEEP", "--fresh"],
+        ["trip", "--vehicle", "fastsim_renault_zoe_ze50_2022", "--route", "long_highway"],
     ],
     ids=[
         "reproduce",
@@ -161,6 +162,7 @@ def test_text_is_wrapped_at_word_boundaries_and_lists_after_commas():
         "forward",
         "replan",
         "sweep",
+        "trip",
     ],
 )
 def test_every_report_the_cli_makes_passes_the_layout_check(argv, tmp_path):

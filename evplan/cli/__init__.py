@@ -28,6 +28,7 @@ from evplan.cli import (
     reproduce,
     simulate,
     sweep,
+    trip,
 )
 from evplan.errors import (
     EXIT_BAD_INPUT,
@@ -39,7 +40,7 @@ from evplan.errors import (
 )
 
 #: The command modules, in the order ``evplan --help`` lists them.
-COMMANDS = (simulate, optimize, replan, pareto, reproduce, calibrate, catalogue, sweep)
+COMMANDS = (simulate, optimize, replan, pareto, trip, reproduce, calibrate, catalogue, sweep)
 
 
 def _version() -> str:

@@ -2,28 +2,30 @@
 
 A long route has DC chargers (``[[charger]]``) and the vehicle a DC charging curve
 (``[charging]``). The plan chooses, as one problem, which chargers to stop at, the SOC to
-charge to at each, and a cruise speed for every leg between stops, to arrive soonest:
+charge to at each, and a cruise speed for every leg between chargers, to arrive soonest:
 
 * **Legs on the vehicle model.** A leg's drive at cruise speed ``v`` is the rule driver's
-  (:func:`leg_drive`: the posted limit capped at ``v``, a typical driver's accelerations,
-  at rest at both ends), simulated with :func:`evplan.simulate` on the route's elevation:
-  its time and SOC drop at each speed of :data:`CRUISE_SPEEDS_KMH` are the leg's table.
-  The legs run on a 10-m grid (a cruise speed, not a 15-m OCP: the difference on a leg
-  is stated in ``docs/trip_planning.md``).
+  (:func:`drive`: the posted limit capped at ``v``, a typical driver's accelerations),
+  simulated with :func:`evplan.simulate` on the route's elevation, through a charger it
+  passes and at rest where it stops. A leg's table holds, at each speed of
+  :data:`CRUISE_SPEEDS_KMH`, the time and the SOC drop driving through (from three start
+  SOCs: a lower SOC has a lower OCV, so the same energy takes more charge) and what
+  stopping at either end adds (braking to rest, accelerating again).
 * **Charging on the battery model.** The time to charge from one SOC to another at a
   charger is the integral of ``dt = dSOC / rate(SOC)``, the rate from the catalogue's
   battery Function at the power the charger and the car's curve allow
-  (:func:`charge_time_table`).
-* **A dynamic program bounds the plan.** Over (stop, SOC on a :data:`SOC_STEP` grid):
-  at each charger skip it or charge to any grid SOC up to the charge limit; then drive
-  the next leg at any tabulated speed. Arrival SOCs are rounded *down* to the grid, so
-  every DP plan is feasible, and the DP's optimum is exact for its grid and speed set.
-* **The plan** refines the DP's choice of chargers continuously (a small NLP in the
-  cruise speed of every leg and the SOC charged to at every stop, the tables
-  interpolated): it is never slower than the DP's plan it starts from.
-* **Every plan is re-simulated**, leg by leg from its planned departure SOC: the SOC
-  never goes below the reserve (else the plan is tightened by the shortfall and solved
-  again), and each charge is integrated in time to check the table.
+  (:func:`charge_time_table`), checked against a time integration of each charge.
+* **A dynamic program bounds the plan.** Over (stop, SOC on a :data:`SOC_STEP` grid,
+  whether the car stopped there): at each charger drive through or stop and charge to any
+  grid SOC up to the charge limit; then drive the next leg at any tabulated speed.
+  Arrival SOCs are rounded *down* to the grid, so the DP's plan is feasible for its
+  tables, and optimal for its grid and speed set.
+* **The plan** refines the DP's choice of stops continuously (a small NLP in the cruise
+  speed of every leg and the SOC charged to at every stop, the tables interpolated): it is
+  never slower than the DP's plan it starts from.
+* **Every plan is re-simulated** from its start in one drive per stretch between stops:
+  the SOC never goes below the reserve (else the stretch's legs get a margin and the DP
+  and the refinement run again).
 
 Baselines on the same route and tables: the rule planner (drive at the limits, stop only
 when the next charger or the destination is out of reach, charge to 80 %) and a fixed
@@ -35,7 +37,7 @@ from __future__ import annotations
 import itertools
 import math
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -65,48 +67,70 @@ FIXED_CRUISE_KMH = 100.0
 LEG_ACCELERATION_MPS2 = 1.0
 LEG_DECELERATION_MPS2 = 1.0
 LEG_GRID_M = 10.0
+#: Re-simulation rounds: a stretch that falls below the reserve gets a margin, and again.
+MAX_TIGHTENINGS = 4
 
 
 # ------------------------------------------------------------------------- the legs
-def leg_drive(route: Route, start_m: float, end_m: float, cruise_mps: float) -> DriveCycle:
-    """The drive of one leg at a cruise speed: the posted limit capped at
-    ``cruise_mps``, accelerating and braking at :data:`LEG_ACCELERATION_MPS2`, at rest at
-    both ends, on the route's elevation; built on a :data:`LEG_GRID_M` grid in closed form
-    (the forward and backward passes are cumulative minima of ``v² ∓ 2as``)."""
+def drive(
+    route: Route,
+    start_m: float,
+    end_m: float,
+    caps: Sequence[tuple[float, float, float]],
+    *,
+    rest_start: bool = True,
+    rest_end: bool = True,
+) -> DriveCycle:
+    """A drive from ``start_m`` to ``end_m``: the posted limit capped by the cruise speed
+    of each piece ``(from_m, to_m, cruise_mps)`` of ``caps``, accelerating and braking at
+    :data:`LEG_ACCELERATION_MPS2`, at rest at an end where ``rest_*`` (else through it at
+    speed), on the route's elevation. Built on a :data:`LEG_GRID_M` grid in closed form:
+    the forward and backward passes are cumulative minima of ``v² ∓ 2as``."""
     n = max(2, math.ceil((end_m - start_m) / LEG_GRID_M) + 1)
     s = np.linspace(start_m, end_m, n)
-    cap = np.minimum(route.limit_at(s), cruise_mps) ** 2
-    cap[[0, -1]] = 0.0
-    a, d = 2 * LEG_ACCELERATION_MPS2, 2 * LEG_DECELERATION_MPS2
-    u = np.minimum(cap, a * s + np.minimum.accumulate(cap - a * s))
-    u = np.minimum(u, -d * s + np.minimum.accumulate((u + d * s)[::-1])[::-1])
+    cruise = np.full(n, np.inf)
+    for a, b, v in caps:
+        cruise = np.where((s >= a - 1e-6) & (s <= b + 1e-6), np.minimum(cruise, v), cruise)
+    u_cap = np.minimum(route.limit_at(s), cruise) ** 2
+    if rest_start:
+        u_cap[0] = 0.0
+    if rest_end:
+        u_cap[-1] = 0.0
+    acc, dec = 2 * LEG_ACCELERATION_MPS2, 2 * LEG_DECELERATION_MPS2
+    u = np.minimum(u_cap, acc * s + np.minimum.accumulate(u_cap - acc * s))
+    u = np.minimum(u, -dec * s + np.minimum.accumulate((u + dec * s)[::-1])[::-1])
     v = np.sqrt(np.maximum(u, 0.0))
     dt = 2 * np.diff(s) / np.maximum(v[1:] + v[:-1], 1e-9)
     elevation = None
     if len(route.elevation_m) > 1:
         elevation = np.interp(s, route.elevation_distance_m, route.elevation_m)
+    speeds = ", ".join(f"{mps_to_kmh(v):.0f}" for _, _, v in caps)
     return DriveCycle(
         name=f"{route.name}_{m_to_km(start_m):.0f}-{m_to_km(end_m):.0f}km",
         time_s=np.r_[0.0, np.cumsum(dt)],
         speed_mps=v,
         elevation_m=elevation,
         provenance=(
-            f"leg {m_to_km(start_m):.1f}-{m_to_km(end_m):.1f} km of route {route.name} at "
-            f"up to {mps_to_kmh(cruise_mps):.0f} km/h"
+            f"{m_to_km(start_m):.1f}-{m_to_km(end_m):.1f} km of route {route.name} at up to "
+            f"{speeds} km/h"
         ),
     )
 
 
 def _run(vehicle: Vehicle, cycle: DriveCycle, soc0: float) -> SimulationResult:
-    return simulate(vehicle.replace(**{"battery.initial_soc": soc0}), cycle)
+    return simulate(vehicle.replace(**{"battery.initial_soc": float(soc0)}), cycle)
 
 
 @dataclass(frozen=True)
 class LegTable:
-    """One leg's time at each cruise speed, and its SOC use at each cruise speed and
-    departure SOC (simulated from each of :attr:`start_soc`: a lower SOC has a lower OCV,
-    so the same energy takes more charge). Drops are linear in the departure SOC between
-    the simulated starts; a start that depletes the battery is a drop of 2 (unreachable).
+    """One leg (between consecutive stops) at each cruise speed ``k``.
+
+    Driving through both ends: ``time_s[k]``, and from each departure SOC of
+    :attr:`start_soc` the SOC drop and the peak drop (the most the SOC falls below its
+    start on the way); linear in the departure SOC between them (2: the battery empties).
+    Stopping at the start (``end = 0``) or the end (``end = 1``) adds ``stop_time_s[k,
+    end]`` and ``stop_drop[k, end]``. The trip's start and destination are always stops
+    and already in the drive-through figures (their additions are zero).
     """
 
     start_m: float
@@ -114,58 +138,74 @@ class LegTable:
     speeds_mps: np.ndarray  # (K,)
     time_s: np.ndarray  # (K,)
     start_soc: np.ndarray  # (S,), ascending
-    soc_drop: np.ndarray  # (K, S): start SOC − arrival SOC
-    peak_drop: np.ndarray  # (K, S): the most the SOC falls below its start on the way
-    energy_wh: np.ndarray  # (K,) at the battery terminals, from the highest start
+    soc_drop: np.ndarray  # (K, S)
+    peak_drop: np.ndarray  # (K, S)
+    stop_time_s: np.ndarray  # (K, 2)
+    stop_drop: np.ndarray  # (K, 2)
 
-    def drop(self, k: int, soc) -> np.ndarray:
-        return np.interp(soc, self.start_soc, self.soc_drop[k])
+    @property
+    def feasible(self) -> np.ndarray:
+        return np.isfinite(self.time_s)
 
-    def peak(self, k: int, soc) -> np.ndarray:
-        return np.interp(soc, self.start_soc, self.peak_drop[k])
-
-    def at(self, v: float, soc: float) -> tuple[float, float, float]:
-        """Time, SOC drop and peak drop at cruise speed ``v`` leaving with ``soc``
-        (linear in both)."""
-        ok = np.isfinite(self.time_s)
+    def cost(self, v: float, soc: float, stop_start: bool, stop_end: bool):
+        """Time, SOC drop and peak drop at cruise speed ``v`` leaving with ``soc``,
+        stopping at the start and the end as given (linear in ``v`` and ``soc``)."""
+        ok = self.feasible
         sp = self.speeds_mps[ok]
-        t = float(np.interp(v, sp, self.time_s[ok]))
-        col = [float(self.drop(k, soc)) for k in np.flatnonzero(ok)]
-        pk = [float(self.peak(k, soc)) for k in np.flatnonzero(ok)]
-        return t, float(np.interp(v, sp, col)), float(np.interp(v, sp, pk))
+
+        def at(y):
+            return float(np.interp(v, sp, y[ok]))
+
+        drops = np.array([np.interp(soc, self.start_soc, row) for row in self.soc_drop])
+        peaks = np.array([np.interp(soc, self.start_soc, row) for row in self.peak_drop])
+        t = at(self.time_s) + stop_start * at(self.stop_time_s[:, 0])
+        t += stop_end * at(self.stop_time_s[:, 1])
+        ds, de = at(self.stop_drop[:, 0]), at(self.stop_drop[:, 1])
+        drop = at(drops) + stop_start * ds + stop_end * de
+        peak = max(at(peaks) + stop_start * max(ds, 0.0), drop)
+        return t, drop, peak
 
 
 def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps) -> list[LegTable]:
-    """The table of every leg between consecutive stop positions."""
+    """The table of every leg between consecutive stop positions (see :class:`LegTable`)."""
     b = vehicle.battery
     starts = np.linspace(min(b.min_soc + 0.2, b.max_soc), b.max_soc, 3)
+    mid = 1  # the start SOC the stop additions are taken at
+    ends = (0.0, route.length_m)
     out = []
     for a, e in itertools.pairwise(stops_m):
-        times, energies = [], []
-        drops = np.full((len(speeds_mps), starts.size), 2.0)
-        peaks = np.full((len(speeds_mps), starts.size), 2.0)
+        at_start, at_end = a == ends[0], e == ends[1]
+        k_n = len(speeds_mps)
+        times = np.full(k_n, np.inf)
+        drops, peaks = np.full((k_n, starts.size), 2.0), np.full((k_n, starts.size), 2.0)
+        stop_t, stop_d = np.zeros((k_n, 2)), np.zeros((k_n, 2))
         for k, v in enumerate(speeds_mps):
-            cycle = leg_drive(route, a, e, v)
-            t_k, e_k = math.inf, math.inf
+            caps = [(a, e, v)]
+            through = drive(route, a, e, caps, rest_start=at_start, rest_end=at_end)
+            base = None
             for j, soc0 in enumerate(starts):
-                r = _run(vehicle, cycle, soc0)
+                r = _run(vehicle, through, soc0)
                 if r.summary["depleted"]:
                     continue
                 soc = r.timeseries["soc"].to_numpy()
                 drops[k, j], peaks[k, j] = r.summary["soc_drop"], float(soc[0] - soc.min())
-                t_k, e_k = r.summary["duration_s"], r.summary["battery_energy_wh"]
-            times.append(t_k)
-            energies.append(e_k)
+                times[k] = r.summary["duration_s"]
+                if j == mid:
+                    base = r.summary
+            if base is None:
+                times[k] = np.inf
+                continue
+            for end, flag in ((0, at_start), (1, at_end)):
+                if flag:
+                    continue  # already at rest in the drive-through figures
+                kw = {"rest_start": True if end == 0 else at_start}
+                kw["rest_end"] = True if end == 1 else at_end
+                r = _run(vehicle, drive(route, a, e, caps, **kw), starts[mid]).summary
+                stop_t[k, end] = r["duration_s"] - base["duration_s"]
+                stop_d[k, end] = r["soc_drop"] - base["soc_drop"]
         out.append(
             LegTable(
-                a,
-                e,
-                np.asarray(speeds_mps, float),
-                np.array(times),
-                starts,
-                drops,
-                peaks,
-                np.array(energies),
+                a, e, np.asarray(speeds_mps, float), times, starts, drops, peaks, stop_t, stop_d
             )
         )
     return out
@@ -220,7 +260,7 @@ def charge_time_table(vehicle: Vehicle, charger: Charger, step: float = 0.001) -
 
 
 def integrate_charge(
-    vehicle: Vehicle, charger: Charger, soc_from: float, soc_to: float, dt_s: float = 1.0
+    vehicle: Vehicle, charger: Charger, soc_from: float, soc_to: float, dt_s: float = 5.0
 ) -> tuple[float, float]:
     """A charge integrated in time (explicit steps of the catalogue's battery step
     Function): the time to go from ``soc_from`` to ``soc_to`` [s] and the energy drawn
@@ -256,10 +296,12 @@ class Stop:
 
 @dataclass(frozen=True)
 class Itinerary:
-    """A plan: for every stop, the arrival SOC, the SOC it leaves with, the charging
-    time and overhead there, and the cruise speed of the leg that follows."""
+    """A plan: for every stop whether the car stops there, the arrival SOC, the SOC it
+    leaves with, the charging time and overhead there; for every leg its cruise speed and
+    time (stopping included)."""
 
-    arrival_soc: np.ndarray  # per stop (start: the initial SOC)
+    stopped: np.ndarray  # per stop (the start and the destination: True)
+    arrival_soc: np.ndarray  # per stop (the start: the initial SOC)
     departure_soc: np.ndarray  # per stop but the last
     charge_s: np.ndarray
     overhead_s: np.ndarray
@@ -274,176 +316,178 @@ class Itinerary:
     def stops_made(self) -> int:
         return int((self.charge_s > 0).sum())
 
+    def stretches(self) -> list[tuple[int, int]]:
+        """(first stop, last stop) of every stretch driven without stopping."""
+        at = np.flatnonzero(self.stopped)
+        return list(itertools.pairwise(int(i) for i in at))
 
-def _evaluate(
-    stops: list[Stop],
-    legs: list[LegTable],
-    charges: list[ChargeTable | None],
-    soc0: float,
-    departure: list[float],
-    cruise: list[float],
-) -> Itinerary:
-    """The itinerary of given departure SOCs (per stop but the last) and cruise speeds."""
-    arrival = [soc0]
-    dep, chg, ovh, lt = [], [], [], []
+
+def _evaluate(stops, legs, charges, soc0, stopped, departure, cruise) -> Itinerary:
+    """The itinerary of where the car stops (per stop; a stop at a charger charges there,
+    to the departure SOC given per stop but the last) and the cruise speed of every leg."""
+    n = len(legs)
+    stopped = np.asarray(stopped, dtype=bool).copy()
+    stopped[[0, n]] = True
+    dep, chg, ovh, lt = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    arrival = np.zeros(n + 1)
+    arrival[0] = soc0
     for i, leg in enumerate(legs):
-        a = arrival[-1]
-        d = max(departure[i], a)
-        if charges[i] is None or d <= a + 1e-9:
-            d, c, o = a, 0.0, 0.0
-        else:
-            c, o = charges[i].duration_s(a, d), stops[i].charger.overhead_s
-        t, drop, _ = leg.at(cruise[i], d)
-        dep.append(d)
-        chg.append(c)
-        ovh.append(o)
-        lt.append(t)
-        arrival.append(d - drop)
-    return Itinerary(
-        np.array(arrival),
-        np.array(dep),
-        np.array(chg),
-        np.array(ovh),
-        np.array(cruise),
-        np.array(lt),
-    )
+        a = arrival[i]
+        d = a
+        if i > 0 and stopped[i]:
+            d = min(max(departure[i], a), 1.0)
+            chg[i], ovh[i] = charges[i].duration_s(a, d), stops[i].charger.overhead_s
+        t, drop, _ = leg.cost(cruise[i], d, bool(stopped[i]), bool(stopped[i + 1]))
+        dep[i], lt[i] = d, t
+        arrival[i + 1] = d - drop
+    return Itinerary(stopped, arrival, dep, chg, ovh, np.asarray(cruise, float), lt)
 
 
-def _dp(
-    stops: list[Stop],
-    legs: list[LegTable],
-    charges: list[ChargeTable | None],
-    soc0: float,
-    reserve: float,
-    max_charge: float,
-    margins: np.ndarray,
-) -> tuple[float, list[float], list[float]]:
-    """The least total time over (stop, SOC grid) × the tabulated speeds; returns the
-    time, the departure SOCs and the cruise speeds. Arrival SOCs round down to the grid;
-    ``margins`` raise the reserve of single legs (after a re-simulation fell short)."""
+def _dp(stops, legs, charges, soc0, reserve, max_charge, margins):
+    """The least total time over (stop, SOC grid, stopped there) × the tabulated speeds;
+    returns the time, where it stops, the departure SOCs and the cruise speeds. Arrival
+    SOCs round down to the grid; ``margins`` raise the reserve of single legs (after a
+    re-simulation fell short)."""
     grid = np.round(np.arange(0.0, 1.0 + SOC_STEP / 2, SOC_STEP), 10)
-    n = grid.size
-    idx = np.arange(n)
-    value = np.where(grid >= reserve + margins[-1] - 1e-12, 0.0, np.inf)  # at the destination
-    choice_dep, choice_speed = [], []
-    for i in range(len(legs) - 1, -1, -1):
+    n, n_legs = grid.size, len(legs)
+
+    def down(a):
+        return np.floor((a + 1e-9) / SOC_STEP).astype(int)
+
+    # C[r']: the value of arriving at stop i+1 with SOC a (grid), stopping there (r' = 1)
+    # or not; initialised at the destination (always a stop)
+    arrive = {1: np.where(grid >= reserve + margins[-1] - 1e-12, 0.0, np.inf), 0: None}
+    plan_k, plan_end, plan_charge = [None] * n_legs, [None] * n_legs, [None] * n_legs
+    for i in range(n_legs - 1, -1, -1):
         leg = legs[i]
-        # W(d): leave stop i with SOC d, best speed on leg i
-        best_w = np.full(n, np.inf)
-        best_k = np.zeros(n, dtype=int)
         floor = reserve + margins[i]
-        for k in range(leg.speeds_mps.size):
-            t = leg.time_s[k]
-            if not math.isfinite(t):
+        w = np.full((n, 2), np.inf)  # leave stop i with SOC d; r = stopped at i
+        best_k = np.zeros((n, 2), dtype=int)
+        best_end = np.zeros((n, 2), dtype=int)
+        for r in (0, 1):
+            if (i == 0 and r == 0) or (i > 0 and r == 1 and charges[i] is None):
                 continue
-            arr = grid - leg.drop(k, grid)
-            j = np.floor((arr + 1e-9) / SOC_STEP).astype(int)
-            ok = (arr >= floor - 1e-12) & (grid - leg.peak(k, grid) >= floor - 1e-12) & (j >= 0)
-            w = np.where(ok, t + value[np.clip(j, 0, n - 1)], np.inf)
-            better = w < best_w
-            best_w[better], best_k[better] = w[better], k
-        # V(a): arrive at stop i with SOC a; charge to d ≥ a (at a charger) or not
-        if charges[i] is not None:
+            for k in np.flatnonzero(leg.feasible):
+                drop_k = np.interp(grid, leg.start_soc, leg.soc_drop[k])
+                peak_k = np.interp(grid, leg.start_soc, leg.peak_drop[k])
+                for end in (0, 1):
+                    if arrive[end] is None:
+                        continue
+                    t = leg.time_s[k] + r * leg.stop_time_s[k, 0] + end * leg.stop_time_s[k, 1]
+                    drop = drop_k + r * leg.stop_drop[k, 0] + end * leg.stop_drop[k, 1]
+                    peak = np.maximum(peak_k + r * max(leg.stop_drop[k, 0], 0.0), drop)
+                    arr = grid - drop
+                    j = down(arr)
+                    ok = (arr >= floor - 1e-12) & (grid - peak >= floor - 1e-12) & (j >= 0)
+                    val = np.where(ok, t + arrive[end][np.clip(j, 0, n - 1)], np.inf)
+                    better = val < w[:, r]
+                    w[better, r], best_k[better, r], best_end[better, r] = val[better], k, end
+        plan_k[i], plan_end[i] = best_k, best_end
+        # arriving at stop i: drive through (r = 0) or stop and charge to d ≥ a (r = 1)
+        new = {0: None if i == 0 else w[:, 0].copy(), 1: None}
+        if i > 0 and charges[i] is not None:
             tau = np.interp(grid, charges[i].soc, charges[i].time_s)
-            cost = np.where(grid <= max_charge + 1e-12, tau + best_w, np.inf)
-            suffix = np.minimum.accumulate(cost[::-1])[::-1]
-            arg = np.zeros(n, dtype=int)  # the argmin of the suffix
-            m, a_best = np.inf, n - 1
-            for q in range(n - 1, -1, -1):
+            cost = np.where(grid <= max_charge + 1e-12, tau + w[:, 1], np.inf)
+            arg = np.zeros(n, dtype=int)
+            m, q_best = np.inf, n - 1
+            for q in range(n - 1, -1, -1):  # the argmin over d ≥ a
                 if cost[q] <= m:
-                    m, a_best = cost[q], q
-                arg[q] = a_best
-            charged = stops[i].charger.overhead_s - tau + suffix
-            use = charged < best_w - 1e-9
-            v_i = np.where(use, charged, best_w)
-            dep_i = np.where(use, arg, idx)
-        else:
-            v_i, dep_i = best_w, idx
-        choice_dep.append(dep_i)
-        choice_speed.append(best_k)
-        value = v_i
-    choice_dep.reverse()
-    choice_speed.reverse()
-    a = int(np.floor((soc0 + 1e-9) / SOC_STEP))
-    total = float(value[a]) if a < n else math.inf
+                    m, q_best = cost[q], q
+                arg[q] = q_best
+            new[1] = stops[i].charger.overhead_s - tau + cost[arg]
+            plan_charge[i] = arg
+        elif i == 0:
+            new[1] = w[:, 1]
+        arrive = new
+    a = int(down(np.asarray(soc0)))
+    total = float(arrive[1][a])
     if not math.isfinite(total):
-        return total, [], []
-    deps, speeds = [], []
+        return total, [], [], []
+    stopped, deps, speeds = [True], [soc0], []
+    d, r = a, 1
     for i, leg in enumerate(legs):
-        d = int(choice_dep[i][a])
-        k = int(choice_speed[i][d])
-        deps.append(float(grid[d]))
+        if i > 0:
+            stopped.append(bool(r))
+            d = int(plan_charge[i][a]) if r == 1 else a
+            deps.append(float(grid[d]))
+        k, end = int(plan_k[i][d, r]), int(plan_end[i][d, r])
         speeds.append(float(leg.speeds_mps[k]))
-        arr = grid[d] - float(leg.drop(k, grid[d]))
-        a = int(np.floor((arr + 1e-9) / SOC_STEP))
-    deps[0] = soc0  # the start has no charger: it leaves with its own SOC (≥ the grid's)
-    return total, deps, speeds
+        drop = float(np.interp(grid[d], leg.start_soc, leg.soc_drop[k]))
+        drop += r * leg.stop_drop[k, 0] + end * leg.stop_drop[k, 1]
+        a, r = int(down(np.asarray(grid[d] - drop))), end
+    stopped.append(True)
+    return total, stopped, deps, speeds
 
 
-def _refine(
-    stops, legs, charges, soc0, reserve, max_charge, deps, speeds, v_lo, v_hi, margins
-) -> tuple[list[float], list[float]]:
-    """The DP's plan refined continuously: cruise speeds per leg and charge targets at
-    the chargers it stops at (IPOPT on interpolated tables), never slower than the start."""
+def _refine(stops, legs, charges, soc0, reserve, max_charge, stopped, deps, speeds, v_lo, margins):
+    """The DP's plan refined continuously, its stops kept: cruise speeds per leg and
+    charge targets (IPOPT on the interpolated tables); never slower than its start."""
     import casadi as ca
 
-    n = len(legs)
-    start = _evaluate(stops, legs, charges, soc0, deps, speeds)
-    used = [start.charge_s[i] > 0 for i in range(n)]
+    start = _evaluate(stops, legs, charges, soc0, stopped, deps, speeds)
     opti = ca.Opti()
-    v = opti.variable(n)
-    d = opti.variable(n)
-    total = 0
-    soc = soc0
+    n = len(legs)
+    v, d = opti.variable(n), opti.variable(n)
+    total, soc = 0, soc0
     for i, leg in enumerate(legs):
-        ok = np.isfinite(leg.time_s)
+        ok = leg.feasible
         sp = leg.speeds_mps[ok]
-        grid2 = [sp, leg.start_soc]  # (speed, departure SOC); values in Fortran order
-        lut = {
-            "time_s": ca.interpolant(f"t{i}", "linear", [sp], leg.time_s[ok]),
-            "soc_drop": ca.interpolant(
-                f"drop{i}", "linear", grid2, leg.soc_drop[ok].ravel(order="F")
-            ),
-            "peak_drop": ca.interpolant(
-                f"peak{i}", "linear", grid2, leg.peak_drop[ok].ravel(order="F")
-            ),
-        }
-        opti.subject_to(opti.bounded(max(v_lo, sp.min()), v[i], min(v_hi[i], sp.max())))
-        if used[i]:
-            ct = charges[i]
-            tau = ca.interpolant(f"tau{i}", "linear", [ct.soc], ct.time_s)
+        grid2 = [sp, leg.start_soc]
+
+        def lin(name, y, grid2=grid2, sp=sp, i=i):
+            if y.ndim == 1:
+                return ca.interpolant(f"{name}{i}", "linear", [sp], y)
+            return ca.interpolant(f"{name}{i}", "linear", grid2, y.ravel(order="F"))
+
+        r, end = bool(start.stopped[i]), bool(start.stopped[i + 1])
+        opti.subject_to(opti.bounded(max(v_lo, sp.min()), v[i], sp.max()))
+        if r and i > 0:
+            tau = ca.interpolant(f"tau{i}", "linear", [charges[i].soc], charges[i].time_s)
             opti.subject_to(opti.bounded(soc, d[i], max_charge))
             total += tau(d[i]) - tau(soc) + stops[i].charger.overhead_s
-            soc_dep = d[i]
+            dep = d[i]
         else:
             opti.subject_to(d[i] == soc)
-            soc_dep = soc
-        total += lut["time_s"](v[i])
-        at = ca.vertcat(v[i], soc_dep)
-        opti.subject_to(soc_dep - lut["peak_drop"](at) >= reserve + margins[i])
-        soc = soc_dep - lut["soc_drop"](at)
-        opti.subject_to(soc >= reserve + margins[i])
+            dep = d[i]
+        at = ca.vertcat(v[i], dep)
+        t = lin("t", leg.time_s[ok])(v[i])
+        drop = lin("drop", leg.soc_drop[ok])(at)
+        peak = lin("peak", leg.peak_drop[ok])(at)
+        if r:
+            t += lin("ts", leg.stop_time_s[ok, 0])(v[i])
+            ds = lin("ds", leg.stop_drop[ok, 0])(v[i])
+            drop += ds
+            peak += ca.fmax(ds, 0)
+        if end:
+            t += lin("te", leg.stop_time_s[ok, 1])(v[i])
+            drop += lin("de", leg.stop_drop[ok, 1])(v[i])
+        total += t
+        floor = reserve + margins[i]
+        opti.subject_to(dep - peak >= floor)
+        soc = dep - drop
+        opti.subject_to(soc >= floor)
     opti.minimize(total)
-    opti.set_initial(v, np.clip(speeds, v_lo, v_hi))
-    opti.set_initial(d, [max(a, b) for a, b in zip(start.departure_soc, deps, strict=True)])
+    opti.set_initial(v, start.cruise_mps)
+    opti.set_initial(d, start.departure_soc)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 500})
     try:
         sol = opti.solve()
-        vv, dd = np.atleast_1d(sol.value(v)), np.atleast_1d(sol.value(d))
     except RuntimeError:  # the DP's plan stands
         return deps, speeds
-    refined = _evaluate(stops, legs, charges, soc0, list(dd), list(vv))
-    if refined.total_time_s <= start.total_time_s and _feasible(refined, legs, reserve, margins):
-        return list(dd), list(vv)
+    vv, dd = list(np.atleast_1d(sol.value(v))), list(np.atleast_1d(sol.value(d)))
+    refined = _evaluate(stops, legs, charges, soc0, stopped, dd, vv)
+    faster = refined.total_time_s <= start.total_time_s + 1e-6
+    if faster and _feasible(refined, legs, reserve, margins):
+        return dd, vv
     return deps, speeds
 
 
 def _feasible(it: Itinerary, legs, reserve, margins) -> bool:
     for i, leg in enumerate(legs):
-        _, _, peak = leg.at(it.cruise_mps[i], it.departure_soc[i])
-        if it.departure_soc[i] - peak < reserve + margins[i] - 1e-9:
-            return False
-        if it.arrival_soc[i + 1] < reserve + margins[i] - 1e-9:
+        stop_s, stop_e = bool(it.stopped[i]), bool(it.stopped[i + 1])
+        _, drop, peak = leg.cost(it.cruise_mps[i], it.departure_soc[i], stop_s, stop_e)
+        floor = reserve + margins[i] - 1e-9
+        if it.departure_soc[i] - peak < floor or it.departure_soc[i] - drop < floor:
             return False
     return True
 
@@ -462,7 +506,8 @@ class TripPlanResult:
     stops : list of Stop
     legs : list of LegTable
     simulations : list of SimulationResult
-        The plan's legs re-simulated from their planned departure SOCs.
+        The plan re-simulated, one drive per stretch between stops
+        (:meth:`Itinerary.stretches`), each from its planned departure SOC.
     charge_checks : list of dict
         Per charge: the tabulated and the time-integrated duration [s] and energy [Wh].
     """
@@ -483,6 +528,9 @@ class TripPlanResult:
     rule: Itinerary | None
     fixed: Itinerary | None
     simulations: list[SimulationResult] = field(default_factory=list)
+    #: the baselines re-simulated the same way (empty where a baseline cannot finish)
+    rule_simulations: list[SimulationResult] = field(default_factory=list)
+    fixed_simulations: list[SimulationResult] = field(default_factory=list)
     charge_checks: list[dict] = field(default_factory=list)
     solve_time_s: float = 0.0
     tightened: int = 0
@@ -517,16 +565,17 @@ class TripPlanResult:
         return pd.DataFrame(rows)
 
     def timeseries(self) -> pd.DataFrame:
-        """The re-simulated plan, legs joined with charging in between: trip time,
-        distance along the route, speed, SOC, battery power, and what is happening."""
+        """The re-simulated plan, stretches joined with the charging between them: trip
+        time, position along the route, speed, SOC, battery power, and the activity."""
         parts, t0, it = [], 0.0, self.plan
-        for i, sim in enumerate(self.simulations):
+        stretches = it.stretches() if it is not None else []
+        for (first, last), sim in zip(stretches, self.simulations, strict=True):
             ts = sim.timeseries
             parts.append(
                 pd.DataFrame(
                     {
                         "trip_time_s": t0 + ts["time_s"].to_numpy(),
-                        "position_m": self.legs[i].start_m + ts["distance_m"].to_numpy(),
+                        "position_m": self.stops[first].position_m + ts["distance_m"].to_numpy(),
                         "speed_mps": ts["speed_mps"].to_numpy(),
                         "soc": ts["soc"].to_numpy(),
                         "battery_power_w": ts["battery_power_w"].to_numpy(),
@@ -535,16 +584,15 @@ class TripPlanResult:
                 )
             )
             t0 += float(ts["time_s"].iloc[-1])
-            nxt = i + 1  # the stop this leg arrives at; a charge there comes next
-            stay = float(it.charge_s[nxt] + it.overhead_s[nxt]) if nxt < len(self.legs) else 0.0
-            if stay > 0:
+            if last < len(self.legs):  # a charging stop follows
+                stay = float(it.charge_s[last] + it.overhead_s[last])
                 parts.append(
                     pd.DataFrame(
                         {
                             "trip_time_s": [t0, t0 + stay],
-                            "position_m": [self.legs[i].end_m] * 2,
+                            "position_m": [self.stops[last].position_m] * 2,
                             "speed_mps": [0.0, 0.0],
-                            "soc": [float(ts["soc"].iloc[-1]), float(it.departure_soc[nxt])],
+                            "soc": [float(ts["soc"].iloc[-1]), float(it.departure_soc[last])],
                             "battery_power_w": [math.nan, math.nan],
                             "activity": "charging",
                         }
@@ -656,35 +704,91 @@ def _stops_of(route: Route) -> list[Stop]:
     ]
 
 
-def _rule_plan(
-    stops, legs, charges, soc0, reserve, max_charge, target, cruise_k
-) -> Itinerary | None:
-    """Drive at one tabulated speed; at a charger, charge only if the next stop is out of
-    reach with the reserve: to ``target`` (``None``: just what the next leg needs),
-    more if that is not enough."""
+def _rule_plan(stops, legs, charges, soc0, reserve, max_charge, target, cruise_k):
+    """Drive at one tabulated speed per leg; at a charger stop only if the next stop is
+    out of reach with the reserve, and charge to ``target`` (``None``: just what the next
+    leg needs), more if that is not enough. None when it cannot finish."""
     grid = np.linspace(0.0, 1.0, 2001)
-    dep, speeds = [], []
+    n = len(legs)
+    stopped, dep, speeds = [True], [soc0], []
     soc = soc0
     for i, leg in enumerate(legs):
         k = cruise_k(leg)
-        if not math.isfinite(leg.time_s[k]):
+        if not leg.feasible[k]:
             return None
-        # the least departure SOC that keeps the reserve on the way and on arrival
-        ok = (grid - leg.drop(k, grid) >= reserve) & (grid - leg.peak(k, grid) >= reserve)
-        if not ok.any():
-            return None
-        need = float(grid[np.argmax(ok)])
-        d = soc
-        if soc < need - 1e-12:
-            if charges[i] is None:
-                return None
-            d = min(max(need, target) if target is not None else need, max_charge)
-            if d < need - 1e-12:
-                return None
-        dep.append(d)
-        speeds.append(float(leg.speeds_mps[k]))
-        soc = d - float(leg.drop(k, d))
-    return _evaluate(stops, legs, charges, soc0, dep, speeds)
+        v = float(leg.speeds_mps[k])
+        speeds.append(v)
+        end = i == n - 1
+
+        def need(stop_start, leg=leg, k=k, end=end):
+            """The least departure SOC that keeps the reserve on the way and on arrival."""
+            ds, de = leg.stop_drop[k]
+            drop = np.interp(grid, leg.start_soc, leg.soc_drop[k]) + stop_start * ds + end * de
+            peak = np.interp(grid, leg.start_soc, leg.peak_drop[k]) + stop_start * max(ds, 0.0)
+            ok = grid - np.maximum(drop, peak) >= reserve
+            return float(grid[int(np.argmax(ok))]) if ok.any() else math.inf
+
+        if i > 0:
+            if soc < need(False) - 1e-12:  # out of reach: stop here (arrival recomputed)
+                if charges[i] is None:
+                    return None
+                stopped[-1] = True
+                soc = _evaluate(stops, legs[:i], charges, soc0, stopped, dep, speeds[:-1])
+                soc = soc.arrival_soc[-1]
+                want = need(True)
+                d = min(max(want, target) if target is not None else want, max_charge)
+                if d < want - 1e-12 or not math.isfinite(want):
+                    return None
+                dep.append(d)
+            else:
+                dep.append(soc)
+            stopped.append(False)
+        else:
+            stopped.append(False)
+        _, drop, _ = leg.cost(v, dep[-1], bool(stopped[i]), end)
+        soc = dep[-1] - drop
+    stopped[-1] = True
+    it = _evaluate(stops, legs, charges, soc0, stopped, dep, speeds)
+    return it if _feasible(it, legs, reserve, np.zeros(n)) else None
+
+
+def _resimulate(vehicle, route, stops, it: Itinerary | None) -> list[SimulationResult]:
+    """Every stretch between stops of an itinerary simulated from its departure SOC (the
+    legs joined at their cruise speeds, at rest only where the car stops)."""
+    if it is None:
+        return []
+    out = []
+    for first, last in it.stretches():
+        caps = [
+            (stops[i].position_m, stops[i + 1].position_m, float(it.cruise_mps[i]))
+            for i in range(first, last)
+        ]
+        cycle = drive(route, stops[first].position_m, stops[last].position_m, caps)
+        out.append(_run(vehicle, cycle, it.departure_soc[first]))
+    return out
+
+
+def _unreachable(stops, legs, charges, soc0, reserve, max_charge) -> str:
+    """Which leg no plan can drive: the first whose least SOC need (at its slowest speed,
+    stopping at both ends) exceeds what the stop before it can give."""
+    have = soc0
+    for i, leg in enumerate(legs):
+        have = max_charge if charges[i] is not None else have
+        k = int(np.argmin(np.where(leg.feasible, leg.speeds_mps, np.inf)))
+        if not leg.feasible[k]:
+            use = math.inf
+        else:
+            _, drop, peak = leg.cost(float(leg.speeds_mps[k]), have, True, True)
+            use = max(drop, peak)
+        if have - use < reserve - 1e-9:
+            return (
+                f"leg {i + 1} ({stops[i].name} at {m_to_km(leg.start_m):.0f} km to "
+                f"{stops[i + 1].name} at {m_to_km(leg.end_m):.0f} km) is out of reach: even at "
+                f"{mps_to_kmh(leg.speeds_mps.min()):.0f} km/h, leaving with {have * 100:.0f} % "
+                f"SOC it would arrive below the {reserve * 100:.0f} % reserve"
+            )
+        have -= use
+    return "no charging plan reaches the destination with the reserve"
 
 
 def plan_trip(
@@ -704,7 +808,7 @@ def plan_trip(
     vehicle : Vehicle or str
         With a ``[charging]`` table.
     route : Route or str
-        With ``[[charger]]`` entries (none are needed if one charge suffices).
+        With ``[[charger]]`` entries (none are needed when the battery suffices).
     reserve_soc : float
         SOC kept on arrival at every charger and at the destination [-].
     max_charge_soc : float
@@ -713,6 +817,13 @@ def plan_trip(
         SOC at the start (default: the vehicle's ``initial_soc``) [-].
     max_speed_kmh : float, optional
         The driver's maximum speed (default: the posted limits) [km/h].
+    progress : callable, optional
+        Called with a short line per phase of the planning.
+
+    Raises
+    ------
+    InfeasibleError
+        No charging plan reaches the destination; the message names the leg.
     """
     from evplan.ocp.inputs import as_route, as_vehicle
 
@@ -734,47 +845,28 @@ def plan_trip(
         hi=b.max_soc,
     )
     top = max([v for _, _, v in route.limits] + [route.default_limit_mps])
-    v_max = (
-        top
-        if max_speed_kmh is None
-        else kmh_to_mps(number(max_speed_kmh, "max_speed_kmh", lo=30.0, hi=250.0, unit="km/h"))
-    )
-    speeds = sorted({min(kmh_to_mps(k), v_max) for k in CRUISE_SPEEDS_KMH} | {v_max})
-    speeds = np.array([v for v in speeds if v <= v_max + 1e-9])
+    v_max = top
+    if max_speed_kmh is not None:
+        v_max = kmh_to_mps(number(max_speed_kmh, "max_speed_kmh", lo=30.0, hi=250.0, unit="km/h"))
+    speeds = sorted({min(kmh_to_mps(k), v_max) for k in CRUISE_SPEEDS_KMH} | {min(v_max, top)})
+    speeds = np.array(speeds)
     say = progress or (lambda _m: None)
     stops = _stops_of(route)
     say(f"tabulating {len(stops) - 1} legs at {speeds.size} cruise speeds")
     legs = leg_tables(vehicle, route, [s.position_m for s in stops], speeds)
     charges = [charge_time_table(vehicle, s.charger) if s.charger else None for s in stops[:-1]]
-    say("dynamic program over chargers and SOC")
-    margins = np.zeros(len(legs))
-    dp_total, deps, cruise = _dp(stops, legs, charges, soc0, reserve, max_charge, margins)
-    k_limit = lambda leg: int(np.argmax(leg.speeds_mps))  # noqa: E731 - the top speed
+    k_limit = lambda leg: int(np.argmax(np.where(leg.feasible, leg.speeds_mps, -1)))  # noqa: E731
     k_fixed = lambda leg: int(np.argmin(np.abs(leg.speeds_mps - kmh_to_mps(FIXED_CRUISE_KMH))))  # noqa: E731
     rule = _rule_plan(stops, legs, charges, soc0, reserve, max_charge, RULE_CHARGE_SOC, k_limit)
     fixed = _rule_plan(stops, legs, charges, soc0, reserve, max_charge, None, k_fixed)
-    base = {
-        "vehicle": vehicle,
-        "route": route,
-        "reserve_soc": reserve,
-        "max_charge_soc": max_charge,
-        "initial_soc": soc0,
-        "max_speed_mps": float(v_max),
-        "stops": stops,
-        "legs": legs,
-        "rule": rule,
-        "fixed": fixed,
-    }
+    say("dynamic program over chargers, SOC and cruise speeds")
+    margins = np.zeros(len(legs))
+    dp_total, stopped, deps, cruise = _dp(stops, legs, charges, soc0, reserve, max_charge, margins)
     if not math.isfinite(dp_total):
         raise InfeasibleError(_unreachable(stops, legs, charges, soc0, reserve, max_charge))
-    dp_plan = _evaluate(stops, legs, charges, soc0, deps, cruise)
-    v_hi = [float(leg.speeds_mps[np.isfinite(leg.time_s)].max()) for leg in legs]
+    dp_plan = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
     tightened = 0
-    for _ in range(4):  # re-simulate; tighten a leg that breaks the reserve, and again
-        if tightened:
-            total, deps, cruise = _dp(stops, legs, charges, soc0, reserve, max_charge, margins)
-            if not math.isfinite(total):
-                break
+    while True:  # re-simulate; a stretch below the reserve gets a margin, and again
         d2, c2 = _refine(
             stops,
             legs,
@@ -782,85 +874,76 @@ def plan_trip(
             soc0,
             reserve,
             max_charge,
+            stopped,
             deps,
             cruise,
-            speeds.min(),
-            v_hi,
+            float(speeds.min()),
             margins,
         )
-        plan = _evaluate(stops, legs, charges, soc0, d2, c2)
-        sims = [
-            _run(
-                vehicle,
-                leg_drive(route, leg.start_m, leg.end_m, plan.cruise_mps[i]),
-                plan.departure_soc[i],
-            )
-            for i, leg in enumerate(legs)
-        ]
+        plan = _evaluate(stops, legs, charges, soc0, stopped, d2, c2)
+        say(f"re-simulating the plan ({plan.stops_made} charging stops)")
+        sims = _resimulate(vehicle, route, stops, plan)
         short = [reserve - float(s.timeseries["soc"].min()) for s in sims]
-        if max(short) <= 1e-6:
+        if max(short) <= 1e-6 or tightened >= MAX_TIGHTENINGS:
             break
-        for i, sh in enumerate(short):
+        for (first, last), sh in zip(plan.stretches(), short, strict=True):
             if sh > 1e-6:
-                margins[i] += sh + 1e-4
+                margins[first:last] += sh + 1e-4
         tightened += 1
+        total, stopped2, deps2, cruise2 = _dp(
+            stops, legs, charges, soc0, reserve, max_charge, margins
+        )
+        if not math.isfinite(total):
+            break
+        stopped, deps, cruise = stopped2, deps2, cruise2
     success = max(short) <= 1e-6
     checks = []
     for i, st in enumerate(stops[:-1]):
         if st.charger is not None and plan.charge_s[i] > 0:
-            t_int, e_int = integrate_charge(
-                vehicle, st.charger, plan.arrival_soc[i], plan.departure_soc[i]
-            )
+            a, d = float(plan.arrival_soc[i]), float(plan.departure_soc[i])
+            t_int, e_int = integrate_charge(vehicle, st.charger, a, d)
             checks.append(
                 {
                     "stop": st.name,
-                    "from_soc": float(plan.arrival_soc[i]),
-                    "to_soc": float(plan.departure_soc[i]),
+                    "from_soc": a,
+                    "to_soc": d,
                     "table_s": float(plan.charge_s[i]),
                     "integrated_s": t_int,
-                    "table_wh": charges[i].energy_wh(plan.arrival_soc[i], plan.departure_soc[i]),
+                    "table_wh": charges[i].energy_wh(a, d),
                     "integrated_wh": e_int,
                 }
             )
-    msg = (
-        ""
-        if success
-        else (
-            f"the re-simulated plan falls {max(short) * 100:.2f} %-pt below the reserve on leg "
-            f"{int(np.argmax(short)) + 1} after {tightened} tightenings"
+    msg = ""
+    if not success:
+        worst = int(np.argmax(short))
+        first, last = plan.stretches()[worst]
+        msg = (
+            f"the re-simulated plan falls {max(short) * 100:.2f} %-pt below the reserve "
+            f"between {stops[first].name} and {stops[last].name} after {tightened} tightenings"
         )
-    )
     return TripPlanResult(
         success=success,
         message=msg,
+        vehicle=vehicle,
+        route=route,
+        reserve_soc=reserve,
+        max_charge_soc=max_charge,
+        initial_soc=soc0,
+        max_speed_mps=float(min(v_max, top)),
+        stops=stops,
+        legs=legs,
         plan=plan,
         dp=dp_plan,
         dp_total_s=dp_total,
+        rule=rule,
+        fixed=fixed,
         simulations=sims,
+        rule_simulations=_resimulate(vehicle, route, stops, rule),
+        fixed_simulations=_resimulate(vehicle, route, stops, fixed),
         charge_checks=checks,
         solve_time_s=time.perf_counter() - t_start,
         tightened=tightened,
-        **base,
     )
 
 
-def _unreachable(stops, legs, charges, soc0, reserve, max_charge) -> str:
-    """Which leg no plan can drive: the first whose least SOC need (at its slowest speed)
-    exceeds what the stop before it can give."""
-    have = soc0
-    for i, leg in enumerate(legs):
-        have = max_charge if charges[i] is not None else have
-        k = int(np.argmin(leg.speeds_mps))
-        use = max(float(leg.drop(k, have)), float(leg.peak(k, have)))
-        if have - use < reserve - 1e-9:
-            return (
-                f"leg {i + 1} ({stops[i].name} at {m_to_km(leg.start_m):.0f} km to "
-                f"{stops[i + 1].name} at {m_to_km(leg.end_m):.0f} km) is out of reach: even at "
-                f"{mps_to_kmh(leg.speeds_mps[k]):.0f} km/h, leaving with {have * 100:.0f} % it "
-                f"would arrive below the {reserve * 100:.0f} % reserve"
-            )
-        have -= float(leg.drop(k, have))
-    return "no charging plan reaches the destination with the reserve"
-
-
-__all__ = ["TripPlanResult", "leg_drive", "plan_trip"]
+__all__ = ["TripPlanResult", "drive", "plan_trip"]
