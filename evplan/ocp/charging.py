@@ -39,6 +39,7 @@ import math
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 import pandas as pd
@@ -48,6 +49,7 @@ from evplan.errors import InfeasibleError, InputError
 from evplan.model.equations import BATTERY_OUTPUTS, model_functions
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
+from evplan.ocp.result import PlanResult, clean
 from evplan.routes.route import Charger, Route
 from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh, w_to_kw
 from evplan.validate import number
@@ -492,8 +494,8 @@ def _feasible(it: Itinerary, legs, reserve, margins) -> bool:
     return True
 
 
-@dataclass
-class TripPlanResult:
+@dataclass(eq=False)
+class TripPlanResult(PlanResult):
     """A trip across charges: the plan, its baselines and its re-simulation.
 
     Attributes
@@ -535,7 +537,7 @@ class TripPlanResult:
     solve_time_s: float = 0.0
     tightened: int = 0
 
-    FILES = ("plan.csv", "timeseries.csv", "summary.json")
+    FILES: ClassVar[tuple[str, ...]] = ("plan.csv", "timeseries.csv", "summary.json")
 
     # ---------------------------------------------------------------- data
     def plan_table(self, it: Itinerary | None = None) -> pd.DataFrame:
@@ -602,8 +604,6 @@ class TripPlanResult:
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
     def summary(self) -> dict:
-        from evplan.ocp.result import clean
-
         def brief(it: Itinerary | None):
             if it is None:
                 return None
