@@ -144,6 +144,11 @@ def s_to_h(x: ArrayLike) -> ArrayLike:
     return x / S_PER_H
 
 
+def h_to_s(x: ArrayLike) -> ArrayLike:
+    """Convert h to s."""
+    return x * S_PER_H
+
+
 def ohm_to_mohm(x: ArrayLike) -> ArrayLike:
     """Convert Ω to mΩ."""
     return x * MOHM_PER_OHM

@@ -5,6 +5,7 @@ bound, the baselines and its own re-simulation, and the errors a user can make."
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 
@@ -234,3 +235,24 @@ def test_other_routes_stay_within_the_bound(chargers, limits):
     route = _route(380.0, chargers, limits=limits, hills=120.0, name="other")
     res = plan_trip("fastsim_renault_zoe_ze50_2022", route)
     _check_plan(res, res.reserve_soc)
+
+
+def test_the_least_energy_plan_arrives_in_time_and_uses_less_than_the_fastest():
+    """The Lagrangian search: the plan keeps the latest arrival, uses no more energy than
+    the fastest plan, and the time-energy front trades one for the other monotonically."""
+    route = _route(260.0, [(80.0, 50.0), (150.0, 150.0), (205.0, 75.0)], name="two_day")
+    fast = plan_trip(LEAF, route)
+    latest = fast.plan.total_time_s + 1200.0
+    slow = plan_trip(LEAF, route, objective="energy", latest_arrival_s=latest)
+    assert slow.success
+    assert slow.plan.total_time_s <= latest + 1e-6
+    assert slow.plan.energy_wh < fast.plan.energy_wh
+    assert slow.summary()["resimulated_min_soc"] >= slow.reserve_soc - 1e-9
+    front = sorted(fast.front, key=lambda f: f["total_time_s"])
+    assert len(front) >= 3
+    energies = [f["energy_wh"] for f in front]
+    assert all(b <= a + 1e-6 for a, b in itertools.pairwise(energies))
+    with pytest.raises(InfeasibleError, match="latest arrival"):
+        plan_trip(LEAF, route, latest_arrival_s=0.5 * fast.plan.total_time_s)
+    with pytest.raises(InputError, match="latest arrival"):
+        plan_trip(LEAF, route, objective="energy")

@@ -50,15 +50,33 @@ def add_parsers(sub) -> None:
         type=common.number_type(lo=30.0, hi=250.0),
         help="the driver's maximum speed [km/h] (default: the posted limits)",
     )
+    tp.add_argument(
+        "--objective",
+        choices=["time", "energy"],
+        default="time",
+        help="least total time (default), or least driving energy arriving by --latest-arrival-h",
+    )
+    tp.add_argument(
+        "--latest-arrival-h",
+        type=common.number_type(lo=0.0, lo_open=True, hi=720.0),
+        help="the latest arrival, as the trip's total time [h] (needed with --objective energy)",
+    )
     tp.add_argument("--out", help="output folder")
     tp.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     tp.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from evplan.errors import InputError
     from evplan.ocp.charging import TripPlanResult, plan_trip
     from evplan.reports.trip import write_trip_report
+    from evplan.units import h_to_s
 
+    if args.objective == "energy" and args.latest_arrival_h is None:
+        raise InputError(
+            "--objective energy needs --latest-arrival-h (without a latest arrival the "
+            "slowest drive uses the least energy)"
+        )
     out = common.plan_outputs(args, TripPlanResult, "trip.pdf")
     res = plan_trip(
         args.vehicle,
@@ -67,6 +85,8 @@ def run(args) -> int:
         max_charge_soc=args.max_charge_soc,
         initial_soc=args.initial_soc,
         max_speed_kmh=args.max_speed_kmh,
+        objective=args.objective,
+        latest_arrival_s=None if args.latest_arrival_h is None else h_to_s(args.latest_arrival_h),
         progress=common.say(args),
     )
     return common.deliver(out, res, ("trip.pdf", lambda p: write_trip_report(res, p)))

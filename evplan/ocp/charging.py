@@ -51,7 +51,7 @@ from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.result import PlanResult, clean
 from evplan.routes.route import Charger, Route
-from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh, w_to_kw
+from evplan.units import kmh_to_mps, m_to_km, mps_to_kmh, w_to_kw, wh_to_kwh
 from evplan.validate import number
 
 #: Cruise speeds a leg is tabulated at [km/h] (capped by the driver's maximum).
@@ -144,6 +144,16 @@ class LegTable:
     peak_drop: np.ndarray  # (K, S)
     stop_time_s: np.ndarray  # (K, 2)
     stop_drop: np.ndarray  # (K, 2)
+    energy_wh: np.ndarray  # (K,) at the battery terminals, driving through
+    stop_energy_wh: np.ndarray  # (K, 2)
+
+    def energy(self, v: float, stop_start: bool, stop_end: bool) -> float:
+        """Energy at the battery terminals at cruise speed ``v`` [Wh] (linear in ``v``)."""
+        ok = self.feasible
+        sp = self.speeds_mps[ok]
+        e = np.interp(v, sp, self.energy_wh[ok])
+        e += stop_start * np.interp(v, sp, self.stop_energy_wh[ok, 0])
+        return float(e + stop_end * np.interp(v, sp, self.stop_energy_wh[ok, 1]))
 
     @property
     def feasible(self) -> np.ndarray:
@@ -181,6 +191,7 @@ def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps)
         times = np.full(k_n, np.inf)
         drops, peaks = np.full((k_n, starts.size), 2.0), np.full((k_n, starts.size), 2.0)
         stop_t, stop_d = np.zeros((k_n, 2)), np.zeros((k_n, 2))
+        energy, stop_e = np.full(k_n, np.inf), np.zeros((k_n, 2))
         for k, v in enumerate(speeds_mps):
             caps = [(a, e, v)]
             through = drive(route, a, e, caps, rest_start=at_start, rest_end=at_end)
@@ -194,6 +205,7 @@ def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps)
                 times[k] = r.summary["duration_s"]
                 if j == mid:
                     base = r.summary
+                    energy[k] = base["battery_energy_wh"]
             if base is None:
                 times[k] = np.inf
                 continue
@@ -205,11 +217,9 @@ def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps)
                 r = _run(vehicle, drive(route, a, e, caps, **kw), starts[mid]).summary
                 stop_t[k, end] = r["duration_s"] - base["duration_s"]
                 stop_d[k, end] = r["soc_drop"] - base["soc_drop"]
-        out.append(
-            LegTable(
-                a, e, np.asarray(speeds_mps, float), times, starts, drops, peaks, stop_t, stop_d
-            )
-        )
+                stop_e[k, end] = r["battery_energy_wh"] - base["battery_energy_wh"]
+        sp = np.asarray(speeds_mps, float)
+        out.append(LegTable(a, e, sp, times, starts, drops, peaks, stop_t, stop_d, energy, stop_e))
     return out
 
 
@@ -309,6 +319,12 @@ class Itinerary:
     overhead_s: np.ndarray
     cruise_mps: np.ndarray  # per leg
     leg_time_s: np.ndarray
+    leg_energy_wh: np.ndarray  # at the battery terminals
+
+    @property
+    def energy_wh(self) -> float:
+        """Energy of the driving at the battery terminals [Wh]."""
+        return float(self.leg_energy_wh.sum())
 
     @property
     def total_time_s(self) -> float:
@@ -330,7 +346,7 @@ def _evaluate(stops, legs, charges, soc0, stopped, departure, cruise) -> Itinera
     n = len(legs)
     stopped = np.asarray(stopped, dtype=bool).copy()
     stopped[[0, n]] = True
-    dep, chg, ovh, lt = np.zeros(n), np.zeros(n), np.zeros(n), np.zeros(n)
+    dep, chg, ovh, lt, en = (np.zeros(n) for _ in range(5))
     arrival = np.zeros(n + 1)
     arrival[0] = soc0
     for i, leg in enumerate(legs):
@@ -341,15 +357,18 @@ def _evaluate(stops, legs, charges, soc0, stopped, departure, cruise) -> Itinera
             chg[i], ovh[i] = charges[i].duration_s(a, d), stops[i].charger.overhead_s
         t, drop, _ = leg.cost(cruise[i], d, bool(stopped[i]), bool(stopped[i + 1]))
         dep[i], lt[i] = d, t
+        en[i] = leg.energy(cruise[i], bool(stopped[i]), bool(stopped[i + 1]))
         arrival[i + 1] = d - drop
-    return Itinerary(stopped, arrival, dep, chg, ovh, np.asarray(cruise, float), lt)
+    return Itinerary(stopped, arrival, dep, chg, ovh, np.asarray(cruise, float), lt, en)
 
 
-def _dp(stops, legs, charges, soc0, reserve, max_charge, margins):
+def _dp(stops, legs, charges, soc0, reserve, max_charge, margins, lam: float = 0.0):
     """The least total time over (stop, SOC grid, stopped there) × the tabulated speeds;
     returns the time, where it stops, the departure SOCs and the cruise speeds. Arrival
     SOCs round down to the grid; ``margins`` raise the reserve of single legs (after a
-    re-simulation fell short)."""
+    re-simulation fell short). With ``lam`` [s/Wh] > 0 the DP minimises time + lam ·
+    driving energy (the Lagrangian of the least energy for a given arrival time); the
+    returned value is then that weighted sum."""
     grid = np.round(np.arange(0.0, 1.0 + SOC_STEP / 2, SOC_STEP), 10)
     n, n_legs = grid.size, len(legs)
 
@@ -376,6 +395,9 @@ def _dp(stops, legs, charges, soc0, reserve, max_charge, margins):
                     if arrive[end] is None:
                         continue
                     t = leg.time_s[k] + r * leg.stop_time_s[k, 0] + end * leg.stop_time_s[k, 1]
+                    if lam:
+                        e_k = leg.energy_wh[k] + r * leg.stop_energy_wh[k, 0]
+                        t = t + lam * (e_k + end * leg.stop_energy_wh[k, 1])
                     drop = drop_k + r * leg.stop_drop[k, 0] + end * leg.stop_drop[k, 1]
                     peak = np.maximum(peak_k + r * max(leg.stop_drop[k, 0], 0.0), drop)
                     arr = grid - drop
@@ -421,16 +443,31 @@ def _dp(stops, legs, charges, soc0, reserve, max_charge, margins):
     return total, stopped, deps, speeds
 
 
-def _refine(stops, legs, charges, soc0, reserve, max_charge, stopped, deps, speeds, v_lo, margins):
+def _refine(
+    stops,
+    legs,
+    charges,
+    soc0,
+    reserve,
+    max_charge,
+    stopped,
+    deps,
+    speeds,
+    v_lo,
+    margins,
+    lam: float = 0.0,
+    t_max: float | None = None,
+):
     """The DP's plan refined continuously, its stops kept: cruise speeds per leg and
-    charge targets (IPOPT on the interpolated tables); never slower than its start."""
+    charge targets (IPOPT on the interpolated tables), minimising time + ``lam`` ·
+    energy within ``t_max``; accepted only when no worse than its start."""
     import casadi as ca
 
     start = _evaluate(stops, legs, charges, soc0, stopped, deps, speeds)
     opti = ca.Opti()
     n = len(legs)
     v, d = opti.variable(n), opti.variable(n)
-    total, soc = 0, soc0
+    total, energy, soc = 0, 0, soc0
     for i, leg in enumerate(legs):
         ok = leg.feasible
         sp = leg.speeds_mps[ok]
@@ -463,12 +500,17 @@ def _refine(stops, legs, charges, soc0, reserve, max_charge, stopped, deps, spee
         if end:
             t += lin("te", leg.stop_time_s[ok, 1])(v[i])
             drop += lin("de", leg.stop_drop[ok, 1])(v[i])
+        e = lin("e", leg.energy_wh[ok])(v[i])
+        e += r * lin("es", leg.stop_energy_wh[ok, 0])(v[i])
+        energy += e + end * lin("ee", leg.stop_energy_wh[ok, 1])(v[i])
         total += t
         floor = reserve + margins[i]
         opti.subject_to(dep - peak >= floor)
         soc = dep - drop
         opti.subject_to(soc >= floor)
-    opti.minimize(total)
+    if t_max is not None:
+        opti.subject_to(total <= t_max)
+    opti.minimize(total + lam * energy)
     opti.set_initial(v, start.cruise_mps)
     opti.set_initial(d, start.departure_soc)
     opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 500})
@@ -478,8 +520,13 @@ def _refine(stops, legs, charges, soc0, reserve, max_charge, stopped, deps, spee
         return deps, speeds
     vv, dd = list(np.atleast_1d(sol.value(v))), list(np.atleast_1d(sol.value(d)))
     refined = _evaluate(stops, legs, charges, soc0, stopped, dd, vv)
-    faster = refined.total_time_s <= start.total_time_s + 1e-6
-    if faster and _feasible(refined, legs, reserve, margins):
+
+    def score(it):
+        return it.total_time_s + lam * it.energy_wh
+
+    better = score(refined) <= score(start) + 1e-6
+    in_time = t_max is None or refined.total_time_s <= t_max + 1e-6
+    if better and in_time and _feasible(refined, legs, reserve, margins):
         return dd, vv
     return deps, speeds
 
@@ -536,6 +583,12 @@ class TripPlanResult(PlanResult):
     charge_checks: list[dict] = field(default_factory=list)
     solve_time_s: float = 0.0
     tightened: int = 0
+    objective: str = "time"
+    latest_arrival_s: float | None = None
+    #: the Lagrangian weight of the energy objective (0: least time) [s/Wh]
+    energy_weight_s_per_wh: float = 0.0
+    #: the time-energy trade-off (DP plans), one dict per point
+    front: list[dict] = field(default_factory=list)
 
     FILES: ClassVar[tuple[str, ...]] = ("plan.csv", "timeseries.csv", "summary.json")
 
@@ -614,6 +667,7 @@ class TripPlanResult(PlanResult):
                 "overhead_s": float(it.overhead_s.sum()),
                 "charging_stops": it.stops_made,
                 "arrival_soc": float(it.arrival_soc[-1]),
+                "driving_energy_wh": it.energy_wh,
             }
 
         plan = brief(self.plan) if self.plan is not None else None
@@ -628,8 +682,13 @@ class TripPlanResult(PlanResult):
             "reserve_soc": self.reserve_soc,
             "max_charge_soc": self.max_charge_soc,
             "max_speed_mps": self.max_speed_mps,
+            "objective": self.objective,
+            "latest_arrival_s": self.latest_arrival_s,
+            "energy_weight_s_per_wh": self.energy_weight_s_per_wh,
             "plan": plan,
-            "dp_bound_total_time_s": self.dp_total_s,
+            "dp_bound_total_time_s": self.dp.total_time_s if self.dp is not None else None,
+            "dp_bound_energy_wh": self.dp.energy_wh if self.dp is not None else None,
+            "time_energy_front": self.front,
             "rule_planner": brief(self.rule),
             "fixed_cruise_100kmh": brief(self.fixed),
             "saving_vs_rule_s": (
@@ -671,11 +730,16 @@ class TripPlanResult(PlanResult):
             h, m = divmod(round(s / 60), 60)
             return f"{h} h {m:02d} min"
 
+        kwh = wh_to_kwh(p.energy_wh)
+        goal = "least time" if self.objective == "time" else "least energy"
+        if self.latest_arrival_s is not None:
+            goal += f", arriving within {hm(self.latest_arrival_s)}"
         lines = [
             f"trip {self.route.name} ({m_to_km(self.route.length_m):.0f} km) for "
-            f"{self.vehicle.name}: {hm(p.total_time_s)} (driving {hm(p.leg_time_s.sum())}, "
-            f"charging {hm(p.charge_s.sum())} at {p.stops_made} stops, overhead "
-            f"{hm(p.overhead_s.sum())}); arrival SOC {p.arrival_soc[-1] * 100:.1f} %",
+            f"{self.vehicle.name} ({goal}): {hm(p.total_time_s)} (driving "
+            f"{hm(p.leg_time_s.sum())}, charging {hm(p.charge_s.sum())} at {p.stops_made} "
+            f"stops, overhead {hm(p.overhead_s.sum())}); driving energy {kwh:.1f} kWh; "
+            f"arrival SOC {p.arrival_soc[-1] * 100:.1f} %",
         ]
         for i, st in enumerate(self.stops[1:-1], start=1):
             if p.charge_s[i] > 0:
@@ -684,15 +748,23 @@ class TripPlanResult(PlanResult):
                     f"{p.arrival_soc[i] * 100:.0f} -> {p.departure_soc[i] * 100:.0f} % in "
                     f"{p.charge_s[i] / 60:.1f} min"
                 )
-        lines.append(f"dynamic-program bound: {hm(self.dp_total_s)}")
+        d = self.dp
+        lines.append(
+            f"dynamic-program plan (the bound): {hm(d.total_time_s)}, "
+            f"{wh_to_kwh(d.energy_wh):.1f} kWh"
+        )
         for name, it in (("rule planner", self.rule), ("fixed 100 km/h", self.fixed)):
             if it is None:
                 lines.append(f"{name}: cannot finish the trip")
-            else:
-                lines.append(
-                    f"{name}: {hm(it.total_time_s)} ({it.stops_made} stops); the plan is "
-                    f"{(it.total_time_s - p.total_time_s) / 60:.1f} min faster"
-                )
+                continue
+            dt = (it.total_time_s - p.total_time_s) / 60
+            de = wh_to_kwh(it.energy_wh - p.energy_wh)
+            lines.append(
+                f"{name}: {hm(it.total_time_s)}, {wh_to_kwh(it.energy_wh):.1f} kWh "
+                f"({it.stops_made} stops): the plan arrives {abs(dt):.1f} min "
+                f"{'sooner' if dt >= 0 else 'later'} and uses {abs(de):.1f} kWh "
+                f"{'less' if de >= 0 else 'more'}"
+            )
         return "\n".join(lines)
 
 
@@ -752,6 +824,66 @@ def _rule_plan(stops, legs, charges, soc0, reserve, max_charge, target, cruise_k
     return it if _feasible(it, legs, reserve, np.zeros(n)) else None
 
 
+def _hm(seconds: float) -> str:
+    h, m = divmod(round(seconds / 60), 60)
+    return f"{h} h {m:02d} min"
+
+
+def _energy_weight(args, margins, t_max: float):
+    """The weight λ [s/Wh] of the Lagrangian time + λ·energy whose DP plan uses the least
+    energy and still arrives by ``t_max`` (bisection: the plan's time grows with λ),
+    with that plan."""
+    stops, legs, charges, soc0 = args[:4]
+
+    def time_of(lam):
+        out = _dp(*args, margins, lam)
+        if not math.isfinite(out[0]):
+            return math.inf, out
+        it = _evaluate(stops, legs, charges, soc0, *out[1:])
+        return it.total_time_s, out
+
+    lo, best = 0.0, _dp(*args, margins, 0.0)
+    hi = 0.01
+    while time_of(hi)[0] <= t_max and hi < 1e3:  # widen until the plan is too slow
+        lo, hi = hi, 4 * hi
+    for _ in range(14):
+        mid = 0.5 * (lo + hi)
+        t, out = time_of(mid)
+        if t <= t_max:
+            lo, best = mid, out
+        else:
+            hi = mid
+    if lo == 0.0:
+        best = _dp(*args, margins, 0.0)
+    return lo, best
+
+
+def _front(args, margins, lam_max: float) -> list[dict]:
+    """The time-energy trade-off: the DP's plans of time + λ·energy for λ from 0 to
+    beyond ``lam_max`` (each the least-energy plan for its own arrival time)."""
+    stops, legs, charges, soc0 = args[:4]
+    lams = sorted({0.0, lam_max, *np.geomspace(0.005, 2.0, 6)})
+    out, seen = [], set()
+    for lam in lams:
+        total, stopped, deps, cruise = _dp(*args, margins, lam)
+        if not math.isfinite(total):
+            continue
+        it = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
+        key = (round(it.total_time_s), round(it.energy_wh))
+        if key in seen:
+            continue
+        seen.add(key)
+        out.append(
+            {
+                "weight_s_per_wh": float(lam),
+                "total_time_s": it.total_time_s,
+                "energy_wh": it.energy_wh,
+                "charging_stops": it.stops_made,
+            }
+        )
+    return out
+
+
 def _resimulate(vehicle, route, stops, it: Itinerary | None) -> list[SimulationResult]:
     """Every stretch between stops of an itinerary simulated from its departure SOC (the
     legs joined at their cruise speeds, at rest only where the car stops)."""
@@ -799,6 +931,8 @@ def plan_trip(
     max_charge_soc: float = DEFAULT_MAX_CHARGE_SOC,
     initial_soc: float | None = None,
     max_speed_kmh: float | None = None,
+    objective: str = "time",
+    latest_arrival_s: float | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> TripPlanResult:
     """Plan a trip across charges (see the module docstring).
@@ -817,13 +951,19 @@ def plan_trip(
         SOC at the start (default: the vehicle's ``initial_soc``) [-].
     max_speed_kmh : float, optional
         The driver's maximum speed (default: the posted limits) [km/h].
+    objective : {"time", "energy"}
+        The least total time (default), or the least driving energy at the battery
+        terminals that arrives by ``latest_arrival_s`` (required then).
+    latest_arrival_s : float, optional
+        The latest arrival, as the trip's total time (driving, charging, overheads) [s].
     progress : callable, optional
         Called with a short line per phase of the planning.
 
     Raises
     ------
     InfeasibleError
-        No charging plan reaches the destination; the message names the leg.
+        No charging plan reaches the destination (the message names the leg), or none
+        arrives by ``latest_arrival_s``.
     """
     from evplan.ocp.inputs import as_route, as_vehicle
 
@@ -834,6 +974,19 @@ def plan_trip(
             "the vehicle has no [charging] table: add dc_soc and dc_power_w (the DC power it "
             "accepts against SOC) to plan charging stops",
             source=vehicle.name,
+        )
+    if objective not in ("time", "energy"):
+        raise InputError(
+            f"objective must be 'time' or 'energy', got {objective!r}", source="objective"
+        )
+    t_max = None
+    if latest_arrival_s is not None:
+        t_max = number(latest_arrival_s, "latest_arrival_s", lo=0.0, lo_open=True, hi=30 * 86400.0)
+    elif objective == "energy":
+        raise InputError(
+            "the least-energy plan needs a latest arrival (latest_arrival_s): without one "
+            "the slowest drive wins",
+            source="latest_arrival_s",
         )
     b = vehicle.battery
     reserve = number(reserve_soc, "reserve_soc", lo=b.min_soc, hi=0.9)
@@ -861,9 +1014,21 @@ def plan_trip(
     fixed = _rule_plan(stops, legs, charges, soc0, reserve, max_charge, None, k_fixed)
     say("dynamic program over chargers, SOC and cruise speeds")
     margins = np.zeros(len(legs))
-    dp_total, stopped, deps, cruise = _dp(stops, legs, charges, soc0, reserve, max_charge, margins)
+    args = (stops, legs, charges, soc0, reserve, max_charge)
+    dp_total, stopped, deps, cruise = _dp(*args, margins)
     if not math.isfinite(dp_total):
-        raise InfeasibleError(_unreachable(stops, legs, charges, soc0, reserve, max_charge))
+        raise InfeasibleError(_unreachable(*args))
+    fastest = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
+    if t_max is not None and fastest.total_time_s > t_max:
+        raise InfeasibleError(
+            f"no plan arrives by the latest arrival ({_hm(t_max)}): the fastest takes "
+            f"{_hm(fastest.total_time_s)}"
+        )
+    lam = 0.0
+    if objective == "energy":
+        say("searching the time-energy trade-off for the latest arrival")
+        lam, (dp_total, stopped, deps, cruise) = _energy_weight(args, margins, t_max)
+    front = _front(args, margins, lam)
     dp_plan = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
     tightened = 0
     while True:  # re-simulate; a stretch below the reserve gets a margin, and again
@@ -879,6 +1044,8 @@ def plan_trip(
             cruise,
             float(speeds.min()),
             margins,
+            lam,
+            t_max,
         )
         plan = _evaluate(stops, legs, charges, soc0, stopped, d2, c2)
         say(f"re-simulating the plan ({plan.stops_made} charging stops)")
@@ -890,9 +1057,7 @@ def plan_trip(
             if sh > 1e-6:
                 margins[first:last] += sh + 1e-4
         tightened += 1
-        total, stopped2, deps2, cruise2 = _dp(
-            stops, legs, charges, soc0, reserve, max_charge, margins
-        )
+        total, stopped2, deps2, cruise2 = _dp(*args, margins, lam)
         if not math.isfinite(total):
             break
         stopped, deps, cruise = stopped2, deps2, cruise2
@@ -934,7 +1099,7 @@ def plan_trip(
         legs=legs,
         plan=plan,
         dp=dp_plan,
-        dp_total_s=dp_total,
+        dp_total_s=dp_plan.total_time_s,
         rule=rule,
         fixed=fixed,
         simulations=sims,
@@ -943,6 +1108,10 @@ def plan_trip(
         charge_checks=checks,
         solve_time_s=time.perf_counter() - t_start,
         tightened=tightened,
+        objective=objective,
+        latest_arrival_s=t_max,
+        energy_weight_s_per_wh=lam,
+        front=front,
     )
 
 

@@ -45,10 +45,15 @@ def summary_page(res: TripPlanResult) -> Figure:
     gs = fig.add_gridspec(2, 1, height_ratios=[1.0, 1.0])
     vers = software_versions()
     s = res.summary()
+    goal = "the least total time" if res.objective == "time" else "the least driving energy"
+    if res.latest_arrival_s is not None:
+        goal += f", arriving within {_h(res.latest_arrival_s)}"
     lines = [
+        f"Objective: {goal}.",
         f"Total {_h(p.total_time_s)}: driving {_h(p.leg_time_s.sum())}, charging "
         f"{_h(p.charge_s.sum())} at {p.stops_made} stops, stop overhead "
-        f"{_h(p.overhead_s.sum())}. Arrival SOC {p.arrival_soc[-1] * 100:.1f} % (re-simulated "
+        f"{_h(p.overhead_s.sum())}; driving energy {p.energy_wh / 1000:.1f} kWh. Arrival SOC "
+        f"{p.arrival_soc[-1] * 100:.1f} % (re-simulated "
         f"{s['resimulated_arrival_soc'] * 100:.1f} %; lowest on the way "
         f"{s['resimulated_min_soc'] * 100:.1f} %, reserve {res.reserve_soc * 100:.0f} %).",
         f"Start SOC {res.initial_soc * 100:.0f} %, charging to at most "
@@ -56,18 +61,20 @@ def summary_page(res: TripPlanResult) -> Figure:
         f"{mps_to_kmh(res.max_speed_mps):.0f} km/h.",
         f"Bound: the dynamic program over (charger, SOC in {100 * 0.005:g} %-pt steps) and "
         f"{res.legs[0].speeds_mps.size} cruise speeds per leg takes {_h(res.dp_total_s)}; "
-        "the plan refines its choice continuously and is never slower.",
+        "the plan refines its choice continuously and is never worse.",
     ]
     for name, key in (("rule planner", "rule"), ("fixed 100 km/h cruise", "fixed")):
         it = getattr(res, key)
+        if it is None:
+            lines.append(f"Against the {name}: it cannot finish the trip.")
+            continue
+        dt = (it.total_time_s - p.total_time_s) / 60
+        de = (it.energy_wh - p.energy_wh) / 1000
         lines.append(
-            f"Against the {name}: "
-            + (
-                f"{_h(it.total_time_s)} with {it.stops_made} stops; the plan saves "
-                f"{(it.total_time_s - p.total_time_s) / 60:.1f} min."
-                if it is not None
-                else "it cannot finish the trip."
-            )
+            f"Against the {name}: {_h(it.total_time_s)}, {it.energy_wh / 1000:.1f} kWh, "
+            f"{it.stops_made} stops; the plan arrives {abs(dt):.1f} min "
+            f"{'sooner' if dt >= 0 else 'later'} and uses {abs(de):.1f} kWh "
+            f"{'less' if de >= 0 else 'more'}."
         )
     if res.route.synthetic:
         lines.append("The route is invented (synthetic): its chargers and hills are made up.")
@@ -198,6 +205,48 @@ def route_page(res: TripPlanResult) -> Figure:
     return fig
 
 
+def front_page(res: TripPlanResult) -> Figure:
+    """Total time against driving energy: the DP's trade-off, the plan, the baselines."""
+    fig = F.new_figure(F.A4_LANDSCAPE, title=f"{res.route.name}: total time against driving energy")
+    ax = fig.add_subplot()
+    front = sorted(res.front, key=lambda f: f["total_time_s"])
+    if front:
+        ax.plot(
+            [f["total_time_s"] / 3600 for f in front],
+            [f["energy_wh"] / 1000 for f in front],
+            "o-",
+            color="#9467bd",
+            label="least energy for each arrival time (dynamic program)",
+        )
+    for key, marker in (("plan", "*"), ("rule", "s"), ("fixed", "D")):
+        it = getattr(res, key)
+        if it is not None:
+            label, color = PLANS[key]
+            ax.plot(
+                [it.total_time_s / 3600],
+                [it.energy_wh / 1000],
+                marker,
+                ms=10 if key == "plan" else 7,
+                color=color,
+                label=label,
+            )
+    if res.latest_arrival_s is not None:
+        ax.axvline(res.latest_arrival_s / 3600, color="k", ls="--", lw=0.8)
+        ax.annotate(
+            "latest arrival",
+            (res.latest_arrival_s / 3600, 0.0),
+            xycoords=("data", "axes fraction"),
+            xytext=(3, 4),
+            textcoords="offset points",
+            fontsize=F.NOTE_PT,
+        )
+    ax.set_xlabel("Total time: driving, charging, stop overhead [h]")
+    ax.set_ylabel("Driving energy at the battery terminals [kWh]")
+    ax.grid(True, lw=0.3)
+    F.legend(ax)
+    return fig
+
+
 def write_trip_report(res: TripPlanResult, path: str | Path) -> int:
     """PDF of a trip across charges: the plan against its baselines, then the route."""
 
@@ -205,6 +254,7 @@ def write_trip_report(res: TripPlanResult, path: str | Path) -> int:
         yield summary_page(res)
         yield stops_page(res)
         yield route_page(res)
+        yield front_page(res)
 
     footer = f"vehicle {res.vehicle.name} · route {res.route.name}" + (
         " (invented route)" if res.route.synthetic else ""
