@@ -443,26 +443,14 @@ def _dp(stops, legs, charges, soc0, reserve, max_charge, margins, lam: float = 0
     return total, stopped, deps, speeds
 
 
-def _refine(
-    stops,
-    legs,
-    charges,
-    soc0,
-    reserve,
-    max_charge,
-    stopped,
-    deps,
-    speeds,
-    v_lo,
-    margins,
-    lam: float = 0.0,
-    t_max: float | None = None,
-):
+def _refine(args, stopped, deps, speeds, v_lo, margins, lam=0.0, t_max: float | None = None):
     """The DP's plan refined continuously, its stops kept: cruise speeds per leg and
     charge targets (IPOPT on the interpolated tables), minimising time + ``lam`` ·
-    energy within ``t_max``; accepted only when no worse than its start."""
+    energy within ``t_max``; accepted only when no worse than its start. ``args``: the
+    stops, legs, charge tables, start SOC, reserve and charge limit."""
     import casadi as ca
 
+    stops, legs, charges, soc0, reserve, max_charge = args
     start = _evaluate(stops, legs, charges, soc0, stopped, deps, speeds)
     opti = ca.Opti()
     n = len(legs)
@@ -1032,21 +1020,7 @@ def plan_trip(
     dp_plan = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
     tightened = 0
     while True:  # re-simulate; a stretch below the reserve gets a margin, and again
-        d2, c2 = _refine(
-            stops,
-            legs,
-            charges,
-            soc0,
-            reserve,
-            max_charge,
-            stopped,
-            deps,
-            cruise,
-            float(speeds.min()),
-            margins,
-            lam,
-            t_max,
-        )
+        d2, c2 = _refine(args, stopped, deps, cruise, float(speeds.min()), margins, lam, t_max)
         plan = _evaluate(stops, legs, charges, soc0, stopped, d2, c2)
         say(f"re-simulating the plan ({plan.stops_made} charging stops)")
         sims = _resimulate(vehicle, route, stops, plan)

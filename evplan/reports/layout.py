@@ -71,6 +71,16 @@ def _label(t: Text) -> str:
     return repr(s if len(s) <= 40 else s[:37] + "...")
 
 
+def _inside(a: Bbox, box: Bbox) -> bool:
+    """Whether ``a`` lies within ``box`` (to the rounding of the extents)."""
+    return (
+        a.x0 >= box.x0 - SLACK_PX
+        and a.x1 <= box.x1 + SLACK_PX
+        and a.y0 >= box.y0 - SLACK_PX
+        and a.y1 <= box.y1 + SLACK_PX
+    )
+
+
 def _overlap(a: Bbox, b: Bbox) -> bool:
     return (
         min(a.x1, b.x1) - max(a.x0, b.x0) > SLACK_PX
@@ -95,12 +105,7 @@ def check_page(fig: Figure, page: str = "page") -> list[str]:
         cell_of[id(cell.get_text())] = cell
     for t in texts:
         b = boxes[id(t)]
-        if not (
-            b.x0 >= area.x0 - SLACK_PX
-            and b.x1 <= area.x1 + SLACK_PX
-            and b.y0 >= area.y0 - SLACK_PX
-            and b.y1 <= area.y1 + SLACK_PX
-        ):
+        if not _inside(b, area):
             out.append(f"{page}: {_label(t)} leaves the printable area")
         footer = t.get_gid() == "footer"
         size = t.get_fontsize()
@@ -108,15 +113,8 @@ def check_page(fig: Figure, page: str = "page") -> list[str]:
         if size < floor - 1e-9:
             out.append(f"{page}: {_label(t)} is {size:g} pt (at least {floor:g})")
         cell = cell_of.get(id(t))
-        if cell is not None:
-            c = cell.get_window_extent(renderer)
-            if not (
-                b.x0 >= c.x0 - SLACK_PX
-                and b.x1 <= c.x1 + SLACK_PX
-                and b.y0 >= c.y0 - SLACK_PX
-                and b.y1 <= c.y1 + SLACK_PX
-            ):
-                out.append(f"{page}: {_label(t)} does not fit its table cell")
+        if cell is not None and not _inside(b, cell.get_window_extent(renderer)):
+            out.append(f"{page}: {_label(t)} does not fit its table cell")
     # overlapping texts (a cell's text against its own cell's neighbours is enough)
     for a, b in itertools.combinations(texts, 2):
         if _overlap(boxes[id(a)], boxes[id(b)]):
