@@ -15,7 +15,11 @@ LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 MISMATCH_PERCENT = 0.5
 
 
-@pytest.mark.parametrize("name", available_routes())
+#: The eco-driving routes (a route with chargers is a trip across charges: evplan trip).
+ECO_ROUTES = [n for n in available_routes() if not load_route(n).chargers]
+
+
+@pytest.mark.parametrize("name", ECO_ROUTES)
 @pytest.mark.slow
 def test_routes_solve_and_speed_limits_hold(name):
     route = load_route(name)

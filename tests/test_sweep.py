@@ -253,9 +253,15 @@ def test_ctrl_c_in_a_sweep_is_one_line(tmp_path):
     )  # 96 plans: a minute or more of work, so the interrupt lands while it runs
     cmd = [sys.executable, "-m", "evplan", "sweep", str(study), "--out", str(tmp_path / "o")]
     p = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True, start_new_session=True)
-    time.sleep(8)
+    seen = []
+    for line in p.stderr:  # until the first task is done: the cluster is up and solving
+        seen.append(line)
+        if line.strip().startswith("[1/"):
+            break
+    assert seen and seen[-1].strip().startswith("[1/"), "".join(seen)
     os.killpg(p.pid, signal.SIGINT)  # as a terminal's Ctrl-C: the whole process group
-    _, err = p.communicate(timeout=60)
+    _, err = p.communicate(timeout=120)
+    err = "".join(seen) + err
     assert p.returncode == 130
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("evplan: interrupted")
     assert not any(ln.startswith("20") for ln in err.splitlines())  # no worker log lines
