@@ -132,7 +132,8 @@ def test_a_two_charger_trip_is_planned_within_its_bound_and_re_simulates():
 
 
 def test_no_charger_can_save_a_trip_beyond_reach():
-    route = _route(400.0, [(60.0, 150.0), (320.0, 150.0)], name="gap")
+    # a 400-km leg: beyond a 30 kWh Leaf even at the slowest cruise (60 km/h, about 85 Wh/km)
+    route = _route(500.0, [(60.0, 150.0), (460.0, 150.0)], name="gap")
     with pytest.raises(InfeasibleError, match=r"leg 2 .* out of reach"):
         plan_trip(LEAF, route)
 
@@ -180,7 +181,7 @@ def test_cli_trip_equals_the_library_and_an_unreachable_trip_is_exit_1(tmp_path,
         "trip.pdf",
     ]
     gap = tmp_path / "gap.toml"
-    gap.write_text(_route_text(_route(400.0, [(60.0, 150.0), (320.0, 150.0)], name="gap")))
+    gap.write_text(_route_text(_route(500.0, [(60.0, 150.0), (460.0, 150.0)], name="gap")))
     capsys.readouterr()
     code = main(["trip", "--vehicle", LEAF, "--route", str(gap), "--out", str(tmp_path / "g")])
     err = [ln for ln in capsys.readouterr().err.splitlines() if ln.startswith("evplan: error")]

@@ -21,9 +21,11 @@ def add_parsers(sub) -> None:
         description="Plan a trip along a route with DC chargers ([[charger]] entries) for a "
         "vehicle with a charging curve ([charging]): which chargers to stop at, the SOC to "
         "charge to, and the cruise speed of every leg, for the least total time (driving, "
-        "charging, the overhead of each stop). Writes plan.csv, timeseries.csv, "
-        "summary.json and trip.pdf; compares the plan with a rule planner and a fixed "
-        "100 km/h cruise.",
+        "charging, the overhead of each stop), or the least driving energy that arrives in "
+        "time (--objective energy). With --out it writes plan.csv, timeseries.csv, "
+        "summary.json and trip.pdf (without it, nothing is written); it compares the plan "
+        "with a rule planner and a fixed 100 km/h cruise. The packaged production vehicles "
+        "have a charging curve (evplan vehicles show NAME lists its [charging] table).",
     )
     tp.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
     tp.add_argument("--route", required=True, help="packaged route name or route TOML path")
@@ -61,7 +63,7 @@ def add_parsers(sub) -> None:
         type=common.number_type(lo=0.0, lo_open=True, hi=720.0),
         help="the latest arrival, as the trip's total time [h] (needed with --objective energy)",
     )
-    tp.add_argument("--out", help="output folder")
+    tp.add_argument("--out", help="output folder (without it nothing is written)")
     tp.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     tp.set_defaults(func=run)
 

@@ -129,7 +129,8 @@ class LegTable:
 
     Driving through both ends: ``time_s[k]``, and from each departure SOC of
     :attr:`start_soc` the SOC drop and the peak drop (the most the SOC falls below its
-    start on the way); linear in the departure SOC between them (2: the battery empties).
+    start on the way); linear in the departure SOC between them (a start the battery
+    cannot finish from is extrapolated from the others: :func:`_extrapolate`).
     Stopping at the start (``end = 0``) or the end (``end = 1``) adds ``stop_time_s[k,
     end]`` and ``stop_drop[k, end]``. The trip's start and destination are always stops
     and already in the drive-through figures (their additions are zero).
@@ -178,11 +179,28 @@ class LegTable:
         return t, drop, peak
 
 
+def _extrapolate(starts: np.ndarray, drops: np.ndarray, peaks: np.ndarray) -> None:
+    """Fill the drops of start SOCs the simulation could not finish from (the battery
+    empties: the leg needs more than that start holds) by extrapolating the ones it
+    could, linearly in the start SOC (constant from a single one), in place; the
+    arrival-SOC condition then makes those starts infeasible by itself."""
+    done = drops < 2.0
+    if done.all() or not done.any():
+        return
+    x = starts[done]
+    for y in (drops, peaks):
+        if x.size >= 2:
+            slope = (y[done][-1] - y[done][-2]) / (x[-1] - x[-2])
+            y[~done] = y[done][0] + slope * (starts[~done] - x[0])
+        else:
+            y[~done] = y[done][0]
+
+
 def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps) -> list[LegTable]:
     """The table of every leg between consecutive stop positions (see :class:`LegTable`)."""
     b = vehicle.battery
     starts = np.linspace(min(b.min_soc + 0.2, b.max_soc), b.max_soc, 3)
-    mid = 1  # the start SOC the stop additions are taken at
+    top = 2  # the start SOC the time, energy and stop additions are taken at (the highest)
     ends = (0.0, route.length_m)
     out = []
     for a, e in itertools.pairwise(stops_m):
@@ -203,18 +221,19 @@ def leg_tables(vehicle: Vehicle, route: Route, stops_m: list[float], speeds_mps)
                 soc = r.timeseries["soc"].to_numpy()
                 drops[k, j], peaks[k, j] = r.summary["soc_drop"], float(soc[0] - soc.min())
                 times[k] = r.summary["duration_s"]
-                if j == mid:
+                if j == top:
                     base = r.summary
                     energy[k] = base["battery_energy_wh"]
             if base is None:
                 times[k] = np.inf
                 continue
+            _extrapolate(starts, drops[k], peaks[k])
             for end, flag in ((0, at_start), (1, at_end)):
                 if flag:
                     continue  # already at rest in the drive-through figures
                 kw = {"rest_start": True if end == 0 else at_start}
                 kw["rest_end"] = True if end == 1 else at_end
-                r = _run(vehicle, drive(route, a, e, caps, **kw), starts[mid]).summary
+                r = _run(vehicle, drive(route, a, e, caps, **kw), starts[top]).summary
                 stop_t[k, end] = r["duration_s"] - base["duration_s"]
                 stop_d[k, end] = r["soc_drop"] - base["soc_drop"]
                 stop_e[k, end] = r["battery_energy_wh"] - base["battery_energy_wh"]
@@ -443,15 +462,23 @@ def _dp(stops, legs, charges, soc0, reserve, max_charge, margins, lam: float = 0
     return total, stopped, deps, speeds
 
 
+#: The refinement keeps this much above the reserve on its smooth model, so that the plan
+#: also keeps the reserve on the piecewise-linear tables it is checked with [-].
+REFINE_MARGIN_SOC = 0.002
+
+
 def _refine(args, stopped, deps, speeds, v_lo, margins, lam=0.0, t_max: float | None = None):
     """The DP's plan refined continuously, its stops kept: cruise speeds per leg and
-    charge targets (IPOPT on the interpolated tables), minimising time + ``lam`` ·
-    energy within ``t_max``; accepted only when no worse than its start. ``args``: the
-    stops, legs, charge tables, start SOC, reserve and charge limit."""
+    charge targets, minimising time + ``lam`` · energy within ``t_max`` (IPOPT on cubic
+    B-splines of the tables in speed, linear in the departure SOC). Accepted only when it
+    is no worse than its start on the tables themselves and keeps the reserve there.
+    ``args``: the stops, legs, charge tables, start SOC, reserve and charge limit."""
     import casadi as ca
 
     stops, legs, charges, soc0, reserve, max_charge = args
     start = _evaluate(stops, legs, charges, soc0, stopped, deps, speeds)
+    if any(leg.feasible.sum() < 4 for leg in legs):  # too few speeds for a smooth model
+        return deps, speeds
     opti = ca.Opti()
     n = len(legs)
     v, d = opti.variable(n), opti.variable(n)
@@ -459,40 +486,44 @@ def _refine(args, stopped, deps, speeds, v_lo, margins, lam=0.0, t_max: float | 
     for i, leg in enumerate(legs):
         ok = leg.feasible
         sp = leg.speeds_mps[ok]
-        grid2 = [sp, leg.start_soc]
 
-        def lin(name, y, grid2=grid2, sp=sp, i=i):
-            if y.ndim == 1:
-                return ca.interpolant(f"{name}{i}", "linear", [sp], y)
-            return ca.interpolant(f"{name}{i}", "linear", grid2, y.ravel(order="F"))
+        def spline(name, y, sp=sp, i=i):
+            return ca.interpolant(f"{name}{i}", "bspline", [sp], np.asarray(y, float))
+
+        s_hi, s_lo = leg.start_soc[-1], leg.start_soc[-2]
+
+        def in_soc(table, dep, name, ok=ok, s_hi=s_hi, s_lo=s_lo, vi=v[i]):
+            hi, lo = table[ok, -1], table[ok, -2]  # linear in the departure SOC
+            slope = spline(f"{name}s", (hi - lo) / (s_hi - s_lo))
+            return spline(f"{name}h", hi)(vi) + (dep - s_hi) * slope(vi)
 
         r, end = bool(start.stopped[i]), bool(start.stopped[i + 1])
         opti.subject_to(opti.bounded(max(v_lo, sp.min()), v[i], sp.max()))
         if r and i > 0:
-            tau = ca.interpolant(f"tau{i}", "linear", [charges[i].soc], charges[i].time_s)
+            ct = charges[i]
+            tau = ca.interpolant(f"tau{i}", "bspline", [ct.soc[::10]], ct.time_s[::10])
             opti.subject_to(opti.bounded(soc, d[i], max_charge))
             total += tau(d[i]) - tau(soc) + stops[i].charger.overhead_s
-            dep = d[i]
         else:
             opti.subject_to(d[i] == soc)
-            dep = d[i]
-        at = ca.vertcat(v[i], dep)
-        t = lin("t", leg.time_s[ok])(v[i])
-        drop = lin("drop", leg.soc_drop[ok])(at)
-        peak = lin("peak", leg.peak_drop[ok])(at)
+        dep = d[i]
+        t = spline("t", leg.time_s[ok])(v[i])
+        drop = in_soc(leg.soc_drop, dep, "drop")
+        peak = in_soc(leg.peak_drop, dep, "peak")
+        e = spline("e", leg.energy_wh[ok])(v[i])
         if r:
-            t += lin("ts", leg.stop_time_s[ok, 0])(v[i])
-            ds = lin("ds", leg.stop_drop[ok, 0])(v[i])
+            t += spline("ts", leg.stop_time_s[ok, 0])(v[i])
+            ds = spline("ds", leg.stop_drop[ok, 0])(v[i])
             drop += ds
             peak += ca.fmax(ds, 0)
+            e += spline("es", leg.stop_energy_wh[ok, 0])(v[i])
         if end:
-            t += lin("te", leg.stop_time_s[ok, 1])(v[i])
-            drop += lin("de", leg.stop_drop[ok, 1])(v[i])
-        e = lin("e", leg.energy_wh[ok])(v[i])
-        e += r * lin("es", leg.stop_energy_wh[ok, 0])(v[i])
-        energy += e + end * lin("ee", leg.stop_energy_wh[ok, 1])(v[i])
+            t += spline("te", leg.stop_time_s[ok, 1])(v[i])
+            drop += spline("de", leg.stop_drop[ok, 1])(v[i])
+            e += spline("ee", leg.stop_energy_wh[ok, 1])(v[i])
         total += t
-        floor = reserve + margins[i]
+        energy += e
+        floor = reserve + margins[i] + REFINE_MARGIN_SOC
         opti.subject_to(dep - peak >= floor)
         soc = dep - drop
         opti.subject_to(soc >= floor)
@@ -501,10 +532,10 @@ def _refine(args, stopped, deps, speeds, v_lo, margins, lam=0.0, t_max: float | 
     opti.minimize(total + lam * energy)
     opti.set_initial(v, start.cruise_mps)
     opti.set_initial(d, start.departure_soc)
-    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 500})
+    opti.solver("ipopt", {"print_time": False}, {"print_level": 0, "sb": "yes", "max_iter": 300})
     try:
         sol = opti.solve()
-    except RuntimeError:  # the DP's plan stands
+    except RuntimeError:  # IPOPT did not converge: the DP's plan stands
         return deps, speeds
     vv, dd = list(np.atleast_1d(sol.value(v))), list(np.atleast_1d(sol.value(d)))
     refined = _evaluate(stops, legs, charges, soc0, stopped, dd, vv)
@@ -589,23 +620,31 @@ class TripPlanResult(PlanResult):
         for i, st in enumerate(self.stops):
             row = {
                 "stop": st.name,
-                "position_km": m_to_km(st.position_m),
-                "charger_kw": w_to_kw(st.charger.max_power_w) if st.charger else math.nan,
-                "arrival_soc": float(it.arrival_soc[i]),
+                "position_km": round(m_to_km(st.position_m), 3),
+                "charger_kw": round(w_to_kw(st.charger.max_power_w), 1) if st.charger else math.nan,
+                "stops_here": bool(it.stopped[i]),
+                "arrival_soc": round(float(it.arrival_soc[i]), 5),
             }
             if i < len(self.legs):
                 leg = self.legs[i]
+                km = m_to_km(leg.end_m - leg.start_m)
                 row.update(
-                    departure_soc=float(it.departure_soc[i]),
-                    charge_min=float(it.charge_s[i]) / 60.0,
-                    overhead_min=float(it.overhead_s[i]) / 60.0,
-                    next_leg_km=m_to_km(leg.end_m - leg.start_m),
-                    cruise_kmh=float(mps_to_kmh(it.cruise_mps[i])),
-                    leg_time_min=float(it.leg_time_s[i]) / 60.0,
-                    leg_mean_kmh=float(mps_to_kmh((leg.end_m - leg.start_m) / it.leg_time_s[i])),
+                    departure_soc=round(float(it.departure_soc[i]), 5),
+                    charge_min=round(float(it.charge_s[i]) / 60.0, 3),
+                    overhead_min=round(float(it.overhead_s[i]) / 60.0, 3),
+                    next_leg_km=round(km, 3),
+                    cruise_kmh=round(float(mps_to_kmh(it.cruise_mps[i])), 2),
+                    leg_time_min=round(float(it.leg_time_s[i]) / 60.0, 3),
+                    leg_mean_kmh=round(km / (float(it.leg_time_s[i]) / 3600.0), 2),
+                    leg_energy_kwh=round(wh_to_kwh(float(it.leg_energy_wh[i])), 3),
                 )
             rows.append(row)
         return pd.DataFrame(rows)
+
+    def charge_checks_at(self, i: int) -> float:
+        """Energy drawn from the charger at stop ``i`` by the plan [kWh] (0: no charge)."""
+        name = self.stops[i].name
+        return sum(wh_to_kwh(c["integrated_wh"]) for c in self.charge_checks if c["stop"] == name)
 
     def timeseries(self) -> pd.DataFrame:
         """The re-simulated plan, stretches joined with the charging between them: trip
@@ -627,21 +666,22 @@ class TripPlanResult(PlanResult):
                 )
             )
             t0 += float(ts["time_s"].iloc[-1])
-            if last < len(self.legs):  # a charging stop follows
-                stay = float(it.charge_s[last] + it.overhead_s[last])
+            if last < len(self.legs):  # a stop follows: its overhead, then the charge
+                ovh, chg = float(it.overhead_s[last]), float(it.charge_s[last])
+                a, b = float(ts["soc"].iloc[-1]), float(it.departure_soc[last])
                 parts.append(
                     pd.DataFrame(
                         {
-                            "trip_time_s": [t0, t0 + stay],
-                            "position_m": [self.stops[last].position_m] * 2,
-                            "speed_mps": [0.0, 0.0],
-                            "soc": [float(ts["soc"].iloc[-1]), float(it.departure_soc[last])],
-                            "battery_power_w": [math.nan, math.nan],
-                            "activity": "charging",
+                            "trip_time_s": [t0, t0 + ovh, t0 + ovh, t0 + ovh + chg],
+                            "position_m": [self.stops[last].position_m] * 4,
+                            "speed_mps": [0.0] * 4,
+                            "soc": [a, a, a, b],
+                            "battery_power_w": [0.0, 0.0, math.nan, math.nan],
+                            "activity": ["stop overhead", "stop overhead", "charging", "charging"],
                         }
                     )
                 )
-                t0 += stay
+                t0 += ovh + chg
         return pd.concat(parts, ignore_index=True) if parts else pd.DataFrame()
 
     def summary(self) -> dict:
@@ -714,20 +754,17 @@ class TripPlanResult(PlanResult):
             return f"trip {self.route.name}: {self.message}"
         p = self.plan
 
-        def hm(s):
-            h, m = divmod(round(s / 60), 60)
-            return f"{h} h {m:02d} min"
-
+        hm = _hm
         kwh = wh_to_kwh(p.energy_wh)
         goal = "least time" if self.objective == "time" else "least energy"
         if self.latest_arrival_s is not None:
             goal += f", arriving within {hm(self.latest_arrival_s)}"
         lines = [
             f"trip {self.route.name} ({m_to_km(self.route.length_m):.0f} km) for "
-            f"{self.vehicle.name} ({goal}): {hm(p.total_time_s)} (driving "
-            f"{hm(p.leg_time_s.sum())}, charging {hm(p.charge_s.sum())} at {p.stops_made} "
-            f"stops, overhead {hm(p.overhead_s.sum())}); driving energy {kwh:.1f} kWh; "
-            f"arrival SOC {p.arrival_soc[-1] * 100:.1f} %",
+            f"{self.vehicle.name} ({goal}): {hm(p.total_time_s)} = {p.total_time_s / 60:.1f} "
+            f"min (driving {p.leg_time_s.sum() / 60:.1f}, charging {p.charge_s.sum() / 60:.1f} "
+            f"at {_count(p.stops_made, 'stop')}, stop overhead {p.overhead_s.sum() / 60:.1f}); "
+            f"driving energy {kwh:.1f} kWh; arrival SOC {p.arrival_soc[-1] * 100:.1f} %",
         ]
         for i, st in enumerate(self.stops[1:-1], start=1):
             if p.charge_s[i] > 0:
@@ -749,7 +786,7 @@ class TripPlanResult(PlanResult):
             de = wh_to_kwh(it.energy_wh - p.energy_wh)
             lines.append(
                 f"{name}: {hm(it.total_time_s)}, {wh_to_kwh(it.energy_wh):.1f} kWh "
-                f"({it.stops_made} stops): the plan arrives {abs(dt):.1f} min "
+                f"({_count(it.stops_made, 'stop')}): the plan arrives {abs(dt):.1f} min "
                 f"{'sooner' if dt >= 0 else 'later'} and uses {abs(de):.1f} kWh "
                 f"{'less' if de >= 0 else 'more'}"
             )
@@ -810,6 +847,11 @@ def _rule_plan(stops, legs, charges, soc0, reserve, max_charge, target, cruise_k
     stopped[-1] = True
     it = _evaluate(stops, legs, charges, soc0, stopped, dep, speeds)
     return it if _feasible(it, legs, reserve, np.zeros(n)) else None
+
+
+def _count(n: int, noun: str) -> str:
+    """``1 stop``, ``2 stops``."""
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def _hm(seconds: float) -> str:
@@ -1022,7 +1064,7 @@ def plan_trip(
     while True:  # re-simulate; a stretch below the reserve gets a margin, and again
         d2, c2 = _refine(args, stopped, deps, cruise, float(speeds.min()), margins, lam, t_max)
         plan = _evaluate(stops, legs, charges, soc0, stopped, d2, c2)
-        say(f"re-simulating the plan ({plan.stops_made} charging stops)")
+        say(f"re-simulating the plan ({_count(plan.stops_made, 'charging stop')})")
         sims = _resimulate(vehicle, route, stops, plan)
         short = [reserve - float(s.timeseries["soc"].min()) for s in sims]
         if max(short) <= 1e-6 or tightened >= MAX_TIGHTENINGS:

@@ -11,7 +11,7 @@ from matplotlib.figure import Figure
 
 from evplan.reports import figures as F
 from evplan.reports.pdf import now_text, software_versions, write_pdf
-from evplan.units import m_to_km, mps_to_kmh, w_to_kw
+from evplan.units import m_to_km, mps_to_kmh
 
 if TYPE_CHECKING:
     from evplan.ocp.charging import Itinerary, TripPlanResult
@@ -50,18 +50,22 @@ def summary_page(res: TripPlanResult) -> Figure:
         goal += f", arriving within {_h(res.latest_arrival_s)}"
     lines = [
         f"Objective: {goal}.",
-        f"Total {_h(p.total_time_s)}: driving {_h(p.leg_time_s.sum())}, charging "
-        f"{_h(p.charge_s.sum())} at {p.stops_made} stops, stop overhead "
-        f"{_h(p.overhead_s.sum())}; driving energy {p.energy_wh / 1000:.1f} kWh. Arrival SOC "
+        f"Total {_h(p.total_time_s)} ({p.total_time_s / 60:.1f} min): driving "
+        f"{p.leg_time_s.sum() / 60:.1f} min, charging {p.charge_s.sum() / 60:.1f} min at "
+        f"{p.stops_made} stop{'' if p.stops_made == 1 else 's'}, stop overhead "
+        f"{p.overhead_s.sum() / 60:.1f} min; driving energy {p.energy_wh / 1000:.1f} kWh. "
+        "Arrival SOC "
         f"{p.arrival_soc[-1] * 100:.1f} % (re-simulated "
         f"{s['resimulated_arrival_soc'] * 100:.1f} %; lowest on the way "
         f"{s['resimulated_min_soc'] * 100:.1f} %, reserve {res.reserve_soc * 100:.0f} %).",
         f"Start SOC {res.initial_soc * 100:.0f} %, charging to at most "
         f"{res.max_charge_soc * 100:.0f} %; cruise speeds up to "
         f"{mps_to_kmh(res.max_speed_mps):.0f} km/h.",
-        f"Bound: the dynamic program over (charger, SOC in {100 * 0.005:g} %-pt steps) and "
-        f"{res.legs[0].speeds_mps.size} cruise speeds per leg takes {_h(res.dp_total_s)}; "
-        "the plan refines its choice continuously and is never worse.",
+        f"The dynamic program over (charger, SOC in {100 * 0.005:g} %-pt steps) and "
+        f"{res.legs[0].speeds_mps.size} cruise speeds per leg finds a plan of "
+        f"{_h(res.dp_total_s)} and {res.dp.energy_wh / 1000:.1f} kWh (the best on its grid: "
+        "an upper bound on the plan); the plan refines it continuously and is never worse "
+        + ("in time." if res.objective == "time" else "in time + λ·energy, arriving in time."),
     ]
     for name, key in (("rule planner", "rule"), ("fixed 100 km/h cruise", "fixed")):
         it = getattr(res, key)
@@ -72,7 +76,8 @@ def summary_page(res: TripPlanResult) -> Figure:
         de = (it.energy_wh - p.energy_wh) / 1000
         lines.append(
             f"Against the {name}: {_h(it.total_time_s)}, {it.energy_wh / 1000:.1f} kWh, "
-            f"{it.stops_made} stops; the plan arrives {abs(dt):.1f} min "
+            f"{it.stops_made} stop{'' if it.stops_made == 1 else 's'}; the plan arrives "
+            f"{abs(dt):.1f} min "
             f"{'sooner' if dt >= 0 else 'later'} and uses {abs(de):.1f} kWh "
             f"{'less' if de >= 0 else 'more'}."
         )
@@ -98,7 +103,7 @@ def summary_page(res: TripPlanResult) -> Figure:
     ax.set_yticks(range(len(names)), [PLANS[k][0] for k in names])
     ax.invert_yaxis()
     ax.set_xlabel("Time [h]")
-    ax.margins(x=0.12)
+    ax.margins(x=0.22)
     ax.grid(True, axis="x", lw=0.3)
     F.legend(ax)
     return fig
@@ -180,8 +185,10 @@ def route_page(res: TripPlanResult) -> Figure:
         for ax in (ax1, ax2, ax3):
             ax.axvline(x, color="0.6", lw=0.6, ls=":")
         if p.charge_s[i] > 0:
+            kwh = res.charge_checks_at(i)
+            mean_kw = kwh / (p.charge_s[i] / 3600.0) if kwh else float("nan")
             ax1.annotate(
-                f"{p.charge_s[i] / 60:.0f} min\n{w_to_kw(st.charger.max_power_w):.0f} kW",
+                f"{p.charge_s[i] / 60:.0f} min\n{mean_kw:.0f} kW mean",
                 (x, p.departure_soc[i] * 100),
                 xytext=(3, 2),
                 textcoords="offset points",
@@ -197,7 +204,10 @@ def route_page(res: TripPlanResult) -> Figure:
     ax1.set_ylabel("SOC [%]")
     ax2.set_ylabel("Speed [km/h]")
     ax3.set_ylabel("Elevation [m]")
-    ax3.set_xlabel("Distance [km]  (dotted: chargers; labels: charging time and power)")
+    ax3.set_xlabel(
+        "Distance [km]  (dotted: chargers; labels: the plan's charging time and its mean "
+        "power from the charger)"
+    )
     for ax in (ax1, ax2, ax3):
         ax.grid(True, lw=0.3)
     F.legend(ax1)
