@@ -70,10 +70,24 @@ def main() -> None:
         fixed = res.fixed.total_time_s if res.fixed else float("nan")
         print(
             f"  {name:<32} planned in {statistics.median(times):.2f} s: {hm(p.total_time_s)} "
-            f"({p.stops_made} stops) | {hm(res.dp_total_s)} | {hm(rule)} "
+            f"({p.stops_made} stop{'s' if p.stops_made != 1 else ''}) | {hm(res.dp_total_s)} | "
+            f"{hm(rule)} "
             f"(plan {(rule - p.total_time_s) / 60:+.1f} min) | {hm(fixed)} "
             f"(plan {(fixed - p.total_time_s) / 60:+.1f} min)"
         )
+    bolt = "fastsim_chevrolet_bolt_ev_2020"
+    fast = plan_trip(bolt, "long_highway")
+    allowed = fast.plan.total_time_s + 28 * 60.0
+    eco = plan_trip(bolt, "long_highway", objective="energy", latest_arrival_s=allowed)
+    nan = float("nan")
+    kwh = {k: r.energy_wh / 1000.0 for k, r in (("rule", eco.rule), ("fixed", eco.fixed)) if r}
+    print(
+        f"Bolt, least energy within {hm(allowed)}: {hm(eco.plan.total_time_s)} and "
+        f"{eco.plan.energy_wh / 1000:.1f} kWh, against the fastest plan's "
+        f"{hm(fast.plan.total_time_s)} and {fast.plan.energy_wh / 1000:.1f} kWh "
+        f"({100 * (eco.plan.energy_wh / fast.plan.energy_wh - 1):+.1f} %); rule planner "
+        f"{kwh.get('rule', nan):.1f} kWh, fixed 100 km/h {kwh.get('fixed', nan):.1f} kWh"
+    )
     leaf = evplan.load_vehicle("nissan_leaf_30kwh")
     route = evplan.load_route("long_highway")
     a, b, v = 62_000.0, 118_000.0, kmh_to_mps(110.0)
