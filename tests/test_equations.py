@@ -3,6 +3,8 @@ motor and battery Functions, derivatives, no NaN at the edges."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import casadi as ca
 import numpy as np
 import pytest
@@ -14,7 +16,13 @@ from evplan.model.equations import (
     BATTERY_OUTPUTS,
     POWER_FLOW_OUTPUTS,
 )
-from evplan.model.params import PARAMETER_NAMES
+from evplan.model.params import (
+    PARAMETER_NAMES,
+    RUN_PARAMETERS,
+    BatteryThermal,
+    Cabin,
+    Hvac,
+)
 
 G = 9.8066
 
@@ -210,12 +218,18 @@ def test_charge_limited_torque_is_the_root_of_the_power_balance(vehicle):
     assert kinds == {"limited", "free"}
 
 
-def test_every_parameter_vector_entry_is_read_by_the_step():
+@pytest.mark.parametrize("thermal", [False, True])
+def test_every_parameter_vector_entry_is_read_by_the_step(thermal):
+    """Every entry the vehicle can vary is read, and nothing else (without a thermal
+    model neither the thermal tables nor the ambient temperature)."""
     veh = make_vehicle()
+    if thermal:
+        veh = dataclasses.replace(veh, cabin=Cabin(), hvac=Hvac(), battery_thermal=BatteryThermal())
     fns = model_functions(veh)
     p = ca.SX.sym("p", len(PARAMETER_NAMES))
-    soc, v, a = ca.SX.sym("soc"), ca.SX.sym("v"), ca.SX.sym("a")
-    out = ca.vertcat(*fns.step(soc, v, a, ca.SX.sym("g"), ca.SX.sym("w"), ca.SX.sym("dt"), p))
+    x = ca.SX.sym("x", fns.n_states) if fns.n_states > 1 else ca.SX.sym("soc")
+    v, a = ca.SX.sym("v"), ca.SX.sym("a")
+    out = ca.vertcat(*fns.step(x, v, a, ca.SX.sym("g"), ca.SX.sym("w"), ca.SX.sym("dt"), p))
     used = np.asarray(ca.DM(ca.jacobian(out, p).sparsity(), 1)).any(axis=0)
-    unused = [n for n, u in zip(PARAMETER_NAMES, used, strict=True) if not u]
-    assert not unused
+    read = {n for n, u in zip(PARAMETER_NAMES, used, strict=True) if u}
+    assert read == set(veh.variable_parameters()) - set(RUN_PARAMETERS)

@@ -31,7 +31,6 @@ from evplan.errors import InputError
 from evplan.importers import fastsim as fsi
 from evplan.importers.fastsim.fit import envelope
 from evplan.importers.fastsim.reader import battery_curve
-from evplan.model.params import PARAMETER_NAMES, RUN_PARAMETERS
 
 DATA = Path(__file__).parent / "data" / "fastsim"
 FILES = sorted(DATA.glob("*.yaml"))
@@ -120,7 +119,7 @@ def test_fit_reports_and_sources(imported):
     for r in imported.values():
         v = r.vehicle
         src = v.meta["sources"]
-        numbers = [*PARAMETER_NAMES, *RUN_PARAMETERS, "battery.cell_ocv_soc", "battery.cell_ocv_v"]
+        numbers = [*v.variable_parameters(), "battery.cell_ocv_soc", "battery.cell_ocv_v"]
         for key in numbers:
             assert key in src, f"{v.name}: no source for {key}"
         m = r.motor_fit

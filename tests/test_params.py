@@ -28,9 +28,13 @@ def test_packaged_vehicle_loads_and_every_number_has_a_source(name):
     v = load_vehicle(name)
     sources = v.meta["sources"]
     for sec in _SECTIONS:
+        if getattr(v, sec) is None:
+            continue  # an optional table not given (the thermal model)
         for f in dataclasses.fields(getattr(v, sec)):
             if f.name.startswith("map_") or getattr(getattr(v, sec), f.name) == ():
                 continue  # numerical settings of the lookup table, or no numbers at all
+            if f"{sec}.{f.name}" == "environment.ambient_temp_c" and not v.thermal:
+                continue  # read by the thermal model only
             assert f"{sec}.{f.name}" in sources, f"{name}: no source for {sec}.{f.name}"
     if v.charging is not None:  # the optional [charging] table: every key sourced too
         for f in dataclasses.fields(v.charging):
@@ -117,8 +121,10 @@ def test_parameter_vector_maps_each_name_to_its_own_value(vehicle):
         if name == "motor.max_speed_rpm":
             expected *= 2 * math.pi / 60
         assert p[i] == pytest.approx(expected, rel=1e-15), name
-    # the fixture has distinct values, so no two entries coincide by accident
-    nonunit = [x for x in p if x not in (1.0,)]
+    # the fixture has distinct values, so no two entries coincide by accident (the thermal
+    # tables it does not have take their defaults)
+    read = set(vehicle.variable_parameters())
+    nonunit = [x for x, n in zip(p, PARAMETER_NAMES, strict=True) if x != 1.0 and n in read]
     assert len(set(nonunit)) == len(nonunit)
 
 

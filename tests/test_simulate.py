@@ -15,7 +15,7 @@ from evplan.model.equations import (
     BATTERY_OUTPUTS,
     POWER_FLOW_OUTPUTS,
 )
-from evplan.model.params import PARAMETER_NAMES
+from evplan.model.params import PARAMETER_NAMES, THERMAL_SECTIONS
 from evplan.model.simulate import AUDIT_PARTS
 
 
@@ -325,7 +325,8 @@ def test_batch_equals_replace_and_simulate_for_every_variable_name():
     veh = make_vehicle()
     cyc = evplan.load_cycle("us06").resample(1.0)
     names = veh.variable_parameters()
-    assert set(PARAMETER_NAMES) <= set(names)
+    thermal = {n for n in PARAMETER_NAMES if n.split(".")[0] in THERMAL_SECTIONS}
+    assert set(PARAMETER_NAMES) - thermal - {"environment.ambient_temp_c"} <= set(names)
     keys = (
         "final_soc",
         "battery_energy_wh",

@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from evplan.model.params import SI_PARAMETER_NAMES, Vehicle
-from evplan.units import COULOMB_PER_AH, rpm_to_radps
+from evplan.units import COULOMB_PER_AH, c_to_k, rpm_to_radps
 
 #: A CasADi expression or a number (what the symbolic building blocks take).
 Sym = ca.SX | ca.MX | ca.DM | float
@@ -275,18 +275,23 @@ def _motor_loss_lookup(vehicle: Vehicle, method: str) -> ca.Function:
     )
 
 
-def pack(soc: Sym, P: Params, ocv: Callable[[Sym], Sym]) -> tuple[Sym, Sym, Sym]:
+def pack(
+    soc: Sym, P: Params, ocv: Callable[[Sym], Sym], r_factor: Sym = 1.0
+) -> tuple[Sym, Sym, Sym]:
     """Pack open-circuit voltage [V], internal resistance [Ω] and capacity [Ah] at ``soc``.
 
     ``Voc = n_s·ocv_cell(SOC)`` (SOC clamped to [0, 1] for the table), ``R = n_s R_cell /
-    n_p``, ``C = n_p C_cell``.
+    n_p`` (times ``r_factor``, the pack temperature's factor), ``C = n_p C_cell``.
     """
     ns, npar = P["battery.cells_in_series"], P["battery.cells_in_parallel"]
     voc = ns * ocv(ca.fmin(ca.fmax(soc, 0), 1))
-    return voc, ns / npar * P["battery.cell_resistance_ohm"], npar * P["battery.cell_capacity_ah"]
+    res = ns / npar * P["battery.cell_resistance_ohm"] * r_factor
+    return voc, res, npar * P["battery.cell_capacity_ah"]
 
 
-def charge_limited_torque(omega: Sym, acceptance_w: Sym, P: Params, sw: Switches = EXACT) -> Sym:
+def charge_limited_torque(
+    omega: Sym, acceptance_w: Sym, P: Params, sw: Switches = EXACT, aux_w: Sym | None = None
+) -> Sym:
     """Regenerative motor torque at which the battery takes exactly ``acceptance_w`` [N·m].
 
     In braking the battery terminal power is ``P_b(T) = T ω + s(k_c T² + k_i ω + k_w ω³)
@@ -295,6 +300,8 @@ def charge_limited_torque(omega: Sym, acceptance_w: Sym, P: Params, sw: Switches
     ``c = s(k_i ω + k_w ω³) + P_aux + A`` (written so that it has no cancellation and
     holds for ``k_c = 0``). Where ``ω² < 4ac`` no torque makes the battery take ``A``
     and the returned torque lies beyond the parabola's vertex, so it never binds.
+    ``aux_w``: the auxiliary load [W] (default the constant ``auxiliaries.power_w``; with a
+    thermal model it includes the HVAC).
     """
     s = P["motor.loss_scale"]
     a = s * P["motor.copper_loss_coefficient_w_per_nm2"]
@@ -305,7 +312,7 @@ def charge_limited_torque(omega: Sym, acceptance_w: Sym, P: Params, sw: Switches
             P["motor.iron_loss_coefficient_w_per_radps"] * w
             + P["motor.windage_loss_coefficient_w_per_radps3"] * w**3
         )
-        + P["auxiliaries.power_w"]
+        + (P["auxiliaries.power_w"] if aux_w is None else aux_w)
         + acceptance_w
     )
     # floored above zero: where the target is out of reach the root does not bind, and a
@@ -321,6 +328,7 @@ def charge_acceptance(
     P: Params,
     sw: Switches = EXACT,
     polarization_v: Sym = 0.0,
+    r_factor: Sym = 1.0,
 ) -> Sym:
     """Most charging power the battery takes at its terminals in a step of ``dt`` [W].
 
@@ -330,13 +338,98 @@ def charge_acceptance(
     never lets the SOC pass its upper limit: what the battery refuses goes to the
     friction brakes.
     """
-    voc, res, cap_ah = pack(soc, P, ocv)
+    voc, res, cap_ah = pack(soc, P, ocv, r_factor)
     headroom = ca.fmax(P["battery.max_soc"] - soc, 0)
     i_acc = (
         headroom * COULOMB_PER_AH * cap_ah / (P["battery.charge_efficiency"] * ca.fmax(dt, 1e-9))
     )
     e = voc - polarization_v
     return sw.min(P["battery.max_charge_power_w"], e * i_acc + res * i_acc**2, 100.0)
+
+
+# ----------------------------------------------------------------- thermal model
+#: Air at the film temperature ``T`` [°C] for the cabin's outside convection: thermal
+#: conductivity ``k = K0 + K1·T`` [W/(m·K)] and dynamic viscosity ``μ = M0 + M1·T``
+#: [Pa·s] (straight lines through the tables FASTSim 3.1 uses, within 0.6 % over
+#: −30…50 °C), Prandtl number 0.709, density of an ideal gas at 101 325 Pa.
+AIR_K = (0.02436, 7.6e-5)
+AIR_MU = (1.7216e-5, 5.0e-8)
+AIR_PR = 0.709
+AIR_R_J_PER_KGK = 287.05
+SEA_LEVEL_PA = 101325.0
+#: Below this speed the cabin has its stopped outside coefficient (2 mph, FASTSim's) [m/s].
+CABIN_MOVING_MPS = 0.894
+
+
+def cabin_conductance(v: Sym, t_cab: Sym, t_amb: Sym, P: Params, sw: Switches = EXACT) -> Sym:
+    """Cabin–ambient conductance ``U·A`` [W/K] at speed ``v`` [m/s].
+
+    ``A = L·W``; moving, the shell coefficient in series with flat-plate forced
+    convection along the car, ``h_out = Nu·k/L`` with ``Nu = max(0.664 Re^½ Pr^⅓,
+    (0.037 Re^0.8 − 871) Pr)`` (laminar, turbulent; ``Re = ρ v L / μ`` at the film
+    temperature); at rest (below 2 mph) the stopped coefficient in series with the shell.
+    """
+    length, width = P["cabin.length_m"], P["cabin.width_m"]
+    t_film = 0.5 * (t_cab + t_amb)
+    k_air = AIR_K[0] + AIR_K[1] * t_film
+    mu = AIR_MU[0] + AIR_MU[1] * t_film
+    rho = SEA_LEVEL_PA / (AIR_R_J_PER_KGK * c_to_k(t_film))
+    re = rho * sw.max(v, 0.0, 0.05) * length / mu
+    nu = sw.max(
+        0.664 * ca.sqrt(re + 1.0) * AIR_PR ** (1 / 3),
+        (0.037 * (re + 1.0) ** 0.8 - 871.0) * AIR_PR,
+        10.0,
+    )
+    h_shell = P["cabin.shell_htc_w_per_m2k"]
+    h_move = 1 / (1 / (nu * k_air / length) + 1 / h_shell)
+    h_stop = 1 / (1 / P["cabin.stopped_htc_w_per_m2k"] + 1 / h_shell)
+    return length * width * sw.select(v - CABIN_MOVING_MPS, h_move, h_stop, 0.1)
+
+
+def cop(t_ref: Sym, lift_k: Sym, P: Params, sw: Switches = EXACT) -> Sym:
+    """Coefficient of performance of a heat pump or the air conditioning [-]:
+    ``min(max_cop, cop_fraction_of_ideal · T_ref[K] / max(lift, min_lift_k))``."""
+    ideal = c_to_k(t_ref) / sw.max(lift_k, P["hvac.min_lift_k"], 0.5)
+    return sw.min(P["hvac.cop_fraction_of_ideal"] * ideal, P["hvac.max_cop"], 0.1)
+
+
+def hvac_thermostat(
+    v: Sym, t_cab: Sym, t_pack: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT
+) -> tuple[Sym, Sym, Sym, Sym]:
+    """The thermostat: HVAC heat into the cabin and the pack [W] and its electrical power
+    [W], from the state at the start of a step; and the heating COP [-].
+
+    Cabin: ``Q = Q_hold + gain·(T_set − T_cab)``, ``Q_hold = U·A·(T_set − T_amb) +
+    G_cab·(T_set − T_pack)`` the loss at the set point (so the cabin settles on it),
+    clamped to what the thermal and electrical limits allow (heating ``P·COP_h``, with
+    ``COP_h = 1`` for a resistance heater; cooling ``P·COP_c``). Pack: heated by a
+    resistance heater below ``pack_heat_below_c``, cooled (COP_c at the pack) above
+    ``pack_cool_above_c``, ``pack_gain_w_per_k`` per kelvin, up to its electrical limit.
+    """
+    t_amb, t_set = P["environment.ambient_temp_c"], P["hvac.set_point_c"]
+    ua = cabin_conductance(v, t_cab, t_amb, P, sw)
+    g_cab = P["battery_thermal.conductance_to_cabin_w_per_k"]
+    q_req = (
+        ua * (t_set - t_amb) + g_cab * (t_set - t_pack) + P["hvac.gain_w_per_k"] * (t_set - t_cab)
+    )
+    cop_h = cop(t_cab, t_cab - t_amb, P, sw) if heat_pump else 1.0
+    cop_c = cop(t_cab, t_amb - t_cab, P, sw)
+    q_max, p_max = P["hvac.max_thermal_power_w"], P["hvac.max_electrical_power_w"]
+    q_heat = sw.min(q_max, p_max * cop_h, 10.0)
+    q_cool = sw.min(q_max, p_max * cop_c, 10.0)
+    q_cab = sw.max(sw.min(q_req, q_heat, 10.0), -q_cool, 10.0)
+    p_cab = sw.select(q_cab, q_cab / cop_h, -q_cab / cop_c, 10.0)
+    k_pack, p_pack_max = P["hvac.pack_gain_w_per_k"], P["hvac.pack_max_electrical_power_w"]
+    q_ph = sw.min(
+        sw.max(k_pack * (P["hvac.pack_heat_below_c"] - t_pack), 0.0, 10.0), p_pack_max, 10.0
+    )
+    cop_p = cop(t_pack, t_amb - t_pack, P, sw)
+    q_pc = sw.min(
+        sw.max(k_pack * (t_pack - P["hvac.pack_cool_above_c"]), 0.0, 10.0),
+        p_pack_max * cop_p,
+        10.0,
+    )
+    return q_cab, q_ph - q_pc, p_cab + q_ph + q_pc / cop_p, cop_h + 0 * v
 
 
 # ----------------------------------------------------------------- catalogue
@@ -477,40 +570,87 @@ class ModelFunctions:
         # one interval with the SOC-dependent acceptance: the simulator's and the OCP's step.
         # The state is the SOC, then one polarisation voltage per RC pair (pack) [V].
         pairs = vehicle.battery.rc_pairs
-        self.n_states = 1 + pairs
-        x = ca.SX.sym("x", self.n_states) if pairs else soc
-        soc_x = x[0] if pairs else soc
+        thermal = vehicle.thermal
+        #: the state: the SOC, the polarisation voltages [V], the cabin and pack
+        #: temperatures [°C] (a thermal model)
+        self.state_names = (
+            "soc",
+            *(f"polarization_{j + 1}_v" for j in range(pairs)),
+            *(("cabin_temp_c", "pack_temp_c") if thermal else ()),
+        )
+        self.n_states = len(self.state_names)
+        x = ca.SX.sym("x", self.n_states) if self.n_states > 1 else soc
+        soc_x = x[0] if self.n_states > 1 else soc
         u_rc = [x[1 + j] for j in range(pairs)]
         u_pol = sum(u_rc) if pairs else 0.0
-        acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol)
-        flow = self.power_flow_limited(v, a, grade, wind, acc, p)
+        if thermal:
+            t_cab, t_pack = x[1 + pairs], x[2 + pairs]
+            bt = vehicle.battery_thermal
+            r_factor = (
+                piecewise_linear(
+                    ca.fmin(ca.fmax(t_pack, bt.resistance_temp_c[0]), bt.resistance_temp_c[-1]),
+                    bt.resistance_temp_c,
+                    bt.resistance_factor,
+                    sw,
+                    1.0,
+                )
+                if len(bt.resistance_temp_c) > 1
+                else bt.resistance_factor[0]
+            )
+            q_cab, q_pack, p_hvac, cop_h = hvac_thermostat(
+                v, t_cab, t_pack, P, vehicle.hvac.heat_source == "heat_pump", sw
+            )
+            acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol, r_factor)
+            flow = list(self._power_flow(v, a, grade, wind, acc, P, p, p_hvac))
+        else:
+            r_factor = 1.0
+            acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol)
+            flow = self.power_flow_limited(v, a, grade, wind, acc, p)
         pb_flow = flow[POWER_FLOW_OUTPUTS.index("battery_power_w")]
-        bo = self._battery(soc_x, pb_flow, P, ocv, sw, u_pol)
+        bo = self._battery(soc_x, pb_flow, P, ocv, sw, u_pol, r_factor)
         bs = [soc_x + bo[-1] * dt, *bo]  # as battery_step, with the polarisation
         soc_next = bs[0]
         if not smooth:  # the acceptance fills to max_soc exactly; drop the round-off above
             soc_next = ca.fmin(soc_next, ca.fmax(P["battery.max_soc"], soc_x))
-        x_next = soc_next
+        nxt = [soc_next]
+        current = bs[1 + BATTERY_OUTPUTS.index("battery_current_a")]
         if pairs:  # exact for a current held over the step: u' = u e^(-dt/τ) + I R (1 - e^(-dt/τ))
-            current = bs[1 + BATTERY_OUTPUTS.index("battery_current_a")]
             decay = [
                 (r_j, ca.exp(-dt / (r_j * c_j))) for r_j, c_j in _rc_lookup(vehicle, sw, P)(soc_x)
             ]
-            x_next = ca.vertcat(
-                soc_next,
-                *[u * f + current * r_j * (1 - f) for u, (r_j, f) in zip(u_rc, decay, strict=True)],
-            )
+            nxt += [
+                u * f + current * r_j * (1 - f) for u, (r_j, f) in zip(u_rc, decay, strict=True)
+            ]
+        nan = ca.DM(float("nan"))
+        if thermal:  # explicit Euler over the step, from the start-of-step state
+            t_amb = P["environment.ambient_temp_c"]
+            q_amb = cabin_conductance(v, t_cab, t_amb, P, sw) * (t_amb - t_cab)
+            q_cp = P["battery_thermal.conductance_to_cabin_w_per_k"] * (t_cab - t_pack)
+            q_pa = P["battery_thermal.conductance_to_ambient_w_per_k"] * (t_amb - t_pack)
+            q_loss = bs[1 + BATTERY_OUTPUTS.index("battery_loss_w")]
+            nxt += [
+                t_cab + dt * (q_cab + q_amb - q_cp) / P["cabin.heat_capacity_j_per_k"],
+                t_pack
+                + dt * (q_pack + q_loss + q_cp + q_pa) / P["battery_thermal.heat_capacity_j_per_k"],
+            ]
+            th = [t_amb, *nxt[-2:], q_cab, q_pack, p_hvac, q_amb, q_cp, q_pa, q_loss, cop_h]
+        else:  # no temperatures: NaN, and no heat
+            th = [nan, nan, nan] + [0.0] * 7 + [nan]
+        th = [t + 0 * v for t in th]
+        x_next = ca.vertcat(*nxt) if self.n_states > 1 else soc_next
         self.step = ca.Function(
             "step",
             [x, v, a, grade, wind, dt, p],
-            [x_next, *flow, *bs[1:]],
-            ["x" if pairs else "soc", *flow_in, "dt_s", "p"],
-            ["x_next" if pairs else "soc_next", *POWER_FLOW_OUTPUTS, *BATTERY_OUTPUTS],
+            [x_next, *flow, *bs[1:], *th],
+            ["x" if self.n_states > 1 else "soc", *flow_in, "dt_s", "p"],
+            ["x_next" if self.n_states > 1 else "soc_next", *STEP_OUTPUTS],
         )
         self._chunked: dict = {}
 
     # ---------------------------------------------------------------- physics
-    def _power_flow(self, v, a, grade, wind, acceptance_w, P: Params, p):
+    def _power_flow(self, v, a, grade, wind, acceptance_w, P: Params, p, hvac_w: Sym = 0.0):
+        """The power flow (:data:`POWER_FLOW_OUTPUTS`); ``hvac_w``: an auxiliary load on
+        top of the constant one (the HVAC's electrical power) [W]."""
         sw = self.sw
         f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P, sw)
         f_total = f_aero + f_roll + f_grade + f_inertia
@@ -525,10 +665,13 @@ class ModelFunctions:
         # braking: motor torque limited by its curve and by what the battery accepts at its
         # terminals (closed form); the SOC-limit share is what acceptance < max charge costs
         t_ask = sw.max(P["driveline.regen_gain"] * t_wheel * eta / G, -t_lim, 10.0)
+        aux_all = P["auxiliaries.power_w"] + hvac_w
         t_full = sw.max(
-            t_ask, charge_limited_torque(w_motor, P["battery.max_charge_power_w"], P, sw), 10.0
+            t_ask,
+            charge_limited_torque(w_motor, P["battery.max_charge_power_w"], P, sw, aux_all),
+            10.0,
         )
-        t_regen = sw.max(t_ask, charge_limited_torque(w_motor, acceptance_w, P, sw), 10.0)
+        t_regen = sw.max(t_ask, charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all), 10.0)
         # traction where the tractive force is positive (smoothed over about ±300 N)
         t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
         p_mech = t_motor * w_motor
@@ -541,7 +684,7 @@ class ModelFunctions:
         p_loss = self.motor_loss(t_motor, w_motor, p)
         p_elec = p_mech + p_loss
         p_aux = P["auxiliaries.power_w"]
-        p_batt = p_elec + p_aux
+        p_batt = p_elec + p_aux + hvac_w
         eff = ca.if_else(
             p_mech > 0,
             p_mech / ca.fmax(p_elec, 1e-9),
@@ -582,11 +725,12 @@ class ModelFunctions:
         )
 
     @staticmethod
-    def _battery(soc, pb, P: Params, ocv, sw: Switches, u_pol: Sym = 0.0):
+    def _battery(soc, pb, P: Params, ocv, sw: Switches, u_pol: Sym = 0.0, r_factor: Sym = 1.0):
         """R-int with ``u_pol``, the polarisation voltage (RC pairs), in series: the
         current from ``(Voc − u_pol) I = R I² + P``; the loss includes what the RC
-        branches take (``I·u_pol``: dissipated there or stored)."""
-        voc, res, cap_ah = pack(soc, P, ocv)
+        branches take (``I·u_pol``: dissipated there or stored). ``r_factor`` scales
+        ``R`` (the pack temperature's factor)."""
+        voc, res, cap_ah = pack(soc, P, ocv, r_factor)
         e = voc - u_pol
         disc = e**2 - 4 * res * pb
         # (smooth variant: the root stays differentiable where the power is infeasible)
@@ -674,8 +818,24 @@ class ModelFunctions:
         return f
 
 
+#: Outputs of the thermal model in :attr:`ModelFunctions.step` (NaN temperatures and COP,
+#: zero heat, without one): heat flows are into the body named first [W].
+THERMAL_OUTPUTS: tuple[str, ...] = (
+    "ambient_temp_c",
+    "cabin_temp_c",  # at the end of the interval (as the SOC)
+    "pack_temp_c",
+    "cabin_hvac_heat_w",  # + heating, − cooling
+    "pack_hvac_heat_w",
+    "hvac_power_w",  # electrical, drawn from the battery (in battery_power_w)
+    "cabin_ambient_heat_w",
+    "cabin_to_pack_heat_w",
+    "pack_ambient_heat_w",
+    "pack_loss_heat_w",  # the battery's own loss
+    "hvac_heating_cop",
+)
+
 #: Outputs of :attr:`ModelFunctions.step` after ``soc_next``, in order.
-STEP_OUTPUTS: tuple[str, ...] = POWER_FLOW_OUTPUTS + BATTERY_OUTPUTS
+STEP_OUTPUTS: tuple[str, ...] = POWER_FLOW_OUTPUTS + BATTERY_OUTPUTS + THERMAL_OUTPUTS
 
 
 def model_functions(

@@ -57,6 +57,10 @@ class Environment:
         default=1.2, metadata=_p(0.5, 1.5, doc="air density ρ [kg/m³]")
     )
     gravity_mps2: float = field(default=9.81, metadata=_p(9.7, 9.9, doc="gravity g [m/s²]"))
+    ambient_temp_c: float = field(
+        default=22.0,
+        metadata=_p(-50, 60, doc="ambient air temperature (acts only with a thermal model) [°C]"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -274,6 +278,157 @@ def _validate_charging(c: Charging, source: str) -> None:
             )
 
 
+# ------------------------------------------------------------------ thermal model
+# Defaults: FASTSim 3.1's calibrated 2020 Chevrolet Bolt EV ("2020 Chevrolet Bolt EV
+# thrml.yaml", NREL, BSD-3-Clause), rounded; see docs/thermal.md.
+
+
+@dataclass(frozen=True, kw_only=True)
+class Cabin:
+    """Lumped cabin air and interior (the optional ``[cabin]`` table).
+
+    ``C dT/dt = Q_hvac + h·L·W·(T_amb − T_cab) − G_cab·(T_cab − T_pack)``: the exchange
+    with the ambient through the shell in series with flat-plate convection along the car
+    (length ``L``) while moving, a fixed stopped coefficient below 2 mph.
+    """
+
+    heat_capacity_j_per_k: float = field(
+        default=74400.0, metadata=_p(0, 1e6, lo_open=True, doc="cabin heat capacity C [J/K]")
+    )
+    length_m: float = field(
+        default=5.70, metadata=_p(0, 20, lo_open=True, doc="flat-plate length L [m]")
+    )
+    width_m: float = field(
+        default=1.765, metadata=_p(0, 5, lo_open=True, doc="flat-plate width W [m]")
+    )
+    shell_htc_w_per_m2k: float = field(
+        default=15.0,
+        metadata=_p(0, 1000, lo_open=True, doc="shell heat transfer coefficient [W/(m²·K)]"),
+    )
+    stopped_htc_w_per_m2k: float = field(
+        default=234.8,
+        metadata=_p(
+            0, 5000, lo_open=True, doc="outside heat transfer coefficient at rest [W/(m²·K)]"
+        ),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class Hvac:
+    """Heating, ventilation and air conditioning (the optional ``[hvac]`` table).
+
+    Cabin: heat ``Q = Q_hold + gain·(T_set − T_cab)`` (``Q_hold`` what the cabin loses at
+    the set point), within the thermal and electrical limits; electrical power ``Q/COP``:
+    1 for a resistance heater, ``COP = min(max_cop, cop_fraction_of_ideal·T/max(lift,
+    min_lift_k))`` for a heat pump and for cooling. Pack: heated (resistance) below
+    ``pack_heat_below_c``, cooled above ``pack_cool_above_c``, proportionally up to its
+    electrical limit (0: no pack conditioning).
+    """
+
+    set_point_c: float = field(default=22.0, metadata=_p(10, 30, doc="cabin set point [°C]"))
+    gain_w_per_k: float = field(
+        default=880.0, metadata=_p(0, 1e5, lo_open=True, doc="cabin controller gain [W/K]")
+    )
+    heat_source: str = field(
+        default="resistance", metadata={"choices": ("resistance", "heat_pump")}
+    )
+    max_thermal_power_w: float = field(
+        default=15000.0, metadata=_p(0, 1e5, doc="most heat the HVAC moves [W]")
+    )
+    max_electrical_power_w: float = field(
+        default=5000.0, metadata=_p(0, 5e4, doc="most electrical power for the cabin [W]")
+    )
+    cop_fraction_of_ideal: float = field(
+        default=0.167, metadata=_p(0, 1, lo_open=True, doc="COP as a share of Carnot's [-]")
+    )
+    min_lift_k: float = field(
+        default=5.0, metadata=_p(0.5, 50, doc="smallest lift in the COP formula [K]")
+    )
+    max_cop: float = field(default=10.0, metadata=_p(1, 20, doc="COP cap [-]"))
+    pack_heat_below_c: float = field(
+        default=7.0, metadata=_p(-40, 40, doc="pack heated below [°C]")
+    )
+    pack_cool_above_c: float = field(default=37.0, metadata=_p(0, 70, doc="pack cooled above [°C]"))
+    pack_gain_w_per_k: float = field(
+        default=1000.0, metadata=_p(0, 1e5, lo_open=True, doc="pack controller gain [W/K]")
+    )
+    pack_max_electrical_power_w: float = field(
+        default=5000.0,
+        metadata=_p(0, 5e4, doc="most electrical power for the pack (0: none) [W]"),
+    )
+
+
+@dataclass(frozen=True, kw_only=True)
+class BatteryThermal:
+    """Lumped pack temperature (the optional ``[battery_thermal]`` table).
+
+    ``C dT/dt = Q_hvac + Q_loss + G_cab·(T_cab − T) + G_amb·(T_amb − T)`` with ``Q_loss``
+    the battery's own loss (``R0 I²`` and the polarisation); the internal resistance is
+    ``cell_resistance_ohm × resistance_factor(T)`` (linear in the table, held beyond it).
+    """
+
+    heat_capacity_j_per_k: float = field(
+        default=193500.0, metadata=_p(0, 1e7, lo_open=True, doc="pack heat capacity C [J/K]")
+    )
+    conductance_to_ambient_w_per_k: float = field(
+        default=58.3, metadata=_p(0, 5000, doc="pack–ambient conductance G_amb [W/K]")
+    )
+    conductance_to_cabin_w_per_k: float = field(
+        default=1.21, metadata=_p(0, 5000, doc="pack–cabin conductance G_cab [W/K]")
+    )
+    min_temp_c: float = field(
+        default=-30.0, metadata=_p(-60, 20, doc="lowest pack temperature a plan may reach [°C]")
+    )
+    max_temp_c: float = field(
+        default=55.0, metadata=_p(20, 90, doc="highest pack temperature a plan may reach [°C]")
+    )
+    resistance_temp_c: tuple[float, ...] = field(default=(22.0,), metadata={"table": True})
+    resistance_factor: tuple[float, ...] = field(default=(1.0,), metadata={"table": True})
+
+    def __post_init__(self) -> None:
+        for key in ("resistance_temp_c", "resistance_factor"):
+            x = getattr(self, key)
+            if isinstance(x, int | float) and not isinstance(x, bool):
+                object.__setattr__(self, key, (float(x),))
+            elif isinstance(x, list):
+                object.__setattr__(self, key, tuple(x))
+
+
+#: The thermal tables: all three or none (a vehicle without them has no thermal states).
+THERMAL_SECTIONS: tuple[str, ...] = ("cabin", "hvac", "battery_thermal")
+
+
+def _validate_thermal(bt: BatteryThermal, hv: Hvac, source: str) -> None:
+    t, f = np.asarray(bt.resistance_temp_c, float), np.asarray(bt.resistance_factor, float)
+    where = f"{source}: [battery_thermal]"
+    if t.size < 1 or t.size != f.size:
+        raise InputError(
+            f"resistance_temp_c and resistance_factor must have the same length, at least 1 "
+            f"(got {t.size} and {f.size})",
+            source=where,
+        )
+    if not (np.isfinite(t).all() and np.isfinite(f).all()):
+        raise InputError("resistance_temp_c and resistance_factor must be finite", source=where)
+    if np.any(np.diff(t) <= 0):
+        raise InputError(
+            f"resistance_temp_c must increase strictly (got {list(bt.resistance_temp_c)})",
+            source=where,
+        )
+    if np.any(f <= 0) or np.any(f > 50):
+        raise InputError("resistance_factor must be in (0, 50] at every temperature", source=where)
+    if bt.min_temp_c >= bt.max_temp_c:
+        raise InputError(
+            f"min_temp_c ({bt.min_temp_c:g}) must be below max_temp_c ({bt.max_temp_c:g})",
+            source=where,
+        )
+    if hv.pack_heat_below_c >= hv.pack_cool_above_c:
+        raise InputError(
+            f"pack_heat_below_c ({hv.pack_heat_below_c:g}) must be below pack_cool_above_c "
+            f"({hv.pack_cool_above_c:g})",
+            source=f"{source}: [hvac]",
+        )
+
+
 #: The optional polarisation (RC) tables of [battery].
 RC_KEYS = ("cell_rc_soc", "cell_r1_ohm", "cell_c1_f", "cell_r2_ohm", "cell_c2_f")
 
@@ -284,6 +439,9 @@ _SECTIONS: dict[str, type] = {
     "motor": Motor,
     "battery": Battery,
     "auxiliaries": Auxiliaries,
+    "cabin": Cabin,
+    "hvac": Hvac,
+    "battery_thermal": BatteryThermal,
 }
 
 #: Ordered names of the scalar parameters that enter the CasADi Functions as the vector ``p``.
@@ -293,7 +451,11 @@ PARAMETER_NAMES: tuple[str, ...] = tuple(
     for f in dataclasses.fields(cls)
     if "range" in f.metadata
     and f.name not in ("map_torque_points", "map_speed_points", "initial_soc", "min_soc")
+    and f"{sec}.{f.name}" not in ("battery_thermal.min_temp_c", "battery_thermal.max_temp_c")
 )
+
+#: Limits a plan keeps that no model Function reads (not in ``p``, not structural).
+PLAN_LIMITS: tuple[str, ...] = ("battery_thermal.min_temp_c", "battery_thermal.max_temp_c")
 
 #: Parameters that are per-run settings rather than entries of ``p`` (they still vary in
 #: :func:`evplan.simulate_batch`): the start SOC and the depletion limit.
@@ -335,11 +497,27 @@ class Vehicle:
     auxiliaries: Auxiliaries = field(default_factory=Auxiliaries)
     #: how it charges (the optional [charging] table; None: not given)
     charging: Charging | None = None
+    #: the thermal model (the optional [cabin], [hvac] and [battery_thermal] tables: all
+    #: three or none; None: the vehicle has no temperatures)
+    cabin: Cabin | None = None
+    hvac: Hvac | None = None
+    battery_thermal: BatteryThermal | None = None
     meta: dict = field(default_factory=dict, compare=False)
 
     def __post_init__(self) -> None:
+        given = [sec for sec in THERMAL_SECTIONS if getattr(self, sec) is not None]
+        if given and len(given) < len(THERMAL_SECTIONS):
+            missing = ", ".join(f"[{s}]" for s in THERMAL_SECTIONS if s not in given)
+            raise InputError(
+                f"a thermal model needs [cabin], [hvac] and [battery_thermal]; {missing} "
+                "missing (an empty table takes every default)",
+                source=self.name,
+            )
         for sec in _SECTIONS:
-            _validate_section(sec, getattr(self, sec), source=self.name)
+            if getattr(self, sec) is not None:
+                _validate_section(sec, getattr(self, sec), source=self.name)
+        if self.thermal:
+            _validate_thermal(self.battery_thermal, self.hvac, source=self.name)
         _validate_tables(self.battery, source=self.name)
         _validate_rc(self.battery, source=self.name)
         _validate_soc_limits(self.battery, source=self.name)
@@ -362,18 +540,34 @@ class Vehicle:
             dtype=float,
         )
 
+    @property
+    def thermal(self) -> bool:
+        """Whether the vehicle has a thermal model (cabin and pack temperatures)."""
+        return self.cabin is not None
+
+    def section(self, sec: str):
+        """The component table ``sec``; an absent thermal table as its defaults."""
+        obj = getattr(self, sec)
+        return _SECTIONS[sec]() if obj is None else obj
+
     def get(self, name: str) -> float:
         """Value of a dotted parameter, e.g. ``vehicle.get("body.mass_kg")``."""
         sec, key = _split(name)
-        return getattr(getattr(self, sec), key)
+        return getattr(self.section(sec), key)
 
     def replace(self, **changes: float) -> Vehicle:
         """Copy with dotted parameters changed: ``v.replace(**{"body.mass_kg": 1500})``."""
         per_sec: dict[str, dict] = {}
         for name, value in changes.items():
             sec, key = _split(name)
+            if sec in THERMAL_SECTIONS and not self.thermal:
+                raise InputError(
+                    f"{self.name} has no thermal model: add [cabin], [hvac] and "
+                    "[battery_thermal] to its file to set thermal parameters",
+                    source=name,
+                )
             per_sec.setdefault(sec, {})[key] = value
-        kw = {sec: dataclasses.replace(getattr(self, sec), **d) for sec, d in per_sec.items()}
+        kw = {sec: dataclasses.replace(self.section(sec), **d) for sec, d in per_sec.items()}
         return dataclasses.replace(self, **kw)
 
     @functools.cached_property
@@ -394,11 +588,13 @@ class Vehicle:
         motor map, the parameters the table bakes in (:data:`TABLE_PARAMETERS`).
         """
         in_p = set(self.variable_parameters())
-        key = []
+        key: list = [("thermal", self.thermal)]
         for sec, cls in _SECTIONS.items():
+            if sec in THERMAL_SECTIONS and not self.thermal:
+                continue
             for f in dataclasses.fields(cls):
                 name = f"{sec}.{f.name}"
-                if name not in in_p:
+                if name not in in_p and name not in PLAN_LIMITS:
                     v = getattr(getattr(self, sec), f.name)
                     key.append((name, tuple(v) if isinstance(v, list | tuple) else v))
         return tuple(key)
@@ -413,12 +609,17 @@ class Vehicle:
             baked = tuple(n for n in TABLE_PARAMETERS if "loss_coefficient" in n)
         else:
             baked = TABLE_PARAMETERS if self.motor.map_method != "analytic" else ()
+        if not self.thermal:  # nothing reads them (the ambient temperature neither)
+            baked += tuple(n for n in PARAMETER_NAMES if n.split(".")[0] in THERMAL_SECTIONS)
+            baked += ("environment.ambient_temp_c",)
         return tuple(n for n in PARAMETER_NAMES if n not in baked) + RUN_PARAMETERS
 
     def to_dict(self) -> dict[str, Any]:
         """Nested plain dict of all parameters (and ``meta``), TOML-compatible."""
         out: dict[str, Any] = {"meta": dict(self.meta)}
         for sec in _SECTIONS:
+            if getattr(self, sec) is None:
+                continue
             d = dataclasses.asdict(getattr(self, sec))
             out[sec] = {
                 k: (list(v) if isinstance(v, tuple) else v)
@@ -459,6 +660,14 @@ class Vehicle:
                     f"τ{j + 1} {tau.min():.3g}–{tau.max():.3g} s"
                 )
             lines.insert(4, f"  polarisation ({b.rc_pairs} RC per cell): " + "; ".join(parts))
+        if self.thermal:
+            c, h, t = self.cabin, self.hvac, self.battery_thermal
+            lines.append(
+                f"  thermal: cabin {c.heat_capacity_j_per_k / 1000:.1f} kJ/K, pack "
+                f"{t.heat_capacity_j_per_k / 1000:.1f} kJ/K, "
+                f"{h.heat_source.replace('_', ' ')} heating to {h.set_point_c:g} °C "
+                f"(≤ {w_to_kw(h.max_electrical_power_w):.1f} kW)"
+            )
         return "\n".join(lines)
 
 

@@ -39,10 +39,11 @@ from evplan.model.equations import (
     BATTERY_OUTPUTS,
     CHUNK,
     STEP_OUTPUTS,
+    THERMAL_OUTPUTS,
     ModelFunctions,
     model_functions,
 )
-from evplan.model.params import TABLE_PARAMETERS, Vehicle
+from evplan.model.params import SI_PARAMETER_NAMES, TABLE_PARAMETERS, Vehicle
 from evplan.units import J_PER_WH, m_to_km, radps_to_rpm, w_to_kw
 from evplan.validate import did_you_mean
 
@@ -56,6 +57,7 @@ AUDIT_PARTS: tuple[str, ...] = (
     "driveline_loss_wh",
     "motor_loss_wh",
     "auxiliaries_wh",
+    "hvac_wh",
     "battery_loss_wh",
 )
 
@@ -265,6 +267,7 @@ class CycleEvaluator:
         self.kernel, self.path = kernel, path
         self.chunk = kernel.size2_in(1)
         self.n_states = fns.n_states
+        self.thermal = "cabin_temp_c" in fns.state_names
         self._cache: dict[tuple[int, int], ca.Function] = {}
 
     def function(self, n_chunks: int, n_sims: int = 1) -> ca.Function:
@@ -291,11 +294,23 @@ class CycleEvaluator:
             self._cache[key] = f
         return f
 
-    def initial_state(self, soc0: ArrayLike) -> np.ndarray:
+    def initial_state(
+        self, soc0: ArrayLike, P: np.ndarray | None = None, temps_c: ArrayLike | None = None
+    ) -> np.ndarray:
         """The state at the start of runs from ``soc0`` (one per column): the battery at
-        rest, its polarisation voltages zero."""
+        rest, its polarisation voltages zero; with a thermal model the cabin and pack
+        temperatures ``temps_c`` (2 × runs, or 2) [°C], by default the ambient temperature
+        of each run's parameters ``P`` (a soaked car)."""
         soc0 = np.atleast_1d(np.asarray(soc0, dtype=float))
-        return np.vstack([soc0, np.zeros((self.n_states - 1, soc0.size))])
+        x = np.vstack([soc0, np.zeros((self.n_states - 1, soc0.size))])
+        if self.thermal:
+            if temps_c is None:
+                if P is None:
+                    raise ValueError("a thermal model needs P or temps_c for its start")
+                amb = np.asarray(P, float).reshape(-1, soc0.size)[AMBIENT_INDEX]
+                temps_c = np.vstack([amb, amb])
+            x[-2:] = np.asarray(temps_c, float).reshape(2, -1)
+        return x
 
     def inputs(self, cycle: DriveCycle) -> tuple[int, int, np.ndarray]:
         """:func:`interval_inputs` for this evaluator's chunk."""
@@ -449,11 +464,71 @@ def depletion_point(
     )
 
 
+#: Where the ambient temperature sits in the parameter vector ``p``.
+AMBIENT_INDEX = SI_PARAMETER_NAMES.index("environment.ambient_temp_c")
+
+
+def weather(
+    vehicle: Vehicle,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
+) -> tuple[Vehicle, np.ndarray | None]:
+    """The vehicle at an ambient temperature, and the cabin and pack temperatures at the
+    start [°C] (``None`` without a thermal model).
+
+    Parameters
+    ----------
+    ambient_temp_c : float, optional
+        Ambient temperature [°C] (default: the vehicle's ``environment.ambient_temp_c``).
+    cabin_start_c, pack_start_c : float, optional
+        Temperatures at the start [°C] (default: the ambient, a soaked car).
+
+    Raises
+    ------
+    InputError
+        A temperature given for a vehicle without a thermal model, or out of range.
+    """
+    given = {
+        "ambient_temp_c": ambient_temp_c,
+        "cabin_start_c": cabin_start_c,
+        "pack_start_c": pack_start_c,
+    }
+    for key, x in given.items():
+        if x is None:
+            continue
+        if not vehicle.thermal:
+            raise InputError(
+                f"{vehicle.name} has no thermal model, so a temperature changes nothing: add "
+                "[cabin], [hvac] and [battery_thermal] tables to its file (empty tables take "
+                "FASTSim's Bolt values), or use a packaged thermal vehicle "
+                "(e.g. fastsim_chevrolet_bolt_ev_2020)",
+                source=key,
+            )
+        try:
+            val = float(x)
+        except (TypeError, ValueError):
+            raise InputError(f"must be a number [°C], got {x!r}", source=key) from None
+        if not -50.0 <= val <= 60.0:
+            raise InputError(f"{val:g} °C is outside [-50, 60] °C", source=key)
+    if ambient_temp_c is not None:
+        vehicle = vehicle.replace(**{"environment.ambient_temp_c": float(ambient_temp_c)})
+    if not vehicle.thermal:
+        return vehicle, None
+    amb = vehicle.environment.ambient_temp_c
+    cab = amb if cabin_start_c is None else float(cabin_start_c)
+    pack = amb if pack_start_c is None else float(pack_start_c)
+    return vehicle, np.array([cab, pack])
+
+
 def simulate(
     vehicle: Vehicle,
     cycle: DriveCycle,
     *,
     initial_soc: float | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> SimulationResult:
     """Simulate ``vehicle`` following ``cycle`` exactly (backward-facing).
 
@@ -466,6 +541,10 @@ def simulate(
     initial_soc : float, optional
         SOC at the start [-], within ``[min_soc, max_soc]``; default
         ``vehicle.battery.initial_soc``.
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        With a thermal model: the ambient temperature [°C] (default the vehicle's
+        ``environment.ambient_temp_c``) and the cabin and pack temperatures at the start
+        (default: the ambient, a soaked car); see :func:`weather`.
 
     Returns
     -------
@@ -474,7 +553,8 @@ def simulate(
     Raises
     ------
     InputError
-        Arguments of the wrong type or an initial SOC outside the battery's limits.
+        Arguments of the wrong type, an initial SOC outside the battery's limits, or a
+        temperature for a vehicle without a thermal model.
     BatteryPowerError
         If at some step the demanded battery power exceeds ``Voc²/(4R)``, the most the
         battery can deliver; the message names the time step.
@@ -489,14 +569,16 @@ def simulate(
     """
     check_inputs(vehicle, cycle)
     soc0 = start_soc(vehicle, initial_soc)
+    vehicle, temps = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
     ev = cycle_evaluator(vehicle)
     p = vehicle.parameter_vector()
     n = cycle.n_samples - 1
     block = np.zeros((n + 1, len(TIMESERIES_COLUMNS)))  # the time series, filled in place
     off = len(_HEAD)
     soc_view, y_view = block[1:, -1][None, :], block[1:, off:-1].T[None, :, :]
-    run_kernel(ev, cycle, np.array([soc0]), p[:, None], soc_view, y_view)
-    return _assemble(vehicle, cycle, soc0, block, p, ev.path)
+    t0 = None if temps is None else temps[:, None]
+    run_kernel(ev, cycle, np.array([soc0]), p[:, None], soc_view, y_view, t0)
+    return _assemble(vehicle, cycle, soc0, block, p, ev.path, temps)
 
 
 #: Intervals per kernel call sequence: long traces run in pieces of this many chunks, so
@@ -511,6 +593,7 @@ def run_kernel(
     P: np.ndarray,
     soc_out: np.ndarray,
     y_out: np.ndarray,
+    temps_c: np.ndarray | None = None,
 ) -> None:
     """Run ``ev`` over ``cycle`` for ``S`` parameter columns, writing into the outputs.
 
@@ -524,12 +607,15 @@ def run_kernel(
         Receives the SOC at the end of every interval.
     y_out : (S, m, n) array (may be a view)
         Receives the outputs (``m`` rows of ``ev.outputs``), per run.
+    temps_c : (2, S) array, optional
+        Cabin and pack temperatures at the start [°C] (a thermal model; default: each
+        run's ambient temperature).
     """
     n = cycle.n_samples - 1
     S = soc0.size
     _, _, U = ev.inputs(cycle)
     piece = MAX_CHUNKS_PER_CALL * ev.chunk
-    x = ev.initial_state(soc0)
+    x = ev.initial_state(soc0, P, temps_c)
     if soc_out.shape != (S, n) or y_out.shape != (S, len(ev.outputs), n):
         raise ValueError(f"output shapes {soc_out.shape}, {y_out.shape} do not fit {S} x {n}")
     for a in range(0, max(n, 1), piece):
@@ -652,7 +738,7 @@ def run_figures(
     }
 
 
-def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
+def _assemble(vehicle, cycle, soc0, block, p, kernels: str, temps=None) -> SimulationResult:
     """The result of a run from its time-series ``block`` (kernel outputs filled in)."""
     b = vehicle.battery
     off = len(_HEAD)
@@ -733,10 +819,56 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str) -> SimulationResult:
         "trace_miss_steps": int(fig["trace_miss_steps"]),
         "kernels": kernels,
     }
+    columns = TIMESERIES_COLUMNS
+    if temps is not None:  # the thermal figures; row 0: the start temperatures
+        block[0, columns.index("ambient_temp_c")] = vehicle.environment.ambient_temp_c
+        block[0, columns.index("cabin_temp_c")] = temps[0]
+        block[0, columns.index("pack_temp_c")] = temps[1]
+        summary.update(thermal_summary(vehicle, temps, vals, cycle.dt_s[:n]))
+    else:  # no thermal model: no thermal columns
+        keep = [i for i, c in enumerate(columns) if c not in THERMAL_OUTPUTS]
+        block, columns = block[:, keep], tuple(columns[i] for i in keep)
     first_miss = float(t[np.argmax(miss)]) if miss.any() else None
     summary["warnings"] = _warnings(summary, first_miss)
     flags = {"trace_miss": miss, "at_max_soc": at_max}
-    return SimulationResult(vehicle, cycle, summary, audit, TIMESERIES_COLUMNS, block, flags)
+    return SimulationResult(vehicle, cycle, summary, audit, columns, block, flags)
+
+
+def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndarray) -> dict:
+    """The thermal figures of a run: temperatures at the start and end [°C], the HVAC's
+    electrical energy [Wh] and mean power [W], and the heat balances' closure (heat in
+    minus heat out against ``C ΔT``, relative)."""
+    cab, pack = vals["cabin_temp_c"], vals["pack_temp_c"]
+    e = {k: float(vals[k] @ dt) for k in THERMAL_OUTPUTS if k.endswith("_w")}
+    t_total = float(dt.sum())
+    c_cab = vehicle.cabin.heat_capacity_j_per_k
+    c_pack = vehicle.battery_thermal.heat_capacity_j_per_k
+    end_c = float(cab[-1]) if cab.size else float(temps[0])
+    end_p = float(pack[-1]) if pack.size else float(temps[1])
+    cab_in = e["cabin_hvac_heat_w"] + e["cabin_ambient_heat_w"] - e["cabin_to_pack_heat_w"]
+    pack_in = (
+        e["pack_hvac_heat_w"]
+        + e["pack_loss_heat_w"]
+        + e["cabin_to_pack_heat_w"]
+        + e["pack_ambient_heat_w"]
+    )
+
+    def closure(q_in, c, d_t):
+        return abs(q_in - c * d_t) / max(abs(q_in), abs(c * d_t), 1e-9)
+
+    return {
+        "ambient_temp_c": vehicle.environment.ambient_temp_c,
+        "cabin_start_c": float(temps[0]),
+        "pack_start_c": float(temps[1]),
+        "final_cabin_temp_c": end_c,
+        "final_pack_temp_c": end_p,
+        "min_pack_temp_c": float(min(pack.min(initial=temps[1]), temps[1])),
+        "max_pack_temp_c": float(max(pack.max(initial=temps[1]), temps[1])),
+        "hvac_energy_wh": e["hvac_power_w"] / J_PER_WH,
+        "mean_hvac_power_w": e["hvac_power_w"] / t_total if t_total > 0 else 0.0,
+        "cabin_heat_closure": closure(cab_in, c_cab, end_c - float(temps[0])),
+        "pack_heat_closure": closure(pack_in, c_pack, end_p - float(temps[1])),
+    }
 
 
 def _fill_trace(block: np.ndarray, cycle: DriveCycle, n: int, soc0: float, vehicle, p) -> None:
@@ -779,6 +911,7 @@ def _audit(vals: dict[str, np.ndarray], dt: np.ndarray) -> dict[str, float]:
         "driveline_loss_wh": energy(vals["driveline_loss_w"]),
         "motor_loss_wh": energy(vals["motor_loss_w"]),
         "auxiliaries_wh": energy(vals["aux_power_w"]),
+        "hvac_wh": energy(vals["hvac_power_w"]),
         "battery_loss_wh": energy(vals["battery_loss_w"]),
         "regenerated_wh": energy(np.maximum(-vals["battery_power_w"], 0)),
         "soc_limit_friction_wh": energy(vals["soc_limit_brake_power_w"]),
