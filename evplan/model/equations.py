@@ -399,14 +399,19 @@ def hvac_thermostat(
     """The thermostat: HVAC heat into the cabin and the pack [W] and its electrical power
     [W], from the state at the start of a step; and the heating COP [-].
 
-    Cabin: ``Q = Q_hold + gain·(T_set − T_cab)``, ``Q_hold = U·A·(T_set − T_amb) +
-    G_cab·(T_set − T_pack)`` the loss at the set point (so the cabin settles on it),
+    Cabin: ``Q = Q_hold + gain·(T_hold − T_cab)``, ``Q_hold = U·A·(T_hold − T_amb) +
+    G_cab·(T_hold − T_pack)`` the loss at ``T_hold`` (so the cabin settles on it);
+    ``T_hold = T_set − deadband·tanh(T_set − T_amb)``, the deadband's edge on the side of
+    the ambient (FASTSim's thermostat waits there),
     clamped to what the thermal and electrical limits allow (heating ``P·COP_h``, with
-    ``COP_h = 1`` for a resistance heater; cooling ``P·COP_c``). Pack: heated by a
-    resistance heater below ``pack_heat_below_c``, cooled (COP_c at the pack) above
-    ``pack_cool_above_c``, ``pack_gain_w_per_k`` per kelvin, up to its electrical limit.
+    ``COP_h = 1`` for a resistance heater; cooling ``P·COP_c``; both COPs from the cabin's
+    lift, as FASTSim's). Pack: heated below ``pack_heat_below_c`` (by the same heat
+    source), cooled above ``pack_cool_above_c``, ``pack_gain_w_per_k`` per kelvin, up to
+    its own electrical limit.
     """
     t_amb, t_set = P["environment.ambient_temp_c"], P["hvac.set_point_c"]
+    # held at the edge of the deadband on the ambient's side (a smooth sign, 1 K wide)
+    t_set = t_set - P["hvac.deadband_k"] * ca.tanh(t_set - t_amb)
     ua = cabin_conductance(v, t_cab, t_amb, P, sw)
     g_cab = P["battery_thermal.conductance_to_cabin_w_per_k"]
     q_req = (
@@ -421,15 +426,16 @@ def hvac_thermostat(
     p_cab = sw.select(q_cab, q_cab / cop_h, -q_cab / cop_c, 10.0)
     k_pack, p_pack_max = P["hvac.pack_gain_w_per_k"], P["hvac.pack_max_electrical_power_w"]
     q_ph = sw.min(
-        sw.max(k_pack * (P["hvac.pack_heat_below_c"] - t_pack), 0.0, 10.0), p_pack_max, 10.0
-    )
-    cop_p = cop(t_pack, t_amb - t_pack, P, sw)
-    q_pc = sw.min(
-        sw.max(k_pack * (t_pack - P["hvac.pack_cool_above_c"]), 0.0, 10.0),
-        p_pack_max * cop_p,
+        sw.max(k_pack * (P["hvac.pack_heat_below_c"] - t_pack), 0.0, 10.0),
+        sw.min(q_max, p_pack_max * cop_h, 10.0),
         10.0,
     )
-    return q_cab, q_ph - q_pc, p_cab + q_ph + q_pc / cop_p, cop_h + 0 * v
+    q_pc = sw.min(
+        sw.max(k_pack * (t_pack - P["hvac.pack_cool_above_c"]), 0.0, 10.0),
+        sw.min(q_max, p_pack_max * cop_c, 10.0),
+        10.0,
+    )
+    return q_cab, q_ph - q_pc, p_cab + q_ph / cop_h + q_pc / cop_c, cop_h + 0 * v
 
 
 # ----------------------------------------------------------------- catalogue

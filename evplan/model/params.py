@@ -317,15 +317,24 @@ class Cabin:
 class Hvac:
     """Heating, ventilation and air conditioning (the optional ``[hvac]`` table).
 
-    Cabin: heat ``Q = Q_hold + gain·(T_set − T_cab)`` (``Q_hold`` what the cabin loses at
-    the set point), within the thermal and electrical limits; electrical power ``Q/COP``:
+    Cabin: heat ``Q = Q_hold + gain·(T_hold − T_cab)`` (``T_hold`` the set point less the
+    deadband when the ambient is colder, plus it when warmer; ``Q_hold`` what the cabin
+    loses at ``T_hold``), within the thermal and electrical limits; electrical power ``Q/COP``:
     1 for a resistance heater, ``COP = min(max_cop, cop_fraction_of_ideal·T/max(lift,
-    min_lift_k))`` for a heat pump and for cooling. Pack: heated (resistance) below
-    ``pack_heat_below_c``, cooled above ``pack_cool_above_c``, proportionally up to its
-    electrical limit (0: no pack conditioning).
+    min_lift_k))`` for a heat pump and for cooling (``T`` and the lift: the cabin's).
+    Pack: heated (same source) below ``pack_heat_below_c``, cooled above
+    ``pack_cool_above_c``, proportionally up to its electrical limit (0: none).
     """
 
     set_point_c: float = field(default=22.0, metadata=_p(10, 30, doc="cabin set point [°C]"))
+    deadband_k: float = field(
+        default=0.5,
+        metadata=_p(
+            0,
+            5,
+            doc="the cabin is held this far below (heating) or above (cooling) the set point [K]",
+        ),
+    )
     gain_w_per_k: float = field(
         default=880.0, metadata=_p(0, 1e5, lo_open=True, doc="cabin controller gain [W/K]")
     )

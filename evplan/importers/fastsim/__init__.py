@@ -56,6 +56,7 @@ from evplan.importers.fastsim.reader import (
     motor_curve,
     read_fastsim_yaml,
 )
+from evplan.importers.fastsim.thermal import fit_resistance_factor, has_thermal, thermal_tables
 from evplan.io import read_text_file
 from evplan.model.params import (
     Auxiliaries,
@@ -281,6 +282,8 @@ def _import_summary(fname: str, fastsim_name: str, motor_fit: dict, battery_fit:
     }
     for c, e in battery_fit.get("loss_energy_error_pct", {}).items():
         summary[f"battery_loss_energy_error_pct_{c}"] = round(e, 4)
+    for t, f in battery_fit.get("resistance_factor", {}).items():
+        summary[f"resistance_factor_at_{t:g}_c"] = round(f, 4)
     return summary
 
 
@@ -295,6 +298,7 @@ def import_fastsim(
     cells_in_series: int | None = None,
     sources: dict[str, str] | None = None,
     envelope_cycles: tuple[str, ...] = ENVELOPE_CYCLES,
+    thermal: bool = True,
 ) -> FastsimImport:
     """Read a FASTSim 3 BEV file and translate it (see the module docstring).
 
@@ -315,6 +319,10 @@ def import_fastsim(
     sources : dict, optional
         ``{"driveline.gear_ratio": "where it comes from", ...}``: replaces the entries of
         ``[meta.sources]`` for numbers given here (default: "given to the importer").
+    thermal : bool
+        Bring the cabin, HVAC and battery thermal model of a "thrml" file (default; see
+        :mod:`evplan.importers.fastsim.thermal`); ``False``: the vehicle at one
+        temperature.
     """
     given = {
         "gear_ratio": gear_ratio,
@@ -375,6 +383,37 @@ def import_fastsim(
     else:
         vehicle, battery_fit = fit_battery(
             vehicle, bev.battery_efficiency, j_to_wh(bev.energy_j), envelope_cycles
+        )
+    if thermal and has_thermal(d):
+        fs = f"FASTSim file '{path.name}'"
+        tables, thermal_src = thermal_tables(d, source, fs)
+        if const_eff:
+            temps, factors, rms = (22.0,), (1.0,), {}
+        else:
+            base = vehicle
+
+            def fit_at(curve):
+                return fit_battery(base, curve, j_to_wh(bev.energy_j), envelope_cycles)
+
+            temps, factors, rms = fit_resistance_factor(
+                vehicle, d, source, fit_at, battery_fit["pack_resistance_ohm"]
+            )
+            thermal_src["battery_thermal.resistance_temp_c"] = (
+                f"{fs}: pt_type.BEV.res.eff_interp (its temperatures)"
+            )
+            thermal_src["battery_thermal.resistance_factor"] = (
+                "fitted: the pack resistance at each temperature of FASTSim's efficiency vs "
+                "C-rate x temperature, over the resistance at the initial temperature"
+            )
+        tables["battery_thermal"] = dataclasses.replace(
+            tables["battery_thermal"], resistance_temp_c=temps, resistance_factor=factors
+        )
+        battery_fit = {**battery_fit, "resistance_factor": dict(zip(temps, factors, strict=True))}
+        battery_fit["resistance_rms_w"] = rms
+        vehicle = dataclasses.replace(
+            vehicle,
+            **tables,
+            meta={**vehicle.meta, "sources": {**vehicle.meta["sources"], **thermal_src}},
         )
     notes = []
     if gear_ratio is None or peak_torque_nm is None or max_speed_rpm is None:
