@@ -172,7 +172,7 @@ def test_packaged_imports_are_the_importers_output():
     )
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
-    for name in mod.VEHICLES:
+    for name in [*mod.PACKAGED, *mod.THERMAL]:
         assert evplan.load_vehicle(name) == mod.build(name).vehicle
 
 

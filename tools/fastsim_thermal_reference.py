@@ -55,7 +55,9 @@ def cycle(name: str, reps: int, t_k: float) -> fsim.Cycle:
             out[k].extend(list(t0[1:] + shift) if k == "time_seconds" else list(cd[k][1:]))
     out["temp_amb_air_kelvin"] = [t_k] * len(out["time_seconds"])
     t, v = np.asarray(out["time_seconds"]), np.asarray(out["speed_meters_per_second"])
-    out["dist_meters"] = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))]).tolist()
+    out["dist_meters"] = np.concatenate(
+        [[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(t))]
+    ).tolist()
     return fsim.Cycle.from_dict({**cd, **out})
 
 
@@ -94,8 +96,10 @@ def main() -> None:
                 # energies as running integrals (so the thinned file keeps them exactly)
                 dt = np.diff(out["time_s"].to_numpy(), prepend=0.0)
                 out["hvac_energy_j"] = np.cumsum(out["hvac_power_w"].to_numpy() * dt)
-                thin = out.iloc[:: EVERY_S] if len(out) % EVERY_S == 1 else pd.concat(
-                    [out.iloc[:: EVERY_S], out.iloc[[-1]]]
+                thin = (
+                    out.iloc[::EVERY_S]
+                    if len(out) % EVERY_S == 1
+                    else pd.concat([out.iloc[::EVERY_S], out.iloc[[-1]]])
                 )
                 name = f"{slug}_{cname}x3_{t_c:+.1f}C.csv"
                 thin.to_csv(OUT / name, index=False, float_format="%.8g")

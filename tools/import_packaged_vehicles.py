@@ -60,6 +60,34 @@ VEHICLES = {
 }
 
 
+#: The packaged vehicles at one temperature.
+PACKAGED = tuple(VEHICLES)
+
+#: The thermal variants: the same import with FASTSim's cabin, HVAC and pack thermal
+#: model ("thrml" files); the packaged vehicles above stay at one temperature.
+THERMAL = {
+    "fastsim_chevrolet_bolt_ev_2020_thermal": "fastsim_chevrolet_bolt_ev_2020",
+    "fastsim_tesla_model_3_rwd_2022_thermal": "fastsim_tesla_model_3_rwd_2022",
+    "fastsim_nissan_leaf_30kwh_2016_thermal": "fastsim_nissan_leaf_30kwh_2016",
+}
+VEHICLES["fastsim_nissan_leaf_30kwh_2016"] = (
+    "2016_nissan_leaf_30_kwh.yaml",
+    {
+        "gear_ratio": 8.1938,
+        "peak_torque_nm": 254.0,
+        "max_speed_rpm": 10390.0,
+        "pack_voltage_v": 360.0,
+        "cells_in_series": 96,
+    },
+    {
+        "driveline.gear_ratio": "Nissan specification: single-speed reduction gear 8.1938",
+        "motor.peak_torque_nm": "Nissan specification, EM57 motor: 254 N m",
+        "motor.max_speed_rpm": "Nissan specification, EM57 motor: 10390 rpm",
+        "battery.cells_in_series": "Nissan specification: 192 cells, 96 in series x 2 in "
+        "parallel, 360 V nominal",
+    },
+)
+
 #: Where the DC curves come from (the README credits it, as its licence asks).
 OPEN_EV_DATA = (
     "Open EV Data (https://github.com/KilowattApp/open-ev-data), data/ev-data.json at "
@@ -84,6 +112,11 @@ CHARGING = {
         "entry 'Renault Zoe 2019 R135 ZE50' (curated curve)",
     ),
 }
+CHARGING["fastsim_nissan_leaf_30kwh_2016"] = (
+    [0.0, 0.8, 0.9, 1.0],
+    [41.0, 47.0, 30.0, 10.0],
+    "entry 'Nissan Leaf 2015 30 kWh' (curated curve)",
+)
 CHARGING_ASSUMPTIONS = {
     "charging.charging_efficiency": "assumption: 95 % of a DC charger's output reaches the "
     "battery terminals (cable and contactor losses; evplan default)",
@@ -93,9 +126,10 @@ CHARGING_ASSUMPTIONS = {
 
 def build(name: str):
     """The packaged vehicle ``name``: the FASTSim import, with its charging curve."""
-    file, numbers, sources = VEHICLES[name]
-    r = import_fastsim(SRC / file, name=name, sources=sources, **numbers)
-    soc, kw, entry = CHARGING[name]
+    base = THERMAL.get(name, name)
+    file, numbers, sources = VEHICLES[base]
+    r = import_fastsim(SRC / file, name=name, sources=sources, thermal=name in THERMAL, **numbers)
+    soc, kw, entry = CHARGING[base]
     meta = dict(r.vehicle.meta)
     meta["sources"] = {
         **meta.get("sources", {}),
@@ -110,7 +144,7 @@ def build(name: str):
 
 
 def main() -> None:
-    for name in VEHICLES:
+    for name in [*PACKAGED, *THERMAL]:
         r = build(name)
         (OUT / f"{name}.toml").write_text(r.toml())
         print(f"{name}:\n{r.report()}\n")

@@ -634,6 +634,7 @@ class Vehicle:
                 k: (list(v) if isinstance(v, tuple) else v)
                 for k, v in d.items()
                 if v != ()  # an optional table not given
+                and (self.thermal or f"{sec}.{k}" != "environment.ambient_temp_c")
             }
         if self.charging is not None:
             out["charging"] = {
