@@ -389,6 +389,10 @@ def import_fastsim(
         tables, thermal_src = thermal_tables(d, source, fs)
         if const_eff:
             temps, factors, rms = (22.0,), (1.0,), {}
+            for key in ("resistance_temp_c", "resistance_factor"):
+                thermal_src[f"battery_thermal.{key}"] = (
+                    f"{fs}: a constant battery efficiency: no temperature dependence"
+                )
         else:
             base = vehicle
 
