@@ -31,7 +31,7 @@ def test_packaged_vehicle_loads_and_every_number_has_a_source(name):
         if getattr(v, sec) is None:
             continue  # an optional table not given (the thermal model)
         for f in dataclasses.fields(getattr(v, sec)):
-            if f.name.startswith("map_") or getattr(getattr(v, sec), f.name) == ():
+            if f.name.startswith("map_") or getattr(getattr(v, sec), f.name) in ((), None):
                 continue  # numerical settings of the lookup table, or no numbers at all
             if f"{sec}.{f.name}" == "environment.ambient_temp_c" and not v.thermal:
                 continue  # read by the thermal model only

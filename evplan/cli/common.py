@@ -179,6 +179,41 @@ def add_run_inputs(p, *, cycle_required: bool = True) -> None:
         help="smoothing window for an elevation column [m]; 0: none "
         f"(default: {DEFAULT_ELEVATION_WINDOW_M:g})",
     )
+    add_weather_options(p)
+
+
+def add_weather_options(p) -> None:
+    """Ambient temperature and the cabin and pack temperatures at the start (a thermal
+    vehicle: ``[cabin]``, ``[hvac]``, ``[battery_thermal]``)."""
+    temp = number_type(lo=-50.0, hi=60.0)
+    p.add_argument(
+        "--ambient-c",
+        type=temp,
+        default=None,
+        help="ambient temperature [°C] (a thermal vehicle; default: its "
+        "environment.ambient_temp_c, 22 °C)",
+    )
+    p.add_argument(
+        "--cabin-start-c",
+        type=temp,
+        default=None,
+        help="cabin temperature at the start [°C] (default: the ambient, a soaked car)",
+    )
+    p.add_argument(
+        "--pack-start-c",
+        type=temp,
+        default=None,
+        help="battery pack temperature at the start [°C] (default: the ambient)",
+    )
+
+
+def weather_arguments(args) -> dict:
+    """The weather options as keyword arguments of the library calls."""
+    return {
+        "ambient_temp_c": getattr(args, "ambient_c", None),
+        "cabin_start_c": getattr(args, "cabin_start_c", None),
+        "pack_start_c": getattr(args, "pack_start_c", None),
+    }
 
 
 def add_ocp_options(p) -> None:

@@ -82,7 +82,9 @@ def run_simulate(args) -> int:
     if args.forward:
         return _forward(args, vehicle, cycle)
     out = common.outputs(args, SIMULATION_FILES)
-    result = simulate(vehicle, cycle, initial_soc=args.initial_soc)
+    result = simulate(
+        vehicle, cycle, initial_soc=args.initial_soc, **common.weather_arguments(args)
+    )
     print(result.report())
     common.warn(result.warnings)
     common.commit(out, result.files())
@@ -116,7 +118,9 @@ def run_range(args) -> int:
     common.progress(
         f"driving {cycle.name} repeatedly with {vehicle.name} until the battery is empty"
     )
-    res = estimate_range(vehicle, cycle, initial_soc=args.initial_soc)
+    res = estimate_range(
+        vehicle, cycle, initial_soc=args.initial_soc, **common.weather_arguments(args)
+    )
     print(res.report())
     common.warn(w for w in res.summary()["warnings"] if not w.startswith("battery depleted"))
     common.commit(out, res.files())

@@ -357,6 +357,8 @@ AIR_MU = (1.7216e-5, 5.0e-8)
 AIR_PR = 0.709
 AIR_R_J_PER_KGK = 287.05
 SEA_LEVEL_PA = 101325.0
+#: Smoothing width of the HVAC's limits in the optimiser's model [W].
+HVAC_WIDTH_W = 200.0
 #: Below this speed the cabin has its stopped outside coefficient (2 mph, FASTSim's) [m/s].
 CABIN_MOVING_MPS = 0.894
 
@@ -383,7 +385,7 @@ def cabin_conductance(v: Sym, t_cab: Sym, t_amb: Sym, P: Params, sw: Switches = 
     h_shell = P["cabin.shell_htc_w_per_m2k"]
     h_move = 1 / (1 / (nu * k_air / length) + 1 / h_shell)
     h_stop = 1 / (1 / P["cabin.stopped_htc_w_per_m2k"] + 1 / h_shell)
-    return length * width * sw.select(v - CABIN_MOVING_MPS, h_move, h_stop, 0.1)
+    return length * width * sw.select(v - CABIN_MOVING_MPS, h_move, h_stop, 0.3)
 
 
 def cop(t_ref: Sym, lift_k: Sym, P: Params, sw: Switches = EXACT) -> Sym:
@@ -393,21 +395,60 @@ def cop(t_ref: Sym, lift_k: Sym, P: Params, sw: Switches = EXACT) -> Sym:
     return sw.min(P["hvac.cop_fraction_of_ideal"] * ideal, P["hvac.max_cop"], 0.1)
 
 
+def hvac_caps(
+    t_cab: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT
+) -> tuple[Sym, Sym, Sym, Sym]:
+    """The cabin HVAC's heating and cooling COPs [-] and the most heat it can put into
+    and take out of the cabin [W] (``min(Q_max, P_max·COP)``).
+
+    ``COP_h = 1`` for a resistance heater; a heat pump's and the cooling COP from the
+    cabin's lift (:func:`cop`, as FASTSim's).
+    """
+    t_amb = P["environment.ambient_temp_c"]
+    cop_h = cop(t_cab, t_cab - t_amb, P, sw) if heat_pump else 1.0
+    cop_c = cop(t_cab, t_amb - t_cab, P, sw)
+    q_max, p_max = P["hvac.max_thermal_power_w"], P["hvac.max_electrical_power_w"]
+    q_heat = sw.min(q_max, p_max * cop_h, HVAC_WIDTH_W)
+    q_cool = sw.min(q_max, p_max * cop_c, HVAC_WIDTH_W)
+    return cop_h, cop_c, q_heat, q_cool
+
+
+def hvac_command(
+    q_cab: Sym, t_pack: Sym, cop_h: Sym, cop_c: Sym, P: Params, sw: Switches = EXACT
+) -> tuple[Sym, Sym]:
+    """The pack's conditioning heat [W] and the HVAC's electrical power [W] for a cabin
+    heat ``q_cab`` [W] (+ heating, − cooling).
+
+    Pack: heated below ``pack_heat_below_c`` (by the cabin's heat source), cooled above
+    ``pack_cool_above_c``, ``pack_gain_w_per_k`` per kelvin, up to its own electrical
+    limit (a BMS function: never a decision of the plan).
+    """
+    q_max = P["hvac.max_thermal_power_w"]
+    k_pack, p_pack_max = P["hvac.pack_gain_w_per_k"], P["hvac.pack_max_electrical_power_w"]
+    q_ph = sw.min(
+        sw.max(k_pack * (P["hvac.pack_heat_below_c"] - t_pack), 0.0, HVAC_WIDTH_W),
+        sw.min(q_max, p_pack_max * cop_h, HVAC_WIDTH_W),
+        10.0,
+    )
+    q_pc = sw.min(
+        sw.max(k_pack * (t_pack - P["hvac.pack_cool_above_c"]), 0.0, HVAC_WIDTH_W),
+        sw.min(q_max, p_pack_max * cop_c, HVAC_WIDTH_W),
+        10.0,
+    )
+    p_cab = sw.select(q_cab, q_cab / cop_h, -q_cab / cop_c, HVAC_WIDTH_W)
+    return q_ph - q_pc, p_cab + q_ph / cop_h + q_pc / cop_c
+
+
 def hvac_thermostat(
     v: Sym, t_cab: Sym, t_pack: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT
-) -> tuple[Sym, Sym, Sym, Sym]:
-    """The thermostat: HVAC heat into the cabin and the pack [W] and its electrical power
-    [W], from the state at the start of a step; and the heating COP [-].
+) -> Sym:
+    """The thermostat's cabin heat [W] (+ heating, − cooling), from the state at the start
+    of a step.
 
-    Cabin: ``Q = Q_hold + gain·(T_hold − T_cab)``, ``Q_hold = U·A·(T_hold − T_amb) +
+    ``Q = Q_hold + gain·(T_hold − T_cab)``, ``Q_hold = U·A·(T_hold − T_amb) +
     G_cab·(T_hold − T_pack)`` the loss at ``T_hold`` (so the cabin settles on it);
     ``T_hold = T_set − deadband·tanh(T_set − T_amb)``, the deadband's edge on the side of
-    the ambient (FASTSim's thermostat waits there),
-    clamped to what the thermal and electrical limits allow (heating ``P·COP_h``, with
-    ``COP_h = 1`` for a resistance heater; cooling ``P·COP_c``; both COPs from the cabin's
-    lift, as FASTSim's). Pack: heated below ``pack_heat_below_c`` (by the same heat
-    source), cooled above ``pack_cool_above_c``, ``pack_gain_w_per_k`` per kelvin, up to
-    its own electrical limit.
+    the ambient (FASTSim's thermostat waits there); clamped to :func:`hvac_caps`.
     """
     t_amb, t_set = P["environment.ambient_temp_c"], P["hvac.set_point_c"]
     # held at the edge of the deadband on the ambient's side (a smooth sign, 1 K wide)
@@ -417,28 +458,21 @@ def hvac_thermostat(
     q_req = (
         ua * (t_set - t_amb) + g_cab * (t_set - t_pack) + P["hvac.gain_w_per_k"] * (t_set - t_cab)
     )
-    cop_h = cop(t_cab, t_cab - t_amb, P, sw) if heat_pump else 1.0
-    cop_c = cop(t_cab, t_amb - t_cab, P, sw)
-    q_max, p_max = P["hvac.max_thermal_power_w"], P["hvac.max_electrical_power_w"]
-    q_heat = sw.min(q_max, p_max * cop_h, 10.0)
-    q_cool = sw.min(q_max, p_max * cop_c, 10.0)
-    q_cab = sw.max(sw.min(q_req, q_heat, 10.0), -q_cool, 10.0)
-    p_cab = sw.select(q_cab, q_cab / cop_h, -q_cab / cop_c, 10.0)
-    k_pack, p_pack_max = P["hvac.pack_gain_w_per_k"], P["hvac.pack_max_electrical_power_w"]
-    q_ph = sw.min(
-        sw.max(k_pack * (P["hvac.pack_heat_below_c"] - t_pack), 0.0, 10.0),
-        sw.min(q_max, p_pack_max * cop_h, 10.0),
-        10.0,
-    )
-    q_pc = sw.min(
-        sw.max(k_pack * (t_pack - P["hvac.pack_cool_above_c"]), 0.0, 10.0),
-        sw.min(q_max, p_pack_max * cop_c, 10.0),
-        10.0,
-    )
-    return q_cab, q_ph - q_pc, p_cab + q_ph / cop_h + q_pc / cop_c, cop_h + 0 * v
+    _, _, q_heat, q_cool = hvac_caps(t_cab, P, heat_pump, sw)
+    return sw.max(sw.min(q_req, q_heat, HVAC_WIDTH_W), -q_cool, HVAC_WIDTH_W)
 
 
 # ----------------------------------------------------------------- catalogue
+def state_names(vehicle: Vehicle) -> tuple[str, ...]:
+    """The model state of a vehicle, in order: the SOC, one polarisation voltage per RC
+    pair [V], and with a thermal model the cabin and pack temperatures [°C]."""
+    return (
+        "soc",
+        *(f"polarization_{j + 1}_v" for j in range(vehicle.battery.rc_pairs)),
+        *(("cabin_temp_c", "pack_temp_c") if vehicle.thermal else ()),
+    )
+
+
 class ModelFunctions:
     """Named CasADi Functions of one vehicle structure (see module docstring).
 
@@ -474,7 +508,16 @@ class ModelFunctions:
         and the weight ``m g``.
     """
 
-    def __init__(self, vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0):
+    def __init__(
+        self,
+        vehicle: Vehicle,
+        smooth: bool = False,
+        smoothing_scale: float = 1.0,
+        hvac_control: bool = False,
+    ):
+        if hvac_control and not vehicle.thermal:
+            raise ValueError("hvac_control needs a thermal model")
+        self.hvac_control = hvac_control
         self.structure = vehicle.structure_key()
         self.smooth = smooth
         sw = self.sw = Switches(smooth, smoothing_scale)
@@ -577,13 +620,10 @@ class ModelFunctions:
         # The state is the SOC, then one polarisation voltage per RC pair (pack) [V].
         pairs = vehicle.battery.rc_pairs
         thermal = vehicle.thermal
+        q_cmd = ca.SX.sym("hvac_cabin_heat_w")  # the cabin heat, an input (hvac_control)
         #: the state: the SOC, the polarisation voltages [V], the cabin and pack
         #: temperatures [°C] (a thermal model)
-        self.state_names = (
-            "soc",
-            *(f"polarization_{j + 1}_v" for j in range(pairs)),
-            *(("cabin_temp_c", "pack_temp_c") if thermal else ()),
-        )
+        self.state_names = state_names(vehicle)
         self.n_states = len(self.state_names)
         x = ca.SX.sym("x", self.n_states) if self.n_states > 1 else soc
         soc_x = x[0] if self.n_states > 1 else soc
@@ -603,9 +643,10 @@ class ModelFunctions:
                 if len(bt.resistance_temp_c) > 1
                 else bt.resistance_factor[0]
             )
-            q_cab, q_pack, p_hvac, cop_h = hvac_thermostat(
-                v, t_cab, t_pack, P, vehicle.hvac.heat_source == "heat_pump", sw
-            )
+            pump = vehicle.hvac.heat_source == "heat_pump"
+            cop_h, cop_c, _, _ = hvac_caps(t_cab, P, pump, sw)
+            q_cab = q_cmd if hvac_control else hvac_thermostat(v, t_cab, t_pack, P, pump, sw)
+            q_pack, p_hvac = hvac_command(q_cab, t_pack, cop_h, cop_c, P, sw)
             acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol, r_factor)
             flow = list(self._power_flow(v, a, grade, wind, acc, P, p, p_hvac))
         else:
@@ -644,13 +685,18 @@ class ModelFunctions:
             th = [nan, nan, nan] + [0.0] * 7 + [nan]
         th = [t + 0 * v for t in th]
         x_next = ca.vertcat(*nxt) if self.n_states > 1 else soc_next
+        extra = [q_cmd] if hvac_control else []
         self.step = ca.Function(
             "step",
-            [x, v, a, grade, wind, dt, p],
+            [x, v, a, grade, wind, dt, p, *extra],
             [x_next, *flow, *bs[1:], *th],
-            ["x" if self.n_states > 1 else "soc", *flow_in, "dt_s", "p"],
+            ["x" if self.n_states > 1 else "soc", *flow_in, "dt_s", "p"]
+            + (["hvac_cabin_heat_w"] if hvac_control else []),
             ["x_next" if self.n_states > 1 else "soc_next", *STEP_OUTPUTS],
         )
+        #: the interval inputs of the kernels: speed, acceleration, grade, wind, dt (and
+        #: the cabin heat with ``hvac_control``)
+        self.n_inputs = 5 + len(extra)
         self._chunked: dict = {}
 
     # ---------------------------------------------------------------- physics
@@ -756,8 +802,13 @@ class ModelFunctions:
         ``u = (v, a, grade, wind, dt)`` and one stacked output ``y`` (``outputs``)."""
         names = outputs or STEP_OUTPUTS
         idx = [STEP_OUTPUTS.index(n) + 1 for n in names]
-        x, u, p = ca.SX.sym("x", self.n_states), ca.SX.sym("u", 5), ca.SX.sym("p", n_params())
-        out = self.step(x, *ca.vertsplit(u), p)
+        x, u, p = (
+            ca.SX.sym("x", self.n_states),
+            ca.SX.sym("u", self.n_inputs),
+            ca.SX.sym("p", n_params()),
+        )
+        us = ca.vertsplit(u)
+        out = self.step(x, *us[:5], p, *us[5:])
         return ca.Function("step_stacked", [x, u, p], [out[0], ca.vertcat(*[out[i] for i in idx])])
 
     def chunked(self, outputs: tuple[str, ...] | None = None) -> ca.Function:
@@ -785,7 +836,7 @@ class ModelFunctions:
             return self._chunked[key]
         step = self._stacked_step(outputs)
         K = CHUNK
-        U = ca.SX.sym("U", 5, K)
+        U = ca.SX.sym("U", self.n_inputs, K)
         p = ca.SX.sym("p", n_params())
         x = x0 = ca.SX.sym("x0", self.n_states)
         socs, ys = [], []
@@ -811,7 +862,7 @@ class ModelFunctions:
             return self._chunked[key]
         acc = self._stacked_step(outputs).mapaccum("steps", chunk)
         x0 = ca.MX.sym("x0", self.n_states)
-        U, p = ca.MX.sym("U", 5, chunk), ca.MX.sym("p", n_params())
+        U, p = ca.MX.sym("U", self.n_inputs, chunk), ca.MX.sym("p", n_params())
         X, Y = acc(x0, U, ca.repmat(p, 1, chunk))
         f = ca.Function(
             "step_loop",
@@ -845,17 +896,19 @@ STEP_OUTPUTS: tuple[str, ...] = POWER_FLOW_OUTPUTS + BATTERY_OUTPUTS + THERMAL_O
 
 
 def model_functions(
-    vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0
+    vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0, hvac_control: bool = False
 ) -> ModelFunctions:
     """The (cached) :class:`ModelFunctions` for a vehicle's structure.
 
     Vehicles that differ only in scalar parameters share one set of Functions.
-    ``smooth=True`` gives the smoothed variant for optimisers (see :class:`Switches`).
+    ``smooth=True`` gives the smoothed variant for optimisers (see :class:`Switches`);
+    ``hvac_control=True`` (a thermal model) takes the cabin's HVAC heat as an input of
+    ``step`` in place of the thermostat (the optimiser's decision; its re-simulation).
     """
-    key = (vehicle.structure_key(), smooth, smoothing_scale)
+    key = (vehicle.structure_key(), smooth, smoothing_scale, hvac_control)
     cached = _CACHE.get(key)
     if cached is None:
-        cached = _CACHE[key] = ModelFunctions(vehicle, smooth, smoothing_scale)
+        cached = _CACHE[key] = ModelFunctions(vehicle, smooth, smoothing_scale, hvac_control)
     return cached
 
 

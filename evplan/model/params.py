@@ -311,6 +311,10 @@ class Cabin:
             0, 5000, lo_open=True, doc="outside heat transfer coefficient at rest [W/(m²·K)]"
         ),
     )
+    initial_temp_c: float | None = field(
+        default=None,
+        metadata={"doc": "cabin temperature at the start (default: the ambient, soaked) [°C]"},
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -391,6 +395,10 @@ class BatteryThermal:
     max_temp_c: float = field(
         default=55.0, metadata=_p(20, 90, doc="highest pack temperature a plan may reach [°C]")
     )
+    initial_temp_c: float | None = field(
+        default=None,
+        metadata={"doc": "pack temperature at the start (default: the ambient, soaked) [°C]"},
+    )
     resistance_temp_c: tuple[float, ...] = field(default=(22.0,), metadata={"table": True})
     resistance_factor: tuple[float, ...] = field(default=(1.0,), metadata={"table": True})
 
@@ -407,7 +415,24 @@ class BatteryThermal:
 THERMAL_SECTIONS: tuple[str, ...] = ("cabin", "hvac", "battery_thermal")
 
 
+#: The start temperatures: run settings, like the start SOC (not in ``p``, not structural).
+START_TEMPERATURES: tuple[str, ...] = ("cabin.initial_temp_c", "battery_thermal.initial_temp_c")
+
+
+def thermal_start(vehicle: Vehicle) -> tuple[float, float]:
+    """Cabin and pack temperatures at the start [°C]: as set, else the ambient."""
+    amb = vehicle.environment.ambient_temp_c
+    cab, pack = vehicle.cabin.initial_temp_c, vehicle.battery_thermal.initial_temp_c
+    return (amb if cab is None else float(cab), amb if pack is None else float(pack))
+
+
 def _validate_thermal(bt: BatteryThermal, hv: Hvac, source: str) -> None:
+    val = bt.initial_temp_c
+    if val is not None and not (is_number(val) and -50 <= val <= 60):
+        raise InputError(
+            f"initial_temp_c must be a temperature in [-50, 60] °C, got {val!r}",
+            source=f"{source}: [battery_thermal]",
+        )
     t, f = np.asarray(bt.resistance_temp_c, float), np.asarray(bt.resistance_factor, float)
     where = f"{source}: [battery_thermal]"
     if t.size < 1 or t.size != f.size:
@@ -527,6 +552,12 @@ class Vehicle:
                 _validate_section(sec, getattr(self, sec), source=self.name)
         if self.thermal:
             _validate_thermal(self.battery_thermal, self.hvac, source=self.name)
+            val = self.cabin.initial_temp_c
+            if val is not None and not (is_number(val) and -50 <= val <= 60):
+                raise InputError(
+                    f"initial_temp_c must be a temperature in [-50, 60] °C, got {val!r}",
+                    source=f"{self.name}: [cabin]",
+                )
         _validate_tables(self.battery, source=self.name)
         _validate_rc(self.battery, source=self.name)
         _validate_soc_limits(self.battery, source=self.name)
@@ -603,7 +634,7 @@ class Vehicle:
                 continue
             for f in dataclasses.fields(cls):
                 name = f"{sec}.{f.name}"
-                if name not in in_p and name not in PLAN_LIMITS:
+                if name not in in_p and name not in PLAN_LIMITS + START_TEMPERATURES:
                     v = getattr(getattr(self, sec), f.name)
                     key.append((name, tuple(v) if isinstance(v, list | tuple) else v))
         return tuple(key)
@@ -634,6 +665,7 @@ class Vehicle:
                 k: (list(v) if isinstance(v, tuple) else v)
                 for k, v in d.items()
                 if v != ()  # an optional table not given
+                and v is not None  # a start temperature not set (the ambient)
                 and (self.thermal or f"{sec}.{k}" != "environment.ambient_temp_c")
             }
         if self.charging is not None:

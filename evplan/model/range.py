@@ -25,6 +25,7 @@ from evplan.model.simulate import (
     check_inputs,
     simulate,
     start_soc,
+    weather,
 )
 from evplan.units import J_PER_WH, m_to_km, s_to_h
 
@@ -107,7 +108,13 @@ class RangeResult:
 
 
 def estimate_range(
-    vehicle: Vehicle, cycle: DriveCycle, *, initial_soc: float | None = None
+    vehicle: Vehicle,
+    cycle: DriveCycle,
+    *,
+    initial_soc: float | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> RangeResult:
     """Repeat ``cycle`` until the battery is depleted and return the range.
 
@@ -118,6 +125,10 @@ def estimate_range(
         Must start and end at the same speed (usually at rest) so that it can be repeated.
     initial_soc : float, optional
         SOC at the start [-]; default from the vehicle.
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        A thermal vehicle's ambient temperature and start temperatures [°C] (see
+        :func:`evplan.model.simulate.weather`); the car starts soaked by default and the
+        cabin is held by the HVAC throughout.
 
     Raises
     ------
@@ -129,8 +140,10 @@ def estimate_range(
     if cycle.total_distance_m < MIN_DISTANCE_M:
         raise InputError(f"cycle {cycle.name!r} never moves: a range needs a drive", source="cycle")
     soc0 = start_soc(vehicle, initial_soc)
+    vehicle, temps = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
+    start = {} if temps is None else {"cabin_start_c": temps[0], "pack_start_c": temps[1]}
     min_soc = vehicle.battery.min_soc
-    first = simulate(vehicle, cycle, initial_soc=soc0)
+    first = simulate(vehicle, cycle, initial_soc=soc0, **start)
     if first.summary["depleted"]:
         return _result(first, cycle, 1)
     drop = first.summary["soc_drop"]
@@ -146,7 +159,7 @@ def estimate_range(
                 f"the range on {cycle.name!r} exceeds {n} cycles "
                 f"({s_to_h(n * cycle.duration_s):.0f} h of driving); not simulated"
             )
-        run = simulate(vehicle, cycle.repeat(n), initial_soc=soc0)
+        run = simulate(vehicle, cycle.repeat(n), initial_soc=soc0, **start)
         if run.summary["depleted"]:
             return _result(run, cycle, n)
         n = math.ceil(n * 1.5) + 1  # the SOC drop per cycle grew less than estimated

@@ -43,7 +43,7 @@ from evplan.model.equations import (
     ModelFunctions,
     model_functions,
 )
-from evplan.model.params import SI_PARAMETER_NAMES, TABLE_PARAMETERS, Vehicle
+from evplan.model.params import SI_PARAMETER_NAMES, TABLE_PARAMETERS, Vehicle, thermal_start
 from evplan.units import J_PER_WH, m_to_km, radps_to_rpm, w_to_kw
 from evplan.validate import did_you_mean
 
@@ -161,6 +161,21 @@ class SimulationResult:
             ("regenerated", f"{self.audit['regenerated_wh']:.1f} Wh"),
             ("trace misses", f"{s['trace_miss_steps']} steps"),
         ]
+        if "ambient_temp_c" in s:
+            share = s["hvac_energy_wh"] / s["battery_energy_wh"] if s["battery_energy_wh"] else 0
+            rows += [
+                (
+                    "temperatures",
+                    f"ambient {s['ambient_temp_c']:.1f} °C; cabin {s['cabin_start_c']:.1f} -> "
+                    f"{s['final_cabin_temp_c']:.1f} °C, pack {s['pack_start_c']:.1f} -> "
+                    f"{s['final_pack_temp_c']:.1f} °C",
+                ),
+                (
+                    "HVAC",
+                    f"{s['hvac_energy_wh']:.1f} Wh ({100 * share:.1f} % of the battery energy), "
+                    f"mean {w_to_kw(s['mean_hvac_power_w']):.2f} kW",
+                ),
+            ]
         if s["depleted"]:
             rows.append(
                 (
@@ -267,6 +282,7 @@ class CycleEvaluator:
         self.kernel, self.path = kernel, path
         self.chunk = kernel.size2_in(1)
         self.n_states = fns.n_states
+        self.n_inputs = fns.n_inputs
         self.thermal = "cabin_temp_c" in fns.state_names
         self._cache: dict[tuple[int, int], ca.Function] = {}
 
@@ -285,7 +301,7 @@ class CycleEvaluator:
         if f is None:
             acc = self.kernel.mapaccum(n_chunks)
             L = n_chunks * self.chunk
-            x0, U = ca.MX.sym("x0", self.n_states), ca.MX.sym("U", 5, L)
+            x0, U = ca.MX.sym("x0", self.n_states), ca.MX.sym("U", self.n_inputs, L)
             p = ca.MX.sym("p", self.kernel.size1_in(2))
             out = acc(x0, U, ca.repmat(p, 1, n_chunks))
             f = ca.Function("cycle", [x0, U, p], [out[0][:, -1], out[1], out[2]])
@@ -323,13 +339,24 @@ KERNEL_CHUNK = 256
 
 
 def cycle_evaluator(
-    vehicle: Vehicle, outputs: tuple[str, ...] | None = None, *, compile: bool = True
+    vehicle: Vehicle,
+    outputs: tuple[str, ...] | None = None,
+    *,
+    compile: bool = True,
+    hvac_control: bool = False,
 ) -> CycleEvaluator:
-    """The (cached) :class:`CycleEvaluator` for a vehicle's structure."""
-    key = (vehicle.structure_key(), outputs, compile and kernel_path() == "compiled")
+    """The (cached) :class:`CycleEvaluator` for a vehicle's structure (``hvac_control``:
+    the cabin's HVAC heat given per interval, see :func:`simulate`)."""
+    key = (
+        vehicle.structure_key(),
+        outputs,
+        compile and kernel_path() == "compiled",
+        hvac_control,
+    )
     ev = _EVALUATORS.get(key)
     if ev is None:
-        ev = _EVALUATORS[key] = CycleEvaluator(model_functions(vehicle), outputs, compile)
+        fns = model_functions(vehicle, hvac_control=hvac_control)
+        ev = _EVALUATORS[key] = CycleEvaluator(fns, outputs, compile)
     return ev
 
 
@@ -474,8 +501,9 @@ def weather(
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
 ) -> tuple[Vehicle, np.ndarray | None]:
-    """The vehicle at an ambient temperature, and the cabin and pack temperatures at the
-    start [°C] (``None`` without a thermal model).
+    """The vehicle at an ambient temperature and start temperatures (set on it, as its
+    start SOC is), and the cabin and pack temperatures at the start [°C] (``None``
+    without a thermal model).
 
     Parameters
     ----------
@@ -502,7 +530,7 @@ def weather(
                 f"{vehicle.name} has no thermal model, so a temperature changes nothing: add "
                 "[cabin], [hvac] and [battery_thermal] tables to its file (empty tables take "
                 "FASTSim's Bolt values), or use a packaged thermal vehicle "
-                "(e.g. fastsim_chevrolet_bolt_ev_2020)",
+                "(e.g. fastsim_chevrolet_bolt_ev_2020_thermal)",
                 source=key,
             )
         try:
@@ -511,14 +539,20 @@ def weather(
             raise InputError(f"must be a number [°C], got {x!r}", source=key) from None
         if not -50.0 <= val <= 60.0:
             raise InputError(f"{val:g} °C is outside [-50, 60] °C", source=key)
-    if ambient_temp_c is not None:
-        vehicle = vehicle.replace(**{"environment.ambient_temp_c": float(ambient_temp_c)})
+    changes = {
+        name: float(x)
+        for name, x in (
+            ("environment.ambient_temp_c", ambient_temp_c),
+            ("cabin.initial_temp_c", cabin_start_c),
+            ("battery_thermal.initial_temp_c", pack_start_c),
+        )
+        if x is not None
+    }
+    if changes:
+        vehicle = vehicle.replace(**changes)
     if not vehicle.thermal:
         return vehicle, None
-    amb = vehicle.environment.ambient_temp_c
-    cab = amb if cabin_start_c is None else float(cabin_start_c)
-    pack = amb if pack_start_c is None else float(pack_start_c)
-    return vehicle, np.array([cab, pack])
+    return vehicle, np.array(thermal_start(vehicle))
 
 
 def simulate(
@@ -529,6 +563,7 @@ def simulate(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    hvac_cabin_heat_w: ArrayLike | None = None,
 ) -> SimulationResult:
     """Simulate ``vehicle`` following ``cycle`` exactly (backward-facing).
 
@@ -545,6 +580,9 @@ def simulate(
         With a thermal model: the ambient temperature [°C] (default the vehicle's
         ``environment.ambient_temp_c``) and the cabin and pack temperatures at the start
         (default: the ambient, a soaked car); see :func:`weather`.
+    hvac_cabin_heat_w : array_like, optional
+        The HVAC's heat into the cabin per interval [W] (+ heating, − cooling; e.g. a
+        plan's), in place of the thermostat; the pack's conditioning stays automatic.
 
     Returns
     -------
@@ -570,15 +608,35 @@ def simulate(
     check_inputs(vehicle, cycle)
     soc0 = start_soc(vehicle, initial_soc)
     vehicle, temps = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
-    ev = cycle_evaluator(vehicle)
-    p = vehicle.parameter_vector()
     n = cycle.n_samples - 1
+    if hvac_cabin_heat_w is not None:
+        hvac_cabin_heat_w = _hvac_schedule(vehicle, hvac_cabin_heat_w, n)
+    ev = cycle_evaluator(vehicle, hvac_control=hvac_cabin_heat_w is not None)
+    p = vehicle.parameter_vector()
     block = np.zeros((n + 1, len(TIMESERIES_COLUMNS)))  # the time series, filled in place
     off = len(_HEAD)
     soc_view, y_view = block[1:, -1][None, :], block[1:, off:-1].T[None, :, :]
     t0 = None if temps is None else temps[:, None]
-    run_kernel(ev, cycle, np.array([soc0]), p[:, None], soc_view, y_view, t0)
+    run_kernel(ev, cycle, np.array([soc0]), p[:, None], soc_view, y_view, t0, hvac_cabin_heat_w)
     return _assemble(vehicle, cycle, soc0, block, p, ev.path, temps)
+
+
+def _hvac_schedule(vehicle: Vehicle, q, n: int) -> np.ndarray:
+    """A cabin HVAC heat schedule checked: a thermal vehicle, one finite value per
+    interval [W]."""
+    if not vehicle.thermal:
+        raise InputError(
+            f"{vehicle.name} has no thermal model: an HVAC schedule needs [cabin], [hvac] and "
+            "[battery_thermal]",
+            source="hvac_cabin_heat_w",
+        )
+    q = np.asarray(q, dtype=float).ravel()
+    if q.size != n or not np.isfinite(q).all():
+        raise InputError(
+            f"expected {n} finite values (one per interval of the cycle) [W], got {q.size}",
+            source="hvac_cabin_heat_w",
+        )
+    return q
 
 
 #: Intervals per kernel call sequence: long traces run in pieces of this many chunks, so
@@ -594,6 +652,7 @@ def run_kernel(
     soc_out: np.ndarray,
     y_out: np.ndarray,
     temps_c: np.ndarray | None = None,
+    extra: np.ndarray | None = None,
 ) -> None:
     """Run ``ev`` over ``cycle`` for ``S`` parameter columns, writing into the outputs.
 
@@ -610,10 +669,17 @@ def run_kernel(
     temps_c : (2, S) array, optional
         Cabin and pack temperatures at the start [°C] (a thermal model; default: each
         run's ambient temperature).
+    extra : (n,) array, optional
+        The per-interval input after the trace's five (an evaluator with
+        ``hvac_control``: the cabin's HVAC heat [W]).
     """
     n = cycle.n_samples - 1
     S = soc0.size
     _, _, U = ev.inputs(cycle)
+    if ev.n_inputs > U.shape[0]:
+        row = np.zeros((1, U.shape[1]))
+        row[0, :n] = np.asarray(extra, float)
+        U = np.vstack([U, row])
     piece = MAX_CHUNKS_PER_CALL * ev.chunk
     x = ev.initial_state(soc0, P, temps_c)
     if soc_out.shape != (S, n) or y_out.shape != (S, len(ev.outputs), n):
@@ -1041,7 +1107,8 @@ def simulate_batch(
     n = cycle.n_samples - 1
     soc = np.empty((n_sims, n))
     Y = np.empty((n_sims, len(FIGURE_SIGNALS), n))
-    run_kernel(ev, cycle, soc0, P, soc, Y)
+    temps = np.array([thermal_start(c) for c in cars]).T if vehicle.thermal else None
+    run_kernel(ev, cycle, soc0, P, soc, Y, temps)
     sig = {k: Y[:, i, :] for i, k in enumerate(FIGURE_SIGNALS)}
     fig = run_figures(cycle, soc0, min_soc, soc, sig)
     res = pd.DataFrame(arrays)

@@ -26,7 +26,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from evplan.errors import InputError
-from evplan.model.params import Vehicle
+from evplan.model.equations import state_names
+from evplan.model.params import Vehicle, thermal_start
 from evplan.ocp.stage import Road, layout_of, stage_function
 from evplan.ocp.transcription import (
     TRIP_SETTINGS,
@@ -55,6 +56,20 @@ class Solution:
     lam_g: np.ndarray
     lam_x: np.ndarray
     comfort_term: float = 0.0
+
+
+#: Bounds of the thermal states the plan may not leave [°C] (the pack: its own limits).
+THERMAL_BOUNDS_C = {"cabin_temp_c": (-60.0, 80.0)}
+
+
+def start_state(vehicle: Vehicle) -> dict[str, float]:
+    """The model state at the start of a trip: the start SOC, the battery at rest, a
+    thermal model's start temperatures (:func:`evplan.model.params.thermal_start`)."""
+    out = dict.fromkeys(state_names(vehicle), 0.0)
+    out["soc"] = vehicle.battery.initial_soc
+    if vehicle.thermal:
+        out["cabin_temp_c"], out["pack_temp_c"] = thermal_start(vehicle)
+    return out
 
 
 #: NLP solvers the planner offers.
@@ -150,6 +165,7 @@ class TripNLP:
         self.solver_name = solver
         self.p = vehicle.parameter_vector()
         self.soc0 = vehicle.battery.initial_soc
+        self.start = start_state(vehicle)
         self._build_args = (vehicle, trip, comfort, objective, solver)
         layout = layout_of(vehicle)
         n = _interval_count(trip)
@@ -229,12 +245,17 @@ class TripNLP:
 
     def _states(self, tr: Transcription, n: int) -> dict[str, np.ndarray]:
         """The model state after every interval: the SOC within its limits (guess: a
-        small linear drop), the polarisation voltages (zero at the start)."""
+        small linear drop), the polarisation voltages (zero at the start), a thermal
+        model's cabin temperature and its pack temperature within the pack's limits."""
         b = self.vehicle.battery
         soc_guess = np.linspace(self.soc0, max(self.soc0 - 0.05, b.min_soc), n)
         out = {"soc": tr.variables(n, b.min_soc, b.max_soc, soc_guess)}
         for s in tr.layout.states:
-            out[s] = tr.variables(n, -1e3, 1e3, 0.0)
+            lo, hi = THERMAL_BOUNDS_C.get(s, (-1e3, 1e3))
+            if s == "pack_temp_c":
+                bt = self.vehicle.battery_thermal
+                lo, hi = bt.min_temp_c, bt.max_temp_c
+            out[s] = tr.variables(n, lo, hi, self.start[s])
         self._soc_offset = int(out["soc"][0])
         return out
 
@@ -254,8 +275,7 @@ class TripNLP:
         tr.stage_input("q_next", Q_i[k + 1], Q_c[k + 1])
         for s in tr.layout.state_names:
             at = np.r_[-1, states[s]]  # the start state is a constant
-            start = self.soc0 if s == "soc" else 0.0
-            tr.stage_input(s, at[k], np.where(k == 0, start, 0.0))
+            tr.stage_input(s, at[k], np.where(k == 0, self.start[s], 0.0))
             tr.stage_input(f"{s}_next", at[k + 1], 0.0)
 
     def _phase_rows(self, tr: Transcription, first, m, h_idx, ph: Phase, entry, Q_i, Q_c):

@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from evplan.model.equations import POWER_FLOW_OUTPUTS, Params, model_functions
+from evplan.model.equations import POWER_FLOW_OUTPUTS, Params, model_functions, state_names
 from evplan.model.params import Vehicle
 
 _OUT = {n: i for i, n in enumerate(POWER_FLOW_OUTPUTS)}
@@ -75,9 +75,9 @@ class StageLayout:
 
 
 def layout_of(vehicle: Vehicle) -> StageLayout:
-    """The stage layout of a vehicle: one polarisation voltage per RC pair [V]."""
-    pairs = vehicle.battery.rc_pairs
-    return StageLayout(tuple(f"polarization_{j + 1}_v" for j in range(pairs)))
+    """The stage layout of a vehicle: its model states after the SOC (one polarisation
+    voltage per RC pair [V]; a thermal model's cabin and pack temperatures [°C])."""
+    return StageLayout(state_names(vehicle)[1:])
 
 
 #: The outputs every stage has, in order (see :attr:`StageLayout.outputs`).
