@@ -11,7 +11,10 @@ profile through :func:`evplan.simulate`, or the closed loop's trace) keeps every
 * the trip-time limit;
 * the battery: the SOC never reaches ``min_soc`` (the run would stop) and never passes
   ``max_soc`` (the simulator's BMS guarantees it; checked all the same);
-* the comfort bounds on acceleration and on jerk within a drive.
+* the comfort bounds on acceleration and on jerk within a drive;
+* a thermal vehicle: the pack within its temperature limits, the HVAC within its
+  electrical limits, and with a cabin band (the plan choosing the heating) the cabin
+  within it from the warm-up time on.
 
 Each violation is one line saying what, where and by how much; the tolerances are round-off
 of the solver's bounds (:data:`TOLERANCES`), never a relaxation of the constraint.
@@ -37,6 +40,7 @@ TOLERANCES = {
     "acceleration_mps2": 1e-3,
     "jerk_mps3": 1e-3,
     "position_m": 0.05,
+    "temperature_c": 0.01,
 }
 #: Below this speed the drive stands still [m/s].
 AT_REST_MPS = 0.05
@@ -164,6 +168,47 @@ def comfort_bounds(
     return out
 
 
+def thermal(sim: SimulationResult, comfort: Comfort | None) -> list[str]:
+    """A thermal vehicle's drive: the pack within its limits, the HVAC within its
+    electrical limits, and with a cabin band the cabin within it from the warm-up on."""
+    v = sim.vehicle
+    if not v.thermal:
+        return []
+    ts = sim.timeseries
+    t, out = ts["time_s"].to_numpy(), []
+    tol = TOLERANCES["temperature_c"]
+    pack = ts["pack_temp_c"].to_numpy()
+    bt = v.battery_thermal
+    for k, bad in (
+        (int(np.argmin(pack)), pack.min() < bt.min_temp_c - tol),
+        (int(np.argmax(pack)), pack.max() > bt.max_temp_c + tol),
+    ):
+        if bad:
+            out.append(
+                f"pack temperature {pack[k]:.2f} °C at t = {t[k]:.1f} s, outside its "
+                f"[{bt.min_temp_c:g}, {bt.max_temp_c:g}] °C limits"
+            )
+    cap = v.hvac.max_electrical_power_w + v.hvac.pack_max_electrical_power_w
+    el = ts["hvac_power_w"].to_numpy()
+    if el.size and el.max() > cap * (1 + 1e-3):
+        k = int(np.argmax(el))
+        out.append(
+            f"HVAC: {el[k]:.0f} W at t = {t[k]:.1f} s, above its {cap:.0f} W electrical limit"
+        )
+    if comfort is not None and comfort.cabin_band_k is not None:
+        cab = ts["cabin_temp_c"].to_numpy()
+        set_c, band = v.hvac.set_point_c, comfort.cabin_band_k
+        on = t >= comfort.cabin_warmup_s
+        dev = np.where(on, np.abs(cab - set_c) - band, -np.inf)
+        k = int(np.argmax(dev))
+        if dev[k] > tol:
+            out.append(
+                f"cabin: {cab[k]:.2f} °C at t = {t[k]:.1f} s, outside the {set_c:g} ± {band:g} °C "
+                f"band that holds from {comfort.cabin_warmup_s:g} s"
+            )
+    return out
+
+
 def audit_trip(
     sim: SimulationResult,
     trip: Trip,
@@ -180,6 +225,7 @@ def audit_trip(
     if passing_windows is not None:
         out += windows(cyc, trip.crossing_positions(), trip.crossings, passing_windows)
     out += comfort_bounds(cyc, comfort)
+    out += thermal(sim, comfort)
     return out
 
 
@@ -202,6 +248,7 @@ def audit_route_drive(
         out += lights(cyc, route.lights, margin_s)
     if comfort is not None:
         out += comfort_bounds(cyc, comfort, exempt)
+    out += thermal(sim, comfort)
     return out
 
 

@@ -19,6 +19,7 @@ tolerance: the discretisation cannot be exploited. See ``docs/ocp_formulation.md
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +37,7 @@ from evplan.ocp.transcription import (
     vehicle_rows,
 )
 from evplan.ocp.trip import Comfort, Phase, Trip
+from evplan.units import kw_to_w, w_to_kw
 
 
 @dataclass
@@ -56,7 +58,24 @@ class Solution:
     lam_g: np.ndarray
     lam_x: np.ndarray
     comfort_term: float = 0.0
+    #: the HVAC's cabin heat per interval [W] when the plan chooses it (else None)
+    hvac_cabin_heat_w: np.ndarray | None = None
 
+
+#: Weight of ``Σ (ΔQ_hvac)²`` [%-pt per kW²] in the objective when the plan chooses the
+#: heating: it makes the heating's timing unique where the SOC drop is indifferent to it
+#: (0.0025 %-pt for a 5 kW step; the re-simulated SOC drop is reported without it).
+HVAC_CHANGE_WEIGHT = 1e-4
+
+#: The NLP keeps the cabin this far inside the band, so that the exact model's re-simulation
+#: (not the smoothed one) keeps it [K].
+BAND_MARGIN_K = 0.1
+#: Rounds of moving the cabin band to the solution's clock (free timing).
+BAND_ROUNDS = 4
+#: The band holds this much before the warm-up time on the clock it was placed with, so
+#: that the solution's clock (another distribution of the trip time) rarely leaves a
+#: sample after the warm-up unbounded (then the band is moved and solved again) [s].
+BAND_LEAD_S = 120.0
 
 #: Bounds of the thermal states the plan may not leave [°C] (the pack: its own limits).
 THERMAL_BOUNDS_C = {"cabin_temp_c": (-60.0, 80.0)}
@@ -167,15 +186,23 @@ class TripNLP:
         self.soc0 = vehicle.battery.initial_soc
         self.start = start_state(vehicle)
         self._build_args = (vehicle, trip, comfort, objective, solver)
-        layout = layout_of(vehicle)
+        self.hvac_control = comfort.cabin_band_k is not None
+        if self.hvac_control and not vehicle.thermal:
+            raise InputError(
+                f"{vehicle.name} has no thermal model: a cabin band (the plan choosing the "
+                "heating) needs [cabin], [hvac] and [battery_thermal]",
+                source="cabin_band_k",
+            )
+        layout = layout_of(vehicle, self.hvac_control)
         n = _interval_count(trip)
         tr = Transcription(layout, n)
         smp, phases = self._speeds_and_steps(tr)
         V_i, V_c, H_i, H_c, Q_i, Q_c = smp.arrays()
         self._maps = (V_i, V_c, H_i, H_c)
-        states = self._states(tr, n)
+        states = self._states(tr, n, H_i, H_c)
         self._stage_inputs(tr, smp, states)
         dynamics_rows(tr, np.arange(n))
+        self._hvac_idx = self._hvac_controls(tr, n) if self.hvac_control else None
         for (first, m, h_idx, ph), entry in zip(phases, self._layout, strict=True):
             self._phase_rows(tr, first, m, h_idx, ph, entry, Q_i, Q_c)
         self.free_timing = any(h is not None for _, _, h, _ in phases)
@@ -186,13 +213,15 @@ class TripNLP:
             grade=trip.phases[0].grade,
             speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
-        stage, _ = stage_function(vehicle, road, smoothing_scale)
+        stage, _ = stage_function(vehicle, road, smoothing_scale, self.hvac_control)
         self.nlp = tr.build(stage, self.p.size, TRIP_SETTINGS)
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.x0 = self.nlp.lbx, self.nlp.ubx, self.nlp.x0
         self.lbg, self.ubg = self.nlp.lbg, self.nlp.ubg
         self._comfort_weight = comfort.weight
         self._refined: dict[float, TripNLP] = {}
+        if vehicle.thermal:
+            self.x0 = self.nlp.x0 = self._thermal_guess(self.x0)
         self.nlp.solver(warm=False)
         self.build_time_s = time.perf_counter() - t0
 
@@ -243,7 +272,44 @@ class TripNLP:
                 smp.dwell(ph.dwell_s, ph.dwell_intervals, hi_s if positional else 0.0)
         return smp, phases
 
-    def _states(self, tr: Transcription, n: int) -> dict[str, np.ndarray]:
+    def _hvac_controls(self, tr: Transcription, n: int) -> np.ndarray:
+        """The HVAC's cabin heat per interval [W] (guess: the heat that holds the set
+        point's side of the band), within its limits (two rows per interval)."""
+        v = self.vehicle
+        q_max = v.hvac.max_thermal_power_w
+        cold = v.environment.ambient_temp_c < v.hvac.set_point_c
+        guess = 0.5 * min(q_max, v.hvac.max_electrical_power_w) * (1.0 if cold else -1.0)
+        idx = tr.variables(n, w_to_kw(-q_max), w_to_kw(q_max), w_to_kw(guess))
+        tr.stage_input("hvac_cabin_heat_kw", idx)
+        ks = np.arange(n)
+        tr.stage_input("hvac_cabin_heat_kw_prev", np.where(ks > 0, idx[np.maximum(ks - 1, 0)], -1))
+        tr.minimise_output("hvac_change", HVAC_CHANGE_WEIGHT)
+        tr.rows(ks, "hvac_heat_margin", -np.inf, 0.0)
+        tr.rows(ks, "hvac_cool_margin", -np.inf, 0.0)
+        return idx
+
+    def _cabin_band(self, n: int, H_i, H_c, x_guess) -> tuple[np.ndarray, np.ndarray]:
+        """Bounds of the cabin temperature after each interval: the comfort band from the
+        warm-up time on (times of the initial guess: exact for fixed timing) [°C]."""
+        lo, hi = (
+            np.full(n, THERMAL_BOUNDS_C["cabin_temp_c"][0]),
+            np.full(n, THERMAL_BOUNDS_C["cabin_temp_c"][1]),
+        )
+        if not self.hvac_control:
+            return lo, hi
+        h = np.where(H_i >= 0, x_guess[np.maximum(H_i, 0)], H_c)
+        return self._band_at(np.cumsum(h))
+
+    def _band_at(self, t_end: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """The cabin's bounds after intervals ending at ``t_end`` [s] [°C]."""
+        lo, hi = (np.full(t_end.size, b) for b in THERMAL_BOUNDS_C["cabin_temp_c"])
+        band, t_set = self.comfort.cabin_band_k, self.vehicle.hvac.set_point_c
+        on = t_end >= self.comfort.cabin_warmup_s - BAND_LEAD_S
+        band -= BAND_MARGIN_K
+        lo[on], hi[on] = t_set - band, t_set + band
+        return lo, hi
+
+    def _states(self, tr: Transcription, n: int, H_i=None, H_c=None) -> dict[str, np.ndarray]:
         """The model state after every interval: the SOC within its limits (guess: a
         small linear drop), the polarisation voltages (zero at the start), a thermal
         model's cabin temperature and its pack temperature within the pack's limits."""
@@ -255,8 +321,14 @@ class TripNLP:
             if s == "pack_temp_c":
                 bt = self.vehicle.battery_thermal
                 lo, hi = bt.min_temp_c, bt.max_temp_c
-            out[s] = tr.variables(n, lo, hi, self.start[s])
+            guess = self.start[s]
+            if s == "cabin_temp_c":
+                lo, hi = self._cabin_band(n, H_i, H_c, np.concatenate(tr._x0))
+                guess = np.clip(self.start[s], lo, hi)
+            out[s] = tr.variables(n, lo, hi, guess)
         self._soc_offset = int(out["soc"][0])
+        self._cabin_idx = out.get("cabin_temp_c")
+        self._state_idx = out
         return out
 
     def _stage_inputs(self, tr: Transcription, smp: _Samples, states) -> None:
@@ -348,7 +420,28 @@ class TripNLP:
                 x0[entry["s"]] = ph.start_m + seg[1:-1]
         if soc is not None:
             x0[self._soc_offset : self._soc_offset + soc.size] = soc
+        if self.vehicle.thermal:
+            x0 = self._thermal_guess(x0)
         self.x0 = self.nlp.x0 = x0
+
+    def _thermal_guess(self, x0: np.ndarray) -> np.ndarray:
+        """The temperatures (and the HVAC heat, when the plan chooses it) of the guess:
+        the thermostat driving the guessed speeds (level road), within the bounds."""
+        from evplan.cycles import DriveCycle
+        from evplan.model.simulate import simulate
+
+        v, h, _ = self.samples(x0)
+        cyc = DriveCycle(
+            name="guess", time_s=np.r_[0.0, np.cumsum(h)], speed_mps=np.maximum(v, 0.0)
+        )
+        ts = simulate(self.vehicle, cyc).timeseries
+        x0 = x0.copy()
+        for s in ("cabin_temp_c", "pack_temp_c"):
+            idx = self._state_idx[s]
+            x0[idx] = ts[s].to_numpy()[1:]
+        if self._hvac_idx is not None:
+            x0[self._hvac_idx] = w_to_kw(ts["cabin_hvac_heat_w"].to_numpy()[1:])
+        return np.clip(x0, self.lbx, self.ubx)
 
     def scaled_start(self, trip_time_limit_s: float) -> np.ndarray:
         """The initial guess stretched in time so that the trip takes ``trip_time_limit_s``.
@@ -445,17 +538,42 @@ class TripNLP:
             if not self.free_timing:
                 raise InputError("this problem has a fixed schedule; the trip time cannot change")
             ubg[self.time_row] = trip_time_limit_s * (1 - 1e-7)  # IPOPT relaxes by ~1e-8
-        raw = self.nlp.run(
-            self.p,
-            x0=(warm.x if warm is not None else (self.x0 if x0 is None else x0)),
-            lbx=lbx,
-            lbg=lbg,
-            ubg=ubg,
-            duals=(warm.lam_g, warm.lam_x) if warm is not None else None,
-            max_iter=max_iter,
-            mu=mu,
-            progress=progress,
-        )
+        start = warm.x if warm is not None else (self.x0 if x0 is None else x0)
+        duals = (warm.lam_g, warm.lam_x) if warm is not None else None
+        iterations, solve_s = 0, 0.0
+        for _ in range(BAND_ROUNDS):
+            raw = self.nlp.run(
+                self.p,
+                x0=start,
+                lbx=lbx,
+                lbg=lbg,
+                ubg=ubg,
+                duals=duals,
+                max_iter=max_iter,
+                mu=mu,
+                progress=progress,
+            )
+            iterations, solve_s = iterations + raw.iterations, solve_s + raw.solve_time_s
+            import sys
+
+            print("round", raw.iterations, raw.status, round(raw.solve_time_s, 2), file=sys.stderr)
+            if not (self.hvac_control and self.free_timing and raw.success):
+                break
+            # the cabin band must hold from the warm-up time of the *solution*'s clock:
+            # when a sample after it is not bounded, the band is moved to that clock and
+            # solved again from there
+            _, hh, _ = self.samples(raw.x)
+            t_end = np.cumsum(hh)
+            idx = self._cabin_idx
+            free = self.lbx[idx] < THERMAL_BOUNDS_C["cabin_temp_c"][0] + 1.0
+            if not np.any(free & (t_end >= self.comfort.cabin_warmup_s)):
+                break
+            lo, hi = self._band_at(t_end)
+            self.lbx[idx], self.ubx[idx] = lo, hi
+            if lbx is not None:
+                lbx[idx] = lo
+            start, duals = np.clip(raw.x, self.lbx, self.ubx), (raw.lam_g, raw.lam_x)
+        raw = dataclasses.replace(raw, iterations=iterations, solve_time_s=solve_s)
         v, hh, soc = self.samples(raw.x)
         acc = np.diff(v) / hh
         return Solution(
@@ -473,6 +591,7 @@ class TripNLP:
             lam_g=raw.lam_g,
             lam_x=raw.lam_x,
             comfort_term=float(self._comfort_weight * np.sum(acc**2 * hh)),
+            hvac_cabin_heat_w=None if self._hvac_idx is None else kw_to_w(raw.x[self._hvac_idx]),
         )
 
 

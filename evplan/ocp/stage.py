@@ -24,8 +24,15 @@ from dataclasses import dataclass
 
 import casadi as ca
 
-from evplan.model.equations import POWER_FLOW_OUTPUTS, Params, model_functions, state_names
+from evplan.model.equations import (
+    POWER_FLOW_OUTPUTS,
+    Params,
+    hvac_caps,
+    model_functions,
+    state_names,
+)
 from evplan.model.params import Vehicle
+from evplan.units import kw_to_w
 
 _OUT = {n: i for i, n in enumerate(POWER_FLOW_OUTPUTS)}
 
@@ -45,11 +52,15 @@ class StageLayout:
     """
 
     states: tuple[str, ...] = ()
+    #: per-interval decisions besides the speeds (``hvac_cabin_heat_kw``: the HVAC's heat
+    #: into the cabin [kW], when the plan chooses it)
+    controls: tuple[str, ...] = ()
 
     @property
     def names(self) -> tuple[str, ...]:
         """Every input, in the order of ``z``."""
-        return BASE_INPUTS + tuple(n for s in self.states for n in (s, f"{s}_next"))
+        pairs = tuple(n for s in self.states for n in (s, f"{s}_next"))
+        return BASE_INPUTS + pairs + self.controls
 
     @property
     def size(self) -> int:
@@ -66,18 +77,23 @@ class StageLayout:
 
     @property
     def outputs(self) -> tuple[str, ...]:
-        """The stage outputs: :data:`STAGE_OUTPUTS`, then one residual per further state."""
-        return STAGE_OUTPUTS + tuple(residual_output(s) for s in self.states)
+        """The stage outputs: :data:`STAGE_OUTPUTS`, then one residual per further state,
+        then the HVAC's margins to its heating and cooling limits when the plan chooses
+        the heat (``(Q − Q_heat,max)/Q_max`` and ``(−Q − Q_cool,max)/Q_max``, ≤ 0)."""
+        hvac = ("hvac_heat_margin", "hvac_cool_margin", "hvac_change") if self.controls else ()
+        return STAGE_OUTPUTS + tuple(residual_output(s) for s in self.states) + hvac
 
     def output(self, name: str) -> int:
         """The position of output ``name`` in ``y``."""
         return self.outputs.index(name)
 
 
-def layout_of(vehicle: Vehicle) -> StageLayout:
+def layout_of(vehicle: Vehicle, hvac_control: bool = False) -> StageLayout:
     """The stage layout of a vehicle: its model states after the SOC (one polarisation
-    voltage per RC pair [V]; a thermal model's cabin and pack temperatures [°C])."""
-    return StageLayout(state_names(vehicle)[1:])
+    voltage per RC pair [V]; a thermal model's cabin and pack temperatures [°C]); with
+    ``hvac_control`` the cabin's HVAC heat as a control."""
+    controls = ("hvac_cabin_heat_kw", "hvac_cabin_heat_kw_prev") if hvac_control else ()
+    return StageLayout(state_names(vehicle)[1:], controls)
 
 
 #: The outputs every stage has, in order (see :attr:`StageLayout.outputs`).
@@ -114,11 +130,14 @@ class Road:
 
 
 def stage_function(
-    vehicle: Vehicle, road: Road, smoothing_scale: float = 1.0
+    vehicle: Vehicle, road: Road, smoothing_scale: float = 1.0, hvac_control: bool = False
 ) -> tuple[ca.Function, StageLayout]:
-    """The stage Function ``(z, p) -> y`` of a vehicle on a road, and its layout."""
-    fns = model_functions(vehicle, smooth=True, smoothing_scale=smoothing_scale)
-    layout = layout_of(vehicle)
+    """The stage Function ``(z, p) -> y`` of a vehicle on a road, and its layout
+    (``hvac_control``: the cabin's HVAC heat is an input, see :func:`layout_of`)."""
+    fns = model_functions(
+        vehicle, smooth=True, smoothing_scale=smoothing_scale, hvac_control=hvac_control
+    )
+    layout = layout_of(vehicle, hvac_control)
     z = ca.SX.sym("z", layout.size)
     p = ca.SX.sym("p", vehicle.parameter_vector().size)
     P = Params(p)
@@ -134,7 +153,10 @@ def stage_function(
     # the simulator's step: power flow with the SOC-dependent charge acceptance (a full
     # battery takes no regeneration) and the coulomb-counting SOC update
     x = ca.vertcat(*[at[s] for s in layout.state_names])
-    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), 0, hn, p)
+    # the decision in kW (scaled like the speeds); its previous interval's value only
+    # enters the smoothing term
+    controls = [kw_to_w(at["hvac_cabin_heat_kw"])] if hvac_control else []
+    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), 0, hn, p, *controls)
     out = st[1:].__getitem__
     residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}
     y = {
@@ -151,6 +173,14 @@ def stage_function(
     }
     for s in layout.states:
         y[residual_output(s)] = residual[s]
+    if hvac_control:  # the HVAC's limits at the cabin's start-of-interval temperature
+        q = kw_to_w(at["hvac_cabin_heat_kw"])
+        pump = vehicle.hvac.heat_source == "heat_pump"
+        _, _, q_heat, q_cool = hvac_caps(at["cabin_temp_c"], P, pump, fns.sw)
+        q_max = P["hvac.max_thermal_power_w"]
+        y["hvac_heat_margin"] = (q - q_heat) / q_max
+        y["hvac_cool_margin"] = (-q - q_cool) / q_max
+        y["hvac_change"] = (at["hvac_cabin_heat_kw"] - at["hvac_cabin_heat_kw_prev"]) ** 2
     f = ca.Function(
         "stage", [z, p], [ca.vertcat(*[y[n] for n in layout.outputs])], ["z", "p"], ["y"]
     )

@@ -238,7 +238,7 @@ def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
     than :data:`POLISH_MISMATCH_PERCENT`, solve again with :data:`POLISH_SCALE` x the
     smoothing widths (warm-started) and keep that when it agrees better."""
     profile = profile_cycle(sol, trip, vehicle.name, grade_fn)
-    sim = simulate(vehicle, profile)
+    sim = simulate(vehicle, profile, hvac_cabin_heat_w=sol.hvac_cabin_heat_w)
     scale = 1.0
     if abs(_mismatch(sol, sim)) > POLISH_MISMATCH_PERCENT:  # closer to the exact model
         polished = nlp.refined(POLISH_SCALE).solve(
@@ -250,7 +250,7 @@ def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
         )
         if polished.success:
             p_profile = profile_cycle(polished, trip, vehicle.name, grade_fn)
-            p_sim = simulate(vehicle, p_profile)
+            p_sim = simulate(vehicle, p_profile, hvac_cabin_heat_w=polished.hvac_cabin_heat_w)
             if abs(_mismatch(polished, p_sim)) < abs(_mismatch(sol, sim)):
                 profile, sim, scale = p_profile, p_sim, POLISH_SCALE
                 start += f"; polished with {POLISH_SCALE:g} x the smoothing widths"

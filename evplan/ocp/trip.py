@@ -34,12 +34,20 @@ class Comfort:
     weight : float
         Weight on ``Σ a² h`` added to the objective (SOC drop in %-points), off (0) by
         default; reported when on [%-pt·s³/m²].
+    cabin_band_k : float or None
+        A thermal vehicle: the plan chooses the HVAC's cabin heat, and the cabin must stay
+        within ``set_point ± cabin_band_k`` from ``cabin_warmup_s`` on [K]; None (default):
+        the thermostat drives the HVAC.
+    cabin_warmup_s : float
+        Time from the start after which the cabin band holds [s].
     """
 
     max_acceleration_mps2: float = 2.0
     max_deceleration_mps2: float = 2.5
     max_jerk_mps3: float | None = 2.5
     weight: float = 0.0
+    cabin_band_k: float | None = None
+    cabin_warmup_s: float = 900.0
 
     def __post_init__(self) -> None:
         for name in ("max_acceleration_mps2", "max_deceleration_mps2"):
@@ -47,6 +55,9 @@ class Comfort:
         if self.max_jerk_mps3 is not None:
             number(self.max_jerk_mps3, "max_jerk_mps3", lo=0.0, lo_open=True, hi=100.0, unit="m/s³")
         number(self.weight, "weight", lo=0.0, hi=1e6, hi_open=True)
+        if self.cabin_band_k is not None:
+            number(self.cabin_band_k, "cabin_band_k", lo=0.0, lo_open=True, hi=15.0, unit="K")
+        number(self.cabin_warmup_s, "cabin_warmup_s", lo=0.0, hi=86400.0, unit="s")
 
 
 @dataclass(frozen=True)
