@@ -252,6 +252,20 @@ def add_ocp_options(p) -> None:
         default=c.weight,
         help="weight on the integral of acceleration squared; 0: off (default: %(default)s)",
     )
+    p.add_argument(
+        "--cabin-band-k",
+        type=number_type(lo=0.0, lo_open=True, hi=15.0),
+        default=None,
+        help="a thermal vehicle: the plan chooses the heating, the cabin within the set point "
+        "± this band [K] from --cabin-warmup-s on (default: the thermostat heats)",
+    )
+    p.add_argument(
+        "--cabin-warmup-s",
+        type=number_type(lo=0.0, hi=86400.0),
+        default=c.cabin_warmup_s,
+        help="with --cabin-band-k: the time after which the band holds [s] (default: %(default)s)",
+    )
+    add_weather_options(p)
     p.add_argument("--out", help="output folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr while solving")
 
@@ -265,6 +279,8 @@ def comfort(args):
         max_deceleration_mps2=args.max_deceleration_mps2,
         max_jerk_mps3=None if args.max_jerk_mps3 <= 0 else args.max_jerk_mps3,
         weight=args.comfort_weight,
+        cabin_band_k=args.cabin_band_k,
+        cabin_warmup_s=args.cabin_warmup_s,
     )
 
 

@@ -106,5 +106,6 @@ def run(args) -> int:
             if v is not None
         },
         progress=common.say(args),
+        **common.weather_arguments(args),
     )
     return common.deliver(out, res, (name, lambda p: writer(res, p)))

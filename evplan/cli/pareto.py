@@ -60,6 +60,7 @@ def run(args) -> int:
         times,
         **({"points": args.points} if args.points is not None else {}),
         comfort=common.comfort(args),
+        **common.weather_arguments(args),
         solver=args.solver,
         progress=common.say(args),
     )

@@ -99,6 +99,7 @@ def run(args) -> int:
         step_s=args.step_s,
         disturbances=disturbances,
         comfort=common.comfort(args),
+        **common.weather_arguments(args),
         margin_s=args.margin_s,
         progress=common.say(args),
     )

@@ -53,6 +53,12 @@ def add_parsers(sub) -> None:
     )
     common.add_run_inputs(rng)
     rng.add_argument("--out", help="folder for summary.json, per_cycle.csv, soc_trace.csv")
+    rng.add_argument(
+        "--vs-ambient",
+        action="store_true",
+        help="a thermal vehicle: the range from -30 to 45 °C, with a resistance heater and "
+        "a heat pump (range_vs_ambient.csv, summary.json, range_vs_ambient.pdf)",
+    )
     rng.set_defaults(func=run_range)
 
 
@@ -101,7 +107,7 @@ def _forward(args, vehicle, cycle) -> int:
     out = common.outputs(args, [*FORWARD_FILES, "forward_report.pdf"])
     tuning = {"bandwidth_radps": args.bandwidth_radps, "phase_margin_deg": args.phase_margin_deg}
     design = design_driver(vehicle, **{k: v for k, v in tuning.items() if v is not None})
-    fr = simulate_forward(vehicle, cycle, design)
+    fr = simulate_forward(vehicle, cycle, design, **common.weather_arguments(args))
     print(fr.report())
     common.warn(fr.warnings)
     common.commit(
@@ -114,6 +120,8 @@ def run_range(args) -> int:
     from evplan.model.range import RANGE_FILES, estimate_range
 
     vehicle, cycle = _inputs(args)
+    if args.vs_ambient:
+        return _range_vs_ambient(args, vehicle, cycle)
     out = common.outputs(args, RANGE_FILES)
     common.progress(
         f"driving {cycle.name} repeatedly with {vehicle.name} until the battery is empty"
@@ -124,4 +132,35 @@ def run_range(args) -> int:
     print(res.report())
     common.warn(w for w in res.summary()["warnings"] if not w.startswith("battery depleted"))
     common.commit(out, res.files())
+    return 0
+
+
+def _range_vs_ambient(args, vehicle, cycle) -> int:
+    from evplan.io import to_json
+    from evplan.model.range import RANGE_AMBIENT_FILES, range_vs_ambient
+    from evplan.reports.climate import write_range_ambient_report
+
+    if args.ambient_c is not None:
+        raise InputError(
+            "--ambient-c and --vs-ambient exclude each other (the curve spans -30 to 45 °C)"
+        )
+    out = common.outputs(args, [*RANGE_AMBIENT_FILES, "range_vs_ambient.pdf"])
+    table = range_vs_ambient(vehicle, cycle, initial_soc=args.initial_soc, progress=common.progress)
+    own = table[table["own"]]
+    for r in own.itertuples():
+        print(
+            f"  {r.ambient_temp_c:6.1f} °C: {r.range_km:6.1f} km "
+            f"({r.range_vs_own_22c_percent:+5.1f} % against 22 °C), "
+            f"HVAC {100 * r.hvac_share:4.1f} % of the energy"
+        )
+    summary = {"vehicle": vehicle.name, "cycle": cycle.name, "rows": table.to_dict("records")}
+    files = {"range_vs_ambient.csv": table.to_csv(index=False), "summary.json": to_json(summary)}
+    common.commit(
+        out,
+        files,
+        pdf=(
+            "range_vs_ambient.pdf",
+            lambda p: write_range_ambient_report(table, vehicle.name, cycle.name, p),
+        ),
+    )
     return 0

@@ -32,7 +32,13 @@ from evplan.driving.quality import BANDS, J2951_METRICS, j2951, within_bands
 from evplan.errors import InfeasibleError, InputError
 from evplan.model.equations import POWER_FLOW_OUTPUTS, model_functions, road_load
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, check_inputs, evaluate, simulate
+from evplan.model.simulate import (
+    SimulationResult,
+    check_inputs,
+    evaluate,
+    simulate,
+    weather,
+)
 from evplan.units import MPH_TO_MPS, mps_to_kmh
 
 #: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
@@ -184,6 +190,9 @@ def simulate_forward(
     *,
     substeps: int = 10,
     initial_speed_mps: float | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> ForwardResult:
     """Closed-loop (forward-facing) simulation of ``vehicle`` driven along ``cycle``.
 
@@ -198,6 +207,9 @@ def simulate_forward(
         Integration substeps per cycle interval.
     initial_speed_mps : float, optional
         Speed at the start [m/s]; default: the target's first speed.
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        A thermal vehicle's ambient and start temperatures [°C] (see
+        :func:`evplan.model.simulate.weather`): the driven trace is simulated with them.
 
     Returns
     -------
@@ -206,6 +218,7 @@ def simulate_forward(
         much it falls behind.
     """
     check_inputs(vehicle, cycle)
+    vehicle, _ = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
     if not isinstance(substeps, int) or substeps < 1:
         raise InputError(f"substeps must be an integer ≥ 1, got {substeps!r}", source="substeps")
     design = None

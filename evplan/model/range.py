@@ -9,6 +9,7 @@ trace is simulated in one call (no Python loop over cycles or time steps).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass
 
@@ -199,3 +200,75 @@ def _result(run: SimulationResult, cycle: DriveCycle, n: int) -> RangeResult:
         per_cycle=table,
         cycle=cycle,
     )
+
+
+#: Ambient temperatures of :func:`range_vs_ambient` by default [°C].
+RANGE_AMBIENTS_C: tuple[float, ...] = tuple(sorted({*map(float, range(-30, 50, 5)), 22.0}))
+
+#: Files of ``evplan range --vs-ambient``.
+RANGE_AMBIENT_FILES: tuple[str, ...] = ("range_vs_ambient.csv", "summary.json")
+
+
+def range_vs_ambient(
+    vehicle: Vehicle,
+    cycle: DriveCycle,
+    temps_c=RANGE_AMBIENTS_C,
+    *,
+    initial_soc: float | None = None,
+    heat_sources: tuple[str, ...] = ("resistance", "heat_pump"),
+    progress=None,
+) -> pd.DataFrame:
+    """The range of a thermal vehicle on ``cycle`` repeated, at each ambient temperature,
+    soaked at the start and heated or cooled by its thermostat throughout, with each
+    heat source (a resistance heater, a heat pump: the vehicle's own first).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per heat source and temperature: ``heat_source``, ``own`` (the vehicle's
+        own heat source), ``ambient_temp_c``, ``range_km``, ``energy_wh_per_km``,
+        ``hvac_energy_wh``, ``hvac_share`` (of the battery energy), ``mean_hvac_power_w``
+        and ``range_vs_own_22c_percent`` (against the vehicle's own heat source at
+        22 °C, or the temperature nearest it).
+    """
+    check_inputs(vehicle, cycle)
+    if not vehicle.thermal:
+        raise InputError(
+            f"{vehicle.name} has no thermal model: a range against the ambient temperature "
+            "needs [cabin], [hvac] and [battery_thermal] (e.g. "
+            "fastsim_chevrolet_bolt_ev_2020_thermal)",
+            source="vehicle",
+        )
+    temps = [float(t) for t in temps_c]
+    for t in temps:
+        if not -50.0 <= t <= 60.0:
+            raise InputError(f"{t:g} °C is outside [-50, 60] °C", source="temps_c")
+    own = vehicle.hvac.heat_source
+    order = [own, *(h for h in heat_sources if h != own)]
+    rows = []
+    for k, source in enumerate(order):
+        v = dataclasses.replace(vehicle, hvac=dataclasses.replace(vehicle.hvac, heat_source=source))
+        for i, t in enumerate(temps):
+            if progress is not None:
+                progress(
+                    f"[{k * len(temps) + i + 1}/{len(order) * len(temps)}] {source} at {t:g} °C"
+                )
+            r = estimate_range(v, cycle, initial_soc=initial_soc, ambient_temp_c=t)
+            s = r.run.summary
+            rows.append(
+                {
+                    "heat_source": source,
+                    "own": source == own,
+                    "ambient_temp_c": t,
+                    "range_km": r.range_km,
+                    "energy_wh_per_km": s["energy_wh_per_km"],
+                    "hvac_energy_wh": s["hvac_energy_wh"],
+                    "hvac_share": s["hvac_energy_wh"] / s["battery_energy_wh"],
+                    "mean_hvac_power_w": s["mean_hvac_power_w"],
+                }
+            )
+    df = pd.DataFrame(rows)
+    mine = df[df["own"]]
+    ref = mine.iloc[int(np.argmin(np.abs(mine["ambient_temp_c"].to_numpy() - 22.0)))]
+    df["range_vs_own_22c_percent"] = 100 * (df["range_km"] / ref["range_km"] - 1)
+    return df

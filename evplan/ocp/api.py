@@ -19,6 +19,7 @@ from pathlib import Path
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.model.params import Vehicle
+from evplan.model.simulate import weather
 from evplan.ocp.cycles import CYCLE_MODES, optimize_cycle
 from evplan.ocp.inputs import as_cycle, as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import (
@@ -51,6 +52,9 @@ def optimize(
     margin_s: float = DEFAULT_MARGIN_S,
     max_sequences: int = DEFAULT_MAX_SEQUENCES,
     progress: Callable[[str], None] | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> OcpResult | LightsResult:
     """The speed profile with the smallest SOC drop, for a cycle or a route.
 
@@ -84,6 +88,10 @@ def optimize(
         Routes with lights: window sequences solved exhaustively up to this count.
     progress : callable, optional
         Called with a short line about every second while IPOPT iterates.
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        A thermal vehicle: the ambient and the start temperatures [°C] (see
+        :func:`evplan.model.simulate.weather`). With ``comfort.cabin_band_k`` the plan
+        chooses the heating too.
 
     Returns
     -------
@@ -93,8 +101,14 @@ def optimize(
     """
     if (cycle is None) == (route is None):
         raise InputError("give exactly one of cycle= or route=", source="cycle")
-    vehicle = as_vehicle(vehicle)
+    vehicle, _ = weather(as_vehicle(vehicle), ambient_temp_c, cabin_start_c, pack_start_c)
     check_comfort(comfort)
+    if comfort.cabin_band_k is not None and not vehicle.thermal:
+        raise InputError(
+            f"{vehicle.name} has no thermal model: planning the heating needs [cabin], [hvac] "
+            "and [battery_thermal] (e.g. fastsim_chevrolet_bolt_ev_2020_thermal)",
+            source="cabin_band_k",
+        )
     check_solver(solver)
     if trip_time_s is not None:
         trip_time_s = check_trip_time(trip_time_s)

@@ -19,7 +19,7 @@ from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
-from evplan.model.simulate import simulate
+from evplan.model.simulate import simulate, weather
 from evplan.ocp.cycles import optimize_cycle, trip_from_cycle
 from evplan.ocp.inputs import as_cycle, as_vehicle, check_comfort
 from evplan.ocp.problem import Solution, TripNLP, check_solver
@@ -213,6 +213,9 @@ def pareto(
     solver: str = "ipopt",
     same_schedule: bool = True,
     progress: Callable[[str], None] | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> ParetoResult:
     """SOC drop versus trip time on ``cycle`` (same stops): the ``evplan pareto`` job.
 
@@ -225,10 +228,13 @@ def pareto(
         Number of default limits (2 … :data:`MAX_POINTS`).
     same_schedule : bool
         Also solve the same-schedule optimum (marked on the front in the report).
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        A thermal vehicle's ambient and start temperatures [°C] (as for optimize).
 
     ``vehicle`` and ``cycle`` may be names or paths (see :mod:`evplan.ocp.inputs`).
     """
     vehicle, cycle = as_vehicle(vehicle), as_cycle(cycle)
+    vehicle, _ = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
     check_comfort(comfort)
     check_solver(solver)
     number(points, "points", lo=2, hi=MAX_POINTS, integer=True)

@@ -554,9 +554,6 @@ class TripNLP:
                 progress=progress,
             )
             iterations, solve_s = iterations + raw.iterations, solve_s + raw.solve_time_s
-            import sys
-
-            print("round", raw.iterations, raw.status, round(raw.solve_time_s, 2), file=sys.stderr)
             if not (self.hvac_control and self.free_timing and raw.success):
                 break
             # the cabin band must hold from the warm-up time of the *solution*'s clock:

@@ -47,12 +47,13 @@ from evplan.cycles import DriveCycle
 from evplan.driving.rules import on_road
 from evplan.errors import InputError
 from evplan.io import to_json
-from evplan.model.equations import model_functions
+from evplan.model.equations import model_functions, state_names
 from evplan.model.params import Vehicle
-from evplan.model.simulate import SimulationResult, simulate
+from evplan.model.simulate import SimulationResult, simulate, weather
 from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
+from evplan.ocp.problem import start_state
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
 from evplan.ocp.stage import Road, layout_of, stage_function
@@ -593,6 +594,9 @@ def replan(
     margin_s: float = DEFAULT_MARGIN_S,
     plan: OcpResult | None = None,
     progress: Callable[[str], None] | None = None,
+    ambient_temp_c: float | None = None,
+    cabin_start_c: float | None = None,
+    pack_start_c: float | None = None,
 ) -> ReplanResult:
     """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
 
@@ -610,6 +614,10 @@ def replan(
         The full-horizon plan to track (default: solved here, see :func:`full_plan`).
     progress : callable, optional
         Called with a line about every 30 steps.
+    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
+        A thermal vehicle's ambient and start temperatures [°C]: the temperatures are
+        states of the plan, the horizon and the plant; the thermostat drives the HVAC
+        (a cabin band, the heating as a decision, is not offered in the closed loop).
 
     Returns
     -------
@@ -618,6 +626,13 @@ def replan(
         time plus five minutes.
     """
     vehicle, route = as_vehicle(vehicle), as_route(route)
+    vehicle, _ = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
+    if comfort.cabin_band_k is not None:
+        raise InputError(
+            "replan drives the HVAC by its thermostat; a cabin band (the heating as a "
+            "decision) is offered by optimize",
+            source="cabin_band_k",
+        )
     check_trip_time(trip_time_s)
     n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
     say = progress or (lambda _m: None)
@@ -785,7 +800,10 @@ class _Plant:
         self.grade_fn, self.disturbances, self.h = grade_fn, disturbances, step_s
         self.t = self.s = self.v = self.a = 0.0
         self.soc = vehicle.battery.initial_soc
-        self.pol = np.zeros(vehicle.battery.rc_pairs)  # polarisation voltages [V]
+        # the states after the SOC: polarisation voltages [V], a thermal model's cabin and
+        # pack temperatures [°C], from the start state
+        start = start_state(vehicle)
+        self.pol = np.array([start[s] for s in state_names(vehicle)[1:]])
         self.times, self.speeds = [0.0], [0.0]
         self.winds = [_wind_at(disturbances, 0.0)]  # at the samples
 

@@ -145,6 +145,9 @@ class OcpResult(PlanResult):
     #: when the baseline takes another time than the optimum: the route's reference
     #: driver slowed to the optimum's trip time (None: same time, or none exists)
     same_time_baseline: SimulationResult | None = None
+    #: when the plan chose the heating (a cabin band): the thermostat driving the same
+    #: speed profile (None otherwise)
+    thermostat_simulation: SimulationResult | None = None
 
     #: Files :meth:`write` may write.
     FILES: ClassVar[tuple[str, ...]] = (
@@ -191,6 +194,34 @@ class OcpResult(PlanResult):
             return math.nan
         b = self.same_time_baseline.summary["soc_drop"]
         return 100 * (b - self.resimulated_soc_drop) / b
+
+    @property
+    def heating_saving_percent(self) -> float:
+        """What choosing the heating saves against the thermostat on the same speed
+        profile, in SOC drop [%] (NaN when the thermostat drove the HVAC)."""
+        if not (self.thermostat_simulation and self.simulation):
+            return math.nan
+        b = self.thermostat_simulation.summary["soc_drop"]
+        return 100 * (b - self.resimulated_soc_drop) / b
+
+    def thermal_summary(self) -> dict:
+        """A thermal vehicle's figures: ambient, how the HVAC was driven, its energy, and
+        with a planned heating the thermostat's on the same profile (empty otherwise)."""
+        if not self.vehicle.thermal:
+            return {}
+        s = self.simulation.summary if self.simulation else {}
+        t = self.thermostat_simulation.summary if self.thermostat_simulation else {}
+        c = self.comfort
+        return {
+            "ambient_temp_c": self.vehicle.environment.ambient_temp_c,
+            "hvac": "planned" if c.cabin_band_k is not None else "thermostat",
+            "cabin_band_k": c.cabin_band_k,
+            "cabin_warmup_s": c.cabin_warmup_s if c.cabin_band_k is not None else None,
+            "hvac_energy_wh": s.get("hvac_energy_wh"),
+            "thermostat_soc_drop": t.get("soc_drop"),
+            "thermostat_hvac_energy_wh": t.get("hvac_energy_wh"),
+            "heating_saving_percent": self.heating_saving_percent,
+        }
 
     @property
     def baseline_name(self) -> str:
@@ -245,6 +276,7 @@ class OcpResult(PlanResult):
             "comfort_term": self.comfort_term,
             "bounds": self.bounds,
             "violations": list(self.violations),
+            **self.thermal_summary(),
         }
         if not self.success:  # the solver's last iterate is no result: no SOC figures
             for k in (
@@ -253,8 +285,13 @@ class OcpResult(PlanResult):
                 "mismatch_percent",
                 "saving_percent",
                 "same_time_saving_percent",
+                "heating_saving_percent",
+                "hvac_energy_wh",
+                "thermostat_soc_drop",
+                "thermostat_hvac_energy_wh",
             ):
-                s[k] = None
+                if k in s:
+                    s[k] = None
         return clean(s)
 
     def comparison(self) -> pd.DataFrame:
@@ -265,6 +302,7 @@ class OcpResult(PlanResult):
         runs = (
             ("baseline", self.baseline),
             ("same_time_baseline", self.same_time_baseline),
+            ("thermostat_same_profile", self.thermostat_simulation),
             ("optimal", self.simulation),
         )
         for label, res in runs:
@@ -279,11 +317,13 @@ class OcpResult(PlanResult):
                 "max_battery_current_a": s["max_battery_current_a"],
                 "min_battery_current_a": s["min_battery_current_a"],
                 "max_battery_power_w": s["max_battery_power_w"],
+                **({"hvac_energy_wh": s["hvac_energy_wh"]} if "hvac_energy_wh" in s else {}),
             }
         df = pd.DataFrame(rows).T
         for base, name in (
             ("baseline", "change_percent"),
             ("same_time_baseline", "same_time_change_percent"),
+            ("thermostat_same_profile", "thermostat_change_percent"),
         ):
             if base in rows and "optimal" in rows:
                 df.loc[name] = 100 * (df.loc["optimal"] - df.loc[base]) / df.loc[base].abs()
@@ -315,6 +355,20 @@ class OcpResult(PlanResult):
             f"{s['soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)",
         ]
         lines += self.baseline_lines()
+        if s.get("hvac") is not None:
+            lines.append(
+                f"ambient {s['ambient_temp_c']:.1f} °C, HVAC {s['hvac']}: "
+                f"{s['hvac_energy_wh']:.0f} Wh"
+                + (
+                    f"; the thermostat on the same speed profile: SOC drop "
+                    f"{s['thermostat_soc_drop'] * 100:.4f} %-pt, HVAC "
+                    f"{s['thermostat_hvac_energy_wh']:.0f} Wh: planning the heating "
+                    f"{_saves(s['heating_saving_percent'])} (cabin within ±{s['cabin_band_k']:g} K "
+                    f"of the set point from {s['cabin_warmup_s']:.0f} s)"
+                    if s["hvac"] == "planned"
+                    else ""
+                )
+            )
         lines.append(f"lower bounds: {bounds_text(s['bounds'])}")
         lines.append(
             f"solver {s['solver']}: {s['status']}, {s['iterations']} iterations, "

@@ -100,7 +100,15 @@ def solve_trip(
             )
     total = float(sol.time_s[-1])
     bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
+    # the plan chose the heating: the thermostat driving the same speed profile, to say
+    # what choosing it saves
+    thermostat = (
+        simulate(vehicle, profile)
+        if sim is not None and sol.hvac_cabin_heat_w is not None
+        else None
+    )
     res = OcpResult(
+        thermostat_simulation=thermostat,
         success=sol.success and not violations,
         violations=violations,
         status=sol.status,

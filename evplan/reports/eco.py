@@ -281,6 +281,68 @@ def audit_page(res: OcpResult) -> Figure:
     return fig
 
 
+def climate_page(res: OcpResult) -> Figure:
+    """A thermal vehicle: cabin and pack temperature and the HVAC's electrical power over
+    the trip, the plan against the thermostat on the same speed profile (when the plan
+    chose the heating) and against the reference, the cabin band shaded."""
+    v = res.vehicle
+    planned = res.thermostat_simulation is not None
+    fig = F.new_figure(
+        F.A4_LANDSCAPE,
+        title=f"{res.name}: cabin climate at {v.environment.ambient_temp_c:g} °C, "
+        + ("the planned heating against the thermostat" if planned else "thermostat heating"),
+    )
+    gs = fig.add_gridspec(4, 1, height_ratios=[1.0, 1.0, 0.8, 0.5])
+    axes = [fig.add_subplot(gs[i]) for i in range(3)]
+    runs = [("optimal" + (" (planned heating)" if planned else ""), res.simulation, "optimal")]
+    if planned:
+        runs.append(("thermostat, same speed profile", res.thermostat_simulation, "baseline"))
+    elif res.baseline is not None:
+        runs.append((_ref_label(res), res.baseline, "baseline"))
+    for name, sim, color in runs:
+        ts = sim.timeseries
+        kw = {"color": F.COLORS[color], "name": name}
+        if color == "baseline" and planned:
+            kw["ls"] = "--"
+        F.plot_series(axes[0], ts, "cabin_temp_c", unit_label="Cabin [°C]", **kw)
+        F.plot_series(axes[1], ts, "hvac_power_w", scale=w_to_kw(1.0), unit_label="HVAC [kW]", **kw)
+        F.plot_series(axes[2], ts, "pack_temp_c", unit_label="Pack [°C]", **kw)
+    c = res.comfort
+    if c.cabin_band_k is not None:
+        t_end = res.simulation.timeseries["time_s"].iloc[-1]
+        lo, hi = v.hvac.set_point_c - c.cabin_band_k, v.hvac.set_point_c + c.cabin_band_k
+        axes[0].fill_between(
+            [c.cabin_warmup_s, t_end],
+            lo,
+            hi,
+            color="#2ca02c",
+            alpha=0.15,
+            lw=0,
+            label=f"cabin band {lo:g}–{hi:g} °C from {c.cabin_warmup_s:g} s",
+        )
+    for ax in axes[:2]:
+        ax.label_outer()
+    F.legend(axes[0])
+    s = res.summary()
+    lines = [
+        f"HVAC electrical energy: optimal {s['hvac_energy_wh']:.0f} Wh of "
+        f"{res.simulation.summary['battery_energy_wh']:.0f} Wh from the battery."
+    ]
+    if planned:
+        lines.append(
+            f"The thermostat on the same speed profile: SOC drop "
+            f"{s['thermostat_soc_drop'] * 100:.3f} %-pt, HVAC {s['thermostat_hvac_energy_wh']:.0f} "
+            f"Wh; planning the heating {_saves_text(s['heating_saving_percent'])} of the SOC "
+            "drop (the cabin kept inside its band, checked on the re-simulated drive)."
+        )
+    F.text_block(fig.add_subplot(gs[3]), lines)
+    return fig
+
+
+def _saves_text(pct: float) -> str:
+    return f"saves {pct:.2f} %" if pct >= 0 else f"uses {-pct:.2f} % more"
+
+
 def pareto_page(
     results: list[OcpResult],
     title: str,
@@ -402,6 +464,8 @@ def write_eco_report(res: OcpResult, path: str | Path, *, route: Route | None = 
             yield overlay_page(res)
             if route is not None:
                 yield route_page(res, route)
+            if res.vehicle.thermal:
+                yield climate_page(res)
             yield audit_page(res)
 
     return write_pdf(

@@ -343,6 +343,7 @@ AUDIT_SINKS = (
     ("motor_loss_wh", "motor losses"),
     ("battery_loss_wh", "battery losses (R0 I² + polarisation)"),
     ("auxiliaries_wh", "auxiliaries"),
+    ("hvac_wh", "HVAC (heating, cooling)"),
 )
 _SINK_COLORS = [
     "#4c72b0",
@@ -353,6 +354,7 @@ _SINK_COLORS = [
     "#8172b3",
     "#937860",
     "#da8bc3",
+    "#17becf",
 ]
 
 
@@ -369,7 +371,7 @@ def energy_audit_bars(ax: Axes, audits: dict[str, dict], distances_m: dict[str, 
         a, km = audits[name], m_to_km(distances_m[name])
         left = 0.0
         for j, (key, disp) in enumerate(AUDIT_SINKS):
-            w = a[key] / km
+            w = a.get(key, 0.0) / km
             if abs(w) < 1e-9:
                 continue
             ax.barh(

@@ -1,0 +1,146 @@
+"""Weather in every job: range against ambient, plans with thermal states, the heating as a
+decision of the plan (checked on the re-simulated drive), the CLI giving the library's answer."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import evplan
+from evplan.cli import main
+from evplan.errors import InputError
+from evplan.model.range import estimate_range, range_vs_ambient
+from evplan.ocp.trip import Comfort
+
+BOLT = "fastsim_chevrolet_bolt_ev_2020_thermal"
+
+
+def test_range_falls_in_the_cold_and_a_heat_pump_keeps_more_of_it():
+    v = evplan.load_vehicle(BOLT)
+    cyc = evplan.load_cycle("hwfet")
+    t = range_vs_ambient(v, cyc, (-10.0, 0.0, 22.0, 35.0))
+    res = t[t.heat_source == "resistance"].set_index("ambient_temp_c")
+    hp = t[t.heat_source == "heat_pump"].set_index("ambient_temp_c")
+    assert res.range_km[-10.0] < res.range_km[0.0] < res.range_km[22.0]
+    assert res.range_km[35.0] < res.range_km[22.0]  # cooling costs too
+    assert hp.range_km[-10.0] > res.range_km[-10.0] and hp.range_km[0.0] > res.range_km[0.0]
+    assert hp.range_km[35.0] == pytest.approx(res.range_km[35.0], rel=1e-12)  # cooling alike
+    one = estimate_range(v, cyc, ambient_temp_c=0.0)
+    assert res.range_km[0.0] == pytest.approx(one.range_km, rel=1e-12)
+    assert res.range_vs_own_22c_percent[22.0] == 0.0
+    with pytest.raises(InputError, match="no thermal model"):
+        range_vs_ambient(evplan.load_vehicle("nissan_leaf_30kwh"), cyc, (0.0,))
+
+
+def test_a_sweep_over_the_ambient_soaks_each_variant_at_its_ambient():
+    v = evplan.load_vehicle(BOLT)
+    cyc = evplan.load_cycle("udds")
+    temps = np.array([-15.0, 5.0, 22.0])
+    batch = evplan.simulate_batch(v, cyc, {"environment.ambient_temp_c": temps})
+    for t, drop in zip(temps, batch["soc_drop"], strict=True):
+        assert drop == pytest.approx(
+            evplan.simulate(v, cyc, ambient_temp_c=t).summary["soc_drop"], rel=1e-10
+        )
+
+
+def test_a_plan_carries_the_temperatures_and_re_simulates_to_its_prediction():
+    r = evplan.optimize(
+        BOLT,
+        cycle="hwfet",
+        mode="same-stops",
+        ambient_temp_c=-10.0,
+        cabin_start_c=21.0,
+        pack_start_c=15.0,
+    )
+    assert r.success, r.message
+    assert abs(r.mismatch_percent) < 0.5
+    s = r.summary()
+    assert s["hvac"] == "thermostat" and s["ambient_temp_c"] == -10.0
+    ts = r.simulation.timeseries
+    assert ts["cabin_temp_c"].iloc[0] == 21.0 and ts["pack_temp_c"].iloc[0] == 15.0
+    assert s["hvac_energy_wh"] > 100.0
+
+
+def test_the_planned_heating_keeps_the_band_and_beats_the_thermostat_on_the_same_drive():
+    comfort = Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0)
+    r = evplan.optimize(
+        BOLT,
+        cycle="hwfet",
+        mode="same-stops",
+        ambient_temp_c=-10.0,
+        cabin_start_c=21.0,
+        pack_start_c=15.0,
+        comfort=comfort,
+    )
+    assert r.success, r.message
+    ts = r.simulation.timeseries
+    assert (ts["cabin_temp_c"] - 22.0).abs().max() <= 2.0 + 1e-6  # the band, re-simulated
+    th = r.thermostat_simulation
+    assert th is not None and np.array_equal(th.cycle.speed_mps, r.simulation.cycle.speed_mps)
+    assert r.resimulated_soc_drop < th.summary["soc_drop"]
+    assert r.summary()["heating_saving_percent"] > 0
+    assert abs(r.mismatch_percent) < 0.5
+    # the planned HVAC within its electrical limit at every step
+    assert ts["hvac_power_w"].max() <= 5000.0 + 5000.0 + 1.0
+
+
+def test_a_band_for_a_vehicle_without_temperatures_is_refused():
+    with pytest.raises(InputError, match="no thermal model"):
+        evplan.optimize(
+            "nissan_leaf_30kwh", cycle="hwfet", mode="same-stops", comfort=Comfort(cabin_band_k=2)
+        )
+    with pytest.raises(InputError, match="no thermal model"):
+        evplan.optimize("nissan_leaf_30kwh", cycle="hwfet", ambient_temp_c=-5.0)
+
+
+@pytest.mark.slow
+def test_cli_weather_options_give_the_librarys_answers(tmp_path):
+    out = tmp_path / "opt"
+    args = ["optimize", "--vehicle", BOLT, "--cycle", "hwfet", "--mode", "same-stops"]
+    args += ["--ambient-c", "-10", "--cabin-start-c", "21", "--pack-start-c", "15"]
+    args += ["--cabin-band-k", "2", "--cabin-warmup-s", "0", "--out", str(out), "--quiet"]
+    assert main(args) == 0
+    cli = json.loads((out / "summary.json").read_text())
+    lib = evplan.optimize(
+        BOLT,
+        cycle="hwfet",
+        mode="same-stops",
+        ambient_temp_c=-10.0,
+        cabin_start_c=21.0,
+        pack_start_c=15.0,
+        comfort=Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0),
+    ).summary()
+    for key in ("soc_drop", "hvac_energy_wh", "heating_saving_percent"):
+        assert cli[key] == pytest.approx(lib[key], rel=1e-9), key
+    rng = tmp_path / "rng"
+    assert (
+        main(["range", "--vehicle", BOLT, "--cycle", "hwfet", "--vs-ambient", "--out", str(rng)])
+        == 0
+    )
+    table = pd.read_csv(rng / "range_vs_ambient.csv")
+    lib_t = range_vs_ambient(evplan.load_vehicle(BOLT), evplan.load_cycle("hwfet"))
+    np.testing.assert_allclose(table["range_km"], lib_t["range_km"], rtol=1e-9)
+    assert (rng / "range_vs_ambient.pdf").stat().st_size > 10_000
+    sim = tmp_path / "sim"
+    assert (
+        main(
+            [
+                "simulate",
+                "--vehicle",
+                BOLT,
+                "--cycle",
+                "udds",
+                "--ambient-c",
+                "-6.7",
+                "--out",
+                str(sim),
+            ]
+        )
+        == 0
+    )
+    got = json.loads((sim / "summary.json").read_text())
+    ref = evplan.simulate(evplan.load_vehicle(BOLT), evplan.load_cycle("udds"), ambient_temp_c=-6.7)
+    assert got["summary"]["soc_drop"] == pytest.approx(ref.summary["soc_drop"], rel=1e-12)
