@@ -144,3 +144,23 @@ def test_cli_weather_options_give_the_librarys_answers(tmp_path):
     got = json.loads((sim / "summary.json").read_text())
     ref = evplan.simulate(evplan.load_vehicle(BOLT), evplan.load_cycle("udds"), ambient_temp_c=-6.7)
     assert got["summary"]["soc_drop"] == pytest.approx(ref.summary["soc_drop"], rel=1e-12)
+
+
+def test_preconditioning_draws_on_the_grid_within_its_power_and_saves_battery():
+    from evplan.model.simulate import precondition
+
+    v = evplan.load_vehicle(BOLT).replace(**{"environment.ambient_temp_c": -10.0})
+    cyc = evplan.load_cycle("udds")
+    pre = precondition(v, 30.0, 7.4)
+    info = pre.meta["precondition"]
+    assert 0 < info["grid_energy_wh"] <= 7.4 * 1000 * 0.5 + 1e-6  # ≤ P for 30 min
+    assert info["cabin_c"] > 15.0 and info["pack_c"] > -10.0
+    cold = evplan.simulate(v, cyc).summary
+    warm = evplan.simulate(v, cyc, precondition_min=30.0, precondition_kw=7.4).summary
+    assert warm["precondition_grid_energy_wh"] == pytest.approx(info["grid_energy_wh"])
+    assert warm["cabin_start_c"] == pytest.approx(info["cabin_c"])
+    assert warm["soc_drop"] < cold["soc_drop"] and warm["initial_soc"] == cold["initial_soc"]
+    with pytest.raises(InputError, match="give both"):
+        evplan.simulate(v, cyc, precondition_min=30.0)
+    with pytest.raises(InputError, match=r"\(0, 50\]"):
+        evplan.simulate(v, cyc, precondition_min=30.0, precondition_kw=0.0)

@@ -72,10 +72,10 @@ def main() -> None:
                     warnings.simplefilter("ignore", DeprecationWarning)
                     sd.walk()
                 df = sd.to_dataframe()
-                hv = [c for c in df.columns if c.startswith("veh.hvac.")][0].split(".history.")[0]
+                hv = next(c for c in df.columns if c.startswith("veh.hvac.")).split(".history.")[0]
                 rth = f"veh.pt_type.{pt}.res.thrml.RESLumpedThermal.history."
 
-                def col(name, default=0.0):
+                def col(name, default=0.0, df=df):
                     return df[name] if name in df.columns else default
 
                 both = hv.endswith("LumpedCabinAndRES")

@@ -207,13 +207,35 @@ def add_weather_options(p) -> None:
     )
 
 
+def add_precondition_options(p) -> None:
+    """Preconditioning from the grid before departure (a thermal vehicle)."""
+    p.add_argument(
+        "--precondition-min",
+        type=number_type(lo=0.0, lo_open=True, hi=240.0),
+        default=None,
+        help="plugged in before departure: the HVAC conditions cabin and pack from the grid "
+        "for this long [min] (with --precondition-kw)",
+    )
+    p.add_argument(
+        "--precondition-kw",
+        type=number_type(lo=0.0, lo_open=True, hi=50.0),
+        default=None,
+        help="the grid power the preconditioning may draw [kW] (with --precondition-min)",
+    )
+
+
 def weather_arguments(args) -> dict:
-    """The weather options as keyword arguments of the library calls."""
-    return {
+    """The weather options as keyword arguments of the library calls (preconditioning
+    where the command has it)."""
+    out = {
         "ambient_temp_c": getattr(args, "ambient_c", None),
         "cabin_start_c": getattr(args, "cabin_start_c", None),
         "pack_start_c": getattr(args, "pack_start_c", None),
     }
+    if hasattr(args, "precondition_min"):
+        out["precondition_min"] = args.precondition_min
+        out["precondition_kw"] = args.precondition_kw
+    return out
 
 
 def add_ocp_options(p) -> None:

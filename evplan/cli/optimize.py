@@ -61,6 +61,7 @@ def add_parsers(sub) -> None:
         f"count, else the nearest ones (default: {lights['max_sequences']})",
     )
     common.add_ocp_options(opt)
+    common.add_precondition_options(opt)
     opt.set_defaults(func=run)
 
 

@@ -23,6 +23,7 @@ def add_parsers(sub) -> None:
         "and summary.json.",
     )
     common.add_run_inputs(sim)
+    common.add_precondition_options(sim)
     sim.add_argument("--out", help="output folder for timeseries.csv and summary.json")
     sim.add_argument(
         "--forward",
@@ -52,6 +53,7 @@ def add_parsers(sub) -> None:
         "and the SOC trace.",
     )
     common.add_run_inputs(rng)
+    common.add_precondition_options(rng)
     rng.add_argument("--out", help="folder for summary.json, per_cycle.csv, soc_trace.csv")
     rng.add_argument(
         "--vs-ambient",

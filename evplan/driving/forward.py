@@ -193,6 +193,8 @@ def simulate_forward(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    precondition_min: float | None = None,
+    precondition_kw: float | None = None,
 ) -> ForwardResult:
     """Closed-loop (forward-facing) simulation of ``vehicle`` driven along ``cycle``.
 
@@ -207,9 +209,9 @@ def simulate_forward(
         Integration substeps per cycle interval.
     initial_speed_mps : float, optional
         Speed at the start [m/s]; default: the target's first speed.
-    ambient_temp_c, cabin_start_c, pack_start_c : float, optional
-        A thermal vehicle's ambient and start temperatures [°C] (see
-        :func:`evplan.model.simulate.weather`): the driven trace is simulated with them.
+    ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
+        A thermal vehicle's ambient and start temperatures [°C], preconditioning [min, kW]
+        (see :func:`evplan.model.simulate.weather`): the driven trace is simulated with them.
 
     Returns
     -------
@@ -218,7 +220,9 @@ def simulate_forward(
         much it falls behind.
     """
     check_inputs(vehicle, cycle)
-    vehicle, _ = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
+    vehicle, _ = weather(
+        vehicle, ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
+    )
     if not isinstance(substeps, int) or substeps < 1:
         raise InputError(f"substeps must be an integer ≥ 1, got {substeps!r}", source="substeps")
     design = None

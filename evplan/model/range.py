@@ -116,6 +116,8 @@ def estimate_range(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    precondition_min: float | None = None,
+    precondition_kw: float | None = None,
 ) -> RangeResult:
     """Repeat ``cycle`` until the battery is depleted and return the range.
 
@@ -130,6 +132,9 @@ def estimate_range(
         A thermal vehicle's ambient temperature and start temperatures [°C] (see
         :func:`evplan.model.simulate.weather`); the car starts soaked by default and the
         cabin is held by the HVAC throughout.
+    precondition_min, precondition_kw : float, optional
+        Preconditioning from the grid before departure (see
+        :func:`evplan.model.simulate.weather`).
 
     Raises
     ------
@@ -141,7 +146,9 @@ def estimate_range(
     if cycle.total_distance_m < MIN_DISTANCE_M:
         raise InputError(f"cycle {cycle.name!r} never moves: a range needs a drive", source="cycle")
     soc0 = start_soc(vehicle, initial_soc)
-    vehicle, temps = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
+    vehicle, temps = weather(
+        vehicle, ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
+    )
     start = {} if temps is None else {"cabin_start_c": temps[0], "pack_start_c": temps[1]}
     min_soc = vehicle.battery.min_soc
     first = simulate(vehicle, cycle, initial_soc=soc0, **start)

@@ -21,6 +21,7 @@ are ``Σ P_k Δt_k``.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -176,6 +177,15 @@ class SimulationResult:
                     f"mean {w_to_kw(s['mean_hvac_power_w']):.2f} kW",
                 ),
             ]
+            if "precondition_grid_energy_wh" in s:
+                rows.append(
+                    (
+                        "preconditioned",
+                        f"{s['precondition_min']:g} min at up to {s['precondition_kw']:g} kW: "
+                        f"{s['precondition_grid_energy_wh']:.1f} Wh from the grid "
+                        "(not the battery)",
+                    )
+                )
         if s["depleted"]:
             rows.append(
                 (
@@ -500,6 +510,8 @@ def weather(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    precondition_min: float | None = None,
+    precondition_kw: float | None = None,
 ) -> tuple[Vehicle, np.ndarray | None]:
     """The vehicle at an ambient temperature and start temperatures (set on it, as its
     start SOC is), and the cabin and pack temperatures at the start [°C] (``None``
@@ -511,6 +523,10 @@ def weather(
         Ambient temperature [°C] (default: the vehicle's ``environment.ambient_temp_c``).
     cabin_start_c, pack_start_c : float, optional
         Temperatures at the start [°C] (default: the ambient, a soaked car).
+    precondition_min, precondition_kw : float, optional
+        Plugged in before departure: the HVAC heats (or cools) cabin and pack from the
+        grid for this long [min] at up to this power [kW] (see :func:`precondition`); the
+        start temperatures are where that leaves them.
 
     Raises
     ------
@@ -550,9 +566,73 @@ def weather(
     }
     if changes:
         vehicle = vehicle.replace(**changes)
+    if (precondition_min is None) != (precondition_kw is None):
+        raise InputError(
+            "give both precondition_min and precondition_kw (how long, at what grid power)",
+            source="precondition_min" if precondition_min is None else "precondition_kw",
+        )
+    if precondition_min is not None:
+        if not vehicle.thermal:
+            raise InputError(
+                f"{vehicle.name} has no thermal model: preconditioning needs [cabin], [hvac] "
+                "and [battery_thermal]",
+                source="precondition_min",
+            )
+        vehicle = precondition(vehicle, precondition_min, precondition_kw)
     if not vehicle.thermal:
         return vehicle, None
     return vehicle, np.array(thermal_start(vehicle))
+
+
+#: Longest preconditioning [min] and its largest grid power [kW].
+MAX_PRECONDITION_MIN, MAX_PRECONDITION_KW = 240.0, 50.0
+
+
+def precondition(vehicle: Vehicle, minutes: float, power_kw: float) -> Vehicle:
+    """The vehicle after ``minutes`` plugged in and parked, its HVAC driven by its
+    thermostat from the grid at up to ``power_kw`` in all (the cabin first, the pack's
+    conditioning with what is left): the start temperatures it leaves, and in
+    ``meta["precondition"]`` what it took from the grid.
+
+    The run is the catalogue's own parked simulation with the grid as the supply: no
+    auxiliary load (the car is asleep) and no battery loss heating the pack; the SOC it
+    would draw is not the battery's (the grid's energy is reported apart).
+    """
+    for key, x, hi in (
+        ("precondition_min", minutes, MAX_PRECONDITION_MIN),
+        ("precondition_kw", power_kw, MAX_PRECONDITION_KW),
+    ):
+        if isinstance(x, bool) or not isinstance(x, int | float) or not 0 < x <= hi:
+            raise InputError(f"must be a number in (0, {hi:g}], got {x!r}", source=key)
+    grid_w = float(power_kw) * 1000.0
+    h = vehicle.hvac
+    cab_w = min(h.max_electrical_power_w, grid_w)
+    pack_w = min(h.pack_max_electrical_power_w, grid_w - cab_w)
+    plugged = vehicle.replace(
+        **{
+            "hvac.max_electrical_power_w": cab_w,
+            "hvac.pack_max_electrical_power_w": pack_w,
+            "auxiliaries.power_w": 0.0,
+            "battery.cell_resistance_ohm": 1e-12,
+        }
+    )
+    t = np.arange(0.0, float(minutes) * 60.0 + 0.5, 1.0)
+    parked = DriveCycle(name="preconditioning", time_s=t, speed_mps=np.zeros_like(t))
+    s = simulate(plugged, parked).summary
+    info = {
+        "minutes": float(minutes),
+        "power_kw": float(power_kw),
+        "grid_energy_wh": s["hvac_energy_wh"],
+        "cabin_c": s["final_cabin_temp_c"],
+        "pack_c": s["final_pack_temp_c"],
+    }
+    out = vehicle.replace(
+        **{
+            "cabin.initial_temp_c": info["cabin_c"],
+            "battery_thermal.initial_temp_c": info["pack_c"],
+        }
+    )
+    return dataclasses.replace(out, meta={**vehicle.meta, "precondition": info})
 
 
 def simulate(
@@ -564,6 +644,8 @@ def simulate(
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
     hvac_cabin_heat_w: ArrayLike | None = None,
+    precondition_min: float | None = None,
+    precondition_kw: float | None = None,
 ) -> SimulationResult:
     """Simulate ``vehicle`` following ``cycle`` exactly (backward-facing).
 
@@ -583,6 +665,9 @@ def simulate(
     hvac_cabin_heat_w : array_like, optional
         The HVAC's heat into the cabin per interval [W] (+ heating, − cooling; e.g. a
         plan's), in place of the thermostat; the pack's conditioning stays automatic.
+    precondition_min, precondition_kw : float, optional
+        Preconditioning from the grid before departure (see :func:`weather`); its grid
+        energy is in the summary (``precondition_grid_energy_wh``), not the battery's.
 
     Returns
     -------
@@ -607,7 +692,9 @@ def simulate(
     """
     check_inputs(vehicle, cycle)
     soc0 = start_soc(vehicle, initial_soc)
-    vehicle, temps = weather(vehicle, ambient_temp_c, cabin_start_c, pack_start_c)
+    vehicle, temps = weather(
+        vehicle, ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
+    )
     n = cycle.n_samples - 1
     if hvac_cabin_heat_w is not None:
         hvac_cabin_heat_w = _hvac_schedule(vehicle, hvac_cabin_heat_w, n)
@@ -922,7 +1009,17 @@ def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndar
     def closure(q_in, c, d_t):
         return abs(q_in - c * d_t) / max(abs(q_in), abs(c * d_t), 1e-9)
 
+    pre = vehicle.meta.get("precondition")
     return {
+        **(
+            {
+                "precondition_min": pre["minutes"],
+                "precondition_kw": pre["power_kw"],
+                "precondition_grid_energy_wh": pre["grid_energy_wh"],
+            }
+            if pre
+            else {}
+        ),
         "ambient_temp_c": vehicle.environment.ambient_temp_c,
         "cabin_start_c": float(temps[0]),
         "pack_start_c": float(temps[1]),

@@ -55,6 +55,8 @@ def optimize(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    precondition_min: float | None = None,
+    precondition_kw: float | None = None,
 ) -> OcpResult | LightsResult:
     """The speed profile with the smallest SOC drop, for a cycle or a route.
 
@@ -92,6 +94,10 @@ def optimize(
         A thermal vehicle: the ambient and the start temperatures [°C] (see
         :func:`evplan.model.simulate.weather`). With ``comfort.cabin_band_k`` the plan
         chooses the heating too.
+    precondition_min, precondition_kw : float, optional
+        Preconditioning from the grid before departure (see
+        :func:`evplan.model.simulate.weather`): the plan starts where it leaves cabin and
+        pack; its grid energy is reported apart from the battery's.
 
     Returns
     -------
@@ -101,7 +107,14 @@ def optimize(
     """
     if (cycle is None) == (route is None):
         raise InputError("give exactly one of cycle= or route=", source="cycle")
-    vehicle, _ = weather(as_vehicle(vehicle), ambient_temp_c, cabin_start_c, pack_start_c)
+    vehicle, _ = weather(
+        as_vehicle(vehicle),
+        ambient_temp_c,
+        cabin_start_c,
+        pack_start_c,
+        precondition_min,
+        precondition_kw,
+    )
     check_comfort(comfort)
     if comfort.cabin_band_k is not None and not vehicle.thermal:
         raise InputError(

@@ -212,7 +212,11 @@ class OcpResult(PlanResult):
         s = self.simulation.summary if self.simulation else {}
         t = self.thermostat_simulation.summary if self.thermostat_simulation else {}
         c = self.comfort
+        pre = self.vehicle.meta.get("precondition") or {}
         return {
+            "precondition_min": pre.get("minutes"),
+            "precondition_kw": pre.get("power_kw"),
+            "precondition_grid_energy_wh": pre.get("grid_energy_wh"),
             "ambient_temp_c": self.vehicle.environment.ambient_temp_c,
             "hvac": "planned" if c.cabin_band_k is not None else "thermostat",
             "cabin_band_k": c.cabin_band_k,
@@ -355,6 +359,11 @@ class OcpResult(PlanResult):
             f"{s['soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)",
         ]
         lines += self.baseline_lines()
+        if s.get("precondition_grid_energy_wh") is not None:
+            lines.append(
+                f"preconditioned {s['precondition_min']:g} min at up to {s['precondition_kw']:g} "
+                f"kW: {s['precondition_grid_energy_wh']:.0f} Wh from the grid (not the battery)"
+            )
         if s.get("hvac") is not None:
             lines.append(
                 f"ambient {s['ambient_temp_c']:.1f} °C, HVAC {s['hvac']}: "
