@@ -128,6 +128,14 @@ def main() -> None:
         f"simulate UDDS, 2-RC battery (nissan_leaf_30kwh_2rc): {t_rc * 1e3:.3f} ms "
         f"({t_rc / best:.2f}x the R-int run)"
     )
+    bolt = evplan.load_vehicle("fastsim_chevrolet_bolt_ev_2020")
+    warm = evplan.load_vehicle("fastsim_chevrolet_bolt_ev_2020_thermal")
+    t_b = median_time(lambda: evplan.simulate(bolt, udds), 50)
+    t_w = median_time(lambda: evplan.simulate(warm, udds, ambient_temp_c=-6.7), 50)
+    print(
+        f"simulate UDDS, Bolt with the thermal states at -6.7 °C: {t_w * 1e3:.3f} ms, the same "
+        f"Bolt at one temperature {t_b * 1e3:.3f} ms ({t_w / t_b:.2f}x)"
+    )
 
     code = (
         f"import sys; sys.path.insert(0, {HERE!r})\n"

@@ -811,6 +811,7 @@ FIGURE_SIGNALS = (
     "speed_excess_radps",
     "power_shortfall_w",
     "soc_limit_brake_power_w",
+    "hvac_power_w",
 )
 
 
@@ -886,6 +887,7 @@ def run_figures(
         "min_battery_current_a": masked(cur, np.inf).min(axis=1, initial=np.inf),
         "trace_miss_steps": (miss & valid).sum(axis=1),
         "time_at_max_soc_s": ((sig["soc_limit_brake_power_w"] > 1e-9) & valid) @ cycle.dt_s,
+        "hvac_energy_wh": energy(sig["hvac_power_w"]) if "hvac_power_w" in sig else 0.0 * e_wh,
         "soc_limit_friction_wh": energy(sig["soc_limit_brake_power_w"]),
         "first_overload": np.where(over.any(axis=1), over.argmax(axis=1), -1),
     }
@@ -1225,6 +1227,7 @@ def simulate_batch(
         "range_m",
         "time_at_max_soc_s",
         "soc_limit_friction_wh",
+        *(("hvac_energy_wh",) if vehicle.thermal else ()),
     ):
         res[k] = fig[k]
     res["feasible"] = fig["first_overload"] < 0
