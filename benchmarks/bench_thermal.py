@@ -89,9 +89,8 @@ def main() -> None:
         )
     t0 = time.perf_counter()
     range_vs_ambient(cold, udds)
-    print(
-        f"range_vs_ambient UDDS (17 temperatures x 2 heat sources): {time.perf_counter() - t0:.1f} s"
-    )
+    dt = time.perf_counter() - t0
+    print(f"range_vs_ambient UDDS (17 temperatures x 2 heat sources): {dt:.1f} s")
 
 
 if __name__ == "__main__":

@@ -440,7 +440,14 @@ def hvac_command(
 
 
 def hvac_thermostat(
-    v: Sym, t_cab: Sym, t_pack: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT
+    v: Sym,
+    t_cab: Sym,
+    t_pack: Sym,
+    P: Params,
+    heat_pump: bool,
+    sw: Switches = EXACT,
+    ua: Sym | None = None,
+    caps: tuple | None = None,
 ) -> Sym:
     """The thermostat's cabin heat [W] (+ heating, − cooling), from the state at the start
     of a step.
@@ -453,12 +460,12 @@ def hvac_thermostat(
     t_amb, t_set = P["environment.ambient_temp_c"], P["hvac.set_point_c"]
     # held at the edge of the deadband on the ambient's side (a smooth sign, 1 K wide)
     t_set = t_set - P["hvac.deadband_k"] * ca.tanh(t_set - t_amb)
-    ua = cabin_conductance(v, t_cab, t_amb, P, sw)
+    ua = cabin_conductance(v, t_cab, t_amb, P, sw) if ua is None else ua
     g_cab = P["battery_thermal.conductance_to_cabin_w_per_k"]
     q_req = (
         ua * (t_set - t_amb) + g_cab * (t_set - t_pack) + P["hvac.gain_w_per_k"] * (t_set - t_cab)
     )
-    _, _, q_heat, q_cool = hvac_caps(t_cab, P, heat_pump, sw)
+    _, _, q_heat, q_cool = hvac_caps(t_cab, P, heat_pump, sw) if caps is None else caps
     return sw.max(sw.min(q_req, q_heat, HVAC_WIDTH_W), -q_cool, HVAC_WIDTH_W)
 
 
@@ -644,8 +651,14 @@ class ModelFunctions:
                 else bt.resistance_factor[0]
             )
             pump = vehicle.hvac.heat_source == "heat_pump"
-            cop_h, cop_c, _, _ = hvac_caps(t_cab, P, pump, sw)
-            q_cab = q_cmd if hvac_control else hvac_thermostat(v, t_cab, t_pack, P, pump, sw)
+            caps = hvac_caps(t_cab, P, pump, sw)
+            cop_h, cop_c = caps[0], caps[1]
+            ua = cabin_conductance(v, t_cab, P["environment.ambient_temp_c"], P, sw)
+            q_cab = (
+                q_cmd
+                if hvac_control
+                else hvac_thermostat(v, t_cab, t_pack, P, pump, sw, ua=ua, caps=caps)
+            )
             q_pack, p_hvac = hvac_command(q_cab, t_pack, cop_h, cop_c, P, sw)
             acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol, r_factor)
             flow = list(self._power_flow(v, a, grade, wind, acc, P, p, p_hvac))
@@ -671,7 +684,7 @@ class ModelFunctions:
         nan = ca.DM(float("nan"))
         if thermal:  # explicit Euler over the step, from the start-of-step state
             t_amb = P["environment.ambient_temp_c"]
-            q_amb = cabin_conductance(v, t_cab, t_amb, P, sw) * (t_amb - t_cab)
+            q_amb = ua * (t_amb - t_cab)
             q_cp = P["battery_thermal.conductance_to_cabin_w_per_k"] * (t_cab - t_pack)
             q_pa = P["battery_thermal.conductance_to_ambient_w_per_k"] * (t_amb - t_pack)
             q_loss = bs[1 + BATTERY_OUTPUTS.index("battery_loss_w")]
