@@ -55,6 +55,12 @@ def add_parsers(sub) -> None:
         type=number_type(lo=1, hi=400, integer=True),
         help="cells in series (default 96)",
     )
+    imp.add_argument(
+        "--no-thermal",
+        action="store_true",
+        help="leave out the cabin, HVAC and battery thermal model of a 'thrml' file (the "
+        "vehicle at one temperature)",
+    )
     veh.set_defaults(func=run_vehicles)
 
     rou = sub.add_parser("routes", help=HELP["routes"])
@@ -158,6 +164,7 @@ def _import_fastsim(args) -> int:
         max_speed_rpm=args.max_speed_rpm,
         pack_voltage_v=args.pack_voltage_v,
         cells_in_series=args.cells_in_series,
+        thermal=not args.no_thermal,
     )
     for line in result.report().splitlines():
         progress(line)

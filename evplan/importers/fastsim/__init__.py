@@ -146,6 +146,12 @@ class FastsimImport:
             ]
         else:
             lines.append(f"battery: {b['method']}")
+        if b.get("resistance_factor"):
+            lines.append(
+                "thermal model: cabin, HVAC and pack from the file; resistance over "
+                "temperature "
+                + ", ".join(f"{t:g} °C x{f:.3f}" for t, f in b["resistance_factor"].items())
+            )
         lines += [f"note: {n}" for n in self.notes]
         return "\n".join(lines)
 
