@@ -25,9 +25,10 @@ VEHICLES = {
     "model3": "fastsim_tesla_model_3_rwd_2022_thermal",
 }
 TEMPS_C = (-20.0, -6.7, 22.0, 35.0)
-#: The two cases where the cabin goal (1 K RMS) is not met, with what is measured: the
-#: Leaf's cabin-only HVAC (FASTSim's PID on a 15 kW heater) swings wider than
-#: evplan's proportional thermostat on the highway (docs/thermal.md).
+#: The two cases where the cabin goal (1 K RMS) is not met, with what is measured (the
+#: bound: the measured miss rounded up): FASTSim 3.1.0's cabin-only HVAC (the Leaf's)
+#: cools at up to 42 kW of heat at 35 °C, and its PID settles 0.9 K below the deadband's
+#: edge on the highway at -20 °C (docs/thermal.md).
 CABIN_MISSES_K = {("leaf", "hwfet", -20.0): 1.1, ("leaf", "hwfet", 35.0): 1.35}
 
 
