@@ -114,6 +114,30 @@ def test_cli_replan_writes_trace_times_and_report(tmp_path, capsys):
     assert f"{doc['soc_drop'] * 100:.4f} %-pt" in pages[0]
 
 
-def test_route_with_stop_signs_is_refused_with_the_reason():
-    with pytest.raises(InputError, match="stop signs"):
-        replan(LEAF, load_route("flat_town"), 500.0)
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("route", "limit", "disturbances"),
+    [
+        ("hilly_commute", 700.0, ()),
+        ("flat_town", 600.0, ()),
+        ("hilly_commute", 700.0, (Disturbance("lead", 100.0, 220.0, 25.0 / 3.6),)),
+    ],
+)
+def test_closed_loop_stands_at_every_stop_sign_for_its_dwell(route, limit, disturbances):
+    """Stop signs in the loop: held at or before each sign until the vehicle has stood there
+    its dwell; the horizon's target is the sign, at rest, when the plan is there (or as soon
+    as the vehicle can be). The audit checks every dwell on the closed loop's drive."""
+    r = load_route(route)
+    res = replan(LEAF, r, limit, disturbances=disturbances)
+    assert res.success, res.violations
+    d, t, v = (
+        res.simulation.cycle.distance_m,
+        res.simulation.cycle.time_s,
+        res.simulation.cycle.speed_mps,
+    )
+    for x, dwell in r.stops:
+        rest = (abs(d - x) < 0.05) & (v < 0.05)
+        assert t[rest].max() - t[rest].min() >= dwell - 1e-6
+    assert res.simulation.cycle.duration_s <= limit + 1e-6
+    if not disturbances:
+        assert abs(res.summary()["energy_gap_percent"]) < 5.0

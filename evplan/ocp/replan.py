@@ -50,7 +50,7 @@ from evplan.io import to_json
 from evplan.model.equations import model_functions, state_names
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate, weather
-from evplan.ocp.audit import audit_route_drive
+from evplan.ocp.audit import AT_REST_MPS, TOLERANCES, audit_route_drive
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
 from evplan.ocp.problem import start_state
@@ -192,6 +192,21 @@ def _earliest_arrival_s(distance_m: float, v: float, v_top: float, comfort: Comf
     return (v_top - v) / a + (distance_m - d_acc) / v_top
 
 
+def _earliest_stop_s(distance_m: float, v: float, v_top: float, comfort: Comfort) -> float:
+    """Time to come to rest ``distance_m`` ahead from speed ``v``: accelerate at the
+    comfort bound (up to ``v_top``), then brake at it (optimistic: no power limit) [s]."""
+    a, b = comfort.max_acceleration_mps2, comfort.max_deceleration_mps2
+    v = max(v, 0.0)
+    d = max(distance_m, 0.0)
+    if v**2 / (2 * b) >= d:  # braking now is all there is
+        return v / b
+    v_p = math.sqrt((d + v**2 / (2 * a)) / (1 / (2 * a) + 1 / (2 * b)))
+    if v_p <= v_top:
+        return (v_p - v) / a + v_p / b
+    cruise = d - (v_top**2 - v**2) / (2 * a) - v_top**2 / (2 * b)
+    return (v_top - v) / a + cruise / v_top + v_top / b
+
+
 class HorizonNLP:
     """The receding-horizon NLP of a route: ``n_intervals`` fixed steps of ``step_s``.
 
@@ -301,6 +316,7 @@ class HorizonNLP:
         windows: list[tuple[TrafficLight, float, float]],
         arrival_s: float = math.inf,
         polarization_v: tuple[float, ...] = (),
+        holds: list[tuple[float, float]] = (),
     ) -> dict:
         """One replan from the measured state.
 
@@ -308,7 +324,12 @@ class HorizonNLP:
         arrival time is ``arrival_s``: the terminal condition applies at the horizon end or
         at the first sample after the arrival, whichever is earlier (so the closed loop
         cannot put the arrival off as its horizon slides past it);
-        ``polarization_v``: the measured voltage of each RC pair of an RC battery [V];
+        ``polarization_v``: the model's states after the SOC as measured (the voltage of
+        each RC pair of an RC battery [V], a thermal model's cabin and pack temperature
+        [°C]);
+        ``holds``: ``(position_m, until_s)`` of every stop sign not yet left: the drive
+        stays at or before it at every sample up to ``until_s`` (infinite until the
+        vehicle has stood there; then the end of its dwell);
         ``windows``: ``(light, green_onset_s, green_end_s)`` of every light not yet
         passed: the green phase to pass it in. The positions are bounded at the samples
         (before the light up to the first sample at or after ``onset + step``, past it
@@ -344,6 +365,9 @@ class HorizonNLP:
             after = t_k > end - h  # too late: be past it
             hi_s[before] = np.minimum(hi_s[before], x)
             lo_s[after] = np.maximum(lo_s[after], x)
+        for x, until in holds:
+            held = (t_k <= until + 1e-9) & (np.arange(N + 1) > 0)  # at rest there at until
+            hi_s[held] = np.minimum(hi_s[held], x)
         lo_s[0] = hi_s[0] = position_m
         lo_s[:] = np.minimum(lo_s, hi_s)  # an infeasible pair is left to the slack/solver
         k_end = N if t_k[-1] <= arrival_s else int(np.argmax(t_k >= arrival_s - 1e-9))
@@ -670,18 +694,44 @@ def replan(
     v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
     plant = _Plant(vehicle, nlp.grade_fn, disturbances, step_s)
     rows, held, since = [], None, 0
+    # every stop sign: until when the drive is held at or before it (infinite until the
+    # vehicle has stood there, then the end of its dwell)
+    stop_until = {x: math.inf for x, _ in route.stops}
+    dwell = dict(route.stops)
     while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
         windows = _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort)
+        for x in stop_until:
+            at_rest = plant.v < AT_REST_MPS and abs(plant.s - x) < STOP_TOLERANCE_M
+            if at_rest and math.isinf(stop_until[x]):
+                stop_until[x] = plant.t + dwell[x]  # the dwell starts now
+        holds = [(x, u) for x, u in stop_until.items() if plant.t < u and plant.s < x + 1.0]
+        # the route's end: at rest there when the plan is, or as soon as the vehicle can when
+        # it is behind the plan (a terminal condition in the past would hold it still)
+        soonest = plant.t + _earliest_stop_s(route.length_m - plant.s, plant.v, v_top, comfort)
+        target, arrive = reference, (pt[-1] if soonest < pt[-1] else soonest + step_s)
+        waiting = [x for x, u in stop_until.items() if math.isinf(u) and plant.s < x + 1.0]
+        if waiting:  # the next stop sign, not yet served: be at rest there when the plan
+            # is (or as soon as the vehicle can, when it is behind the plan)
+            x_stop = min(waiting)
+            t_plan = float(np.interp(x_stop - STOP_TOLERANCE_M, pd_, pt))
+            soonest = plant.t + _earliest_stop_s(x_stop - plant.s, plant.v, v_top, comfort)
+            arrive = t_plan if soonest < t_plan else soonest + step_s
+
+            def target(t, x_stop=x_stop):
+                s_ref, v_ref = reference(t)
+                return (x_stop, 0.0) if s_ref >= x_stop - STOP_TOLERANCE_M else (s_ref, v_ref)
+
         sol = nlp.solve(
             t_s=plant.t,
             position_m=plant.s,
             speed_mps=plant.v,
             acceleration_mps2=plant.a,
             soc=plant.soc,
-            reference=reference,
+            reference=target,
             windows=windows,
-            arrival_s=pt[-1],
+            arrival_s=arrive,
             polarization_v=tuple(plant.pol),
+            holds=holds,
         )
         if sol["success"]:
             held, since = sol["speed_mps"], 1
@@ -733,6 +783,9 @@ def replan(
     )
 
 
+#: Standing this close to a stop sign counts as standing at it [m] (the audit's tolerance).
+STOP_TOLERANCE_M = TOLERANCES["position_m"]
+
 #: The replan figures recorded per step of the closed loop.
 _SOLVE_COLUMNS = ("solve_time_s", "iterations", "success", "status", "terminal_slack_m")
 
@@ -746,13 +799,6 @@ def _check_replan(route, horizon_s, step_s, disturbances, comfort):
         raise InputError(
             f"horizon_s ({horizon_s:g}) must be a multiple (≥ 2) of step_s ({step_s:g})",
             source="horizon_s",
-        )
-    if route.stops:
-        raise InputError(
-            f"route {route.name} has {len(route.stops)} stop signs; the replanning horizon "
-            "models traffic lights and speed limits but not stop signs yet (a vehicle held "
-            "before one stalled in testing); use a route without [[stop]] entries",
-            source="route",
         )
     if comfort.weight:
         raise InputError(
