@@ -107,7 +107,9 @@ def test_cold_costs_heat_and_a_heat_pump_costs_less_than_a_resistance_heater():
     cold_hp = evplan.simulate(pump, cyc, ambient_temp_c=-6.7)
     assert cold["soc_drop"] > 2 * warm["soc_drop"]
     assert 0 < cold_hp.summary["hvac_energy_wh"] < cold["hvac_energy_wh"]
-    # the heating COP is FASTSim's: frac x T_cab[K] / max(T_cab - T_amb, 5 K)
+    # the imported heating COP is FASTSim's: frac x T_cab[K] / max(T_cab - T_amb, 5 K), at
+    # least 1 (a resistive element below)
+    assert pump.hvac.cop_lift == "cabin"
     ts = cold_hp.timeseries.iloc[1:]
     t_prev = cold_hp.timeseries["cabin_temp_c"].to_numpy()[:-1]
     h = pump.hvac
@@ -115,7 +117,30 @@ def test_cold_costs_heat_and_a_heat_pump_costs_less_than_a_resistance_heater():
         h.cop_fraction_of_ideal * (t_prev + 273.15) / np.maximum(t_prev + 6.7, h.min_lift_k),
         h.max_cop,
     )
-    np.testing.assert_allclose(ts["hvac_heating_cop"], expected, rtol=1e-9)
+    np.testing.assert_allclose(ts["hvac_heating_cop"], np.maximum(expected, 1.0), rtol=1e-9)
+
+
+def test_the_supply_air_lift_keeps_a_soaked_heat_pump_honest_and_preconditioning_useful():
+    """With the lift from the delivered air (at least the set point; the default of a
+    vehicle file) a soaked cabin does not heat at a COP of 8, the COP is at least 1, and
+    preconditioning never costs the trip SOC (with the cabin's lift, FASTSim's form, it
+    can: the cold cabin's COP flatters the unconditioned start)."""
+    base = evplan.load_vehicle(BOLT)
+    hp = dataclasses.replace(
+        base, hvac=dataclasses.replace(base.hvac, heat_source="heat_pump", cop_lift="supply")
+    )
+    cyc = evplan.load_cycle("udds")
+    for t_amb in (-20.0, -10.0, 0.0):
+        cold = evplan.simulate(hp, cyc, ambient_temp_c=t_amb)
+        cop = cold.timeseries["hvac_heating_cop"].iloc[1:]
+        h = hp.hvac
+        lift = max(h.set_point_c - t_amb, h.min_lift_k)
+        first = max(min(h.cop_fraction_of_ideal * (h.set_point_c + 273.15) / lift, h.max_cop), 1)
+        assert cop.iloc[0] == pytest.approx(first, rel=1e-3) and cop.min() >= 1.0 - 1e-9
+        warm = evplan.simulate(
+            hp, cyc, ambient_temp_c=t_amb, precondition_min=10, precondition_kw=3
+        )
+        assert warm.summary["soc_drop"] < cold.summary["soc_drop"]
 
 
 def test_the_hvac_keeps_its_limits_and_holds_the_cabin_near_its_set_point():

@@ -160,7 +160,7 @@ def test_preconditioning_draws_on_the_grid_within_its_power_and_saves_battery():
     assert warm["precondition_grid_energy_wh"] == pytest.approx(info["grid_energy_wh"])
     assert warm["cabin_start_c"] == pytest.approx(info["cabin_c"])
     assert warm["soc_drop"] < cold["soc_drop"] and warm["initial_soc"] == cold["initial_soc"]
-    with pytest.raises(InputError, match="give both"):
+    with pytest.raises(InputError, match="needs both its time"):
         evplan.simulate(v, cyc, precondition_min=30.0)
     with pytest.raises(InputError, match=r"\(0, 50\]"):
         evplan.simulate(v, cyc, precondition_min=30.0, precondition_kw=0.0)

@@ -197,7 +197,8 @@ def add_weather_options(p) -> None:
         "--cabin-start-c",
         type=temp,
         default=None,
-        help="cabin temperature at the start [°C] (default: the ambient, a soaked car)",
+        help="cabin temperature at the start [°C] (default: the ambient, a soaked car; "
+        "with preconditioning: at its start)",
     )
     p.add_argument(
         "--pack-start-c",
@@ -284,8 +285,9 @@ def add_ocp_options(p) -> None:
     p.add_argument(
         "--cabin-warmup-s",
         type=number_type(lo=0.0, hi=86400.0),
-        default=c.cabin_warmup_s,
-        help="with --cabin-band-k: the time after which the band holds [s] (default: %(default)s)",
+        default=None,
+        help=f"with --cabin-band-k: the time after which the band holds [s] (default: "
+        f"{c.cabin_warmup_s:g})",
     )
     add_weather_options(p)
     p.add_argument("--out", help="output folder")
@@ -294,20 +296,29 @@ def add_ocp_options(p) -> None:
 
 def comfort(args):
     """The :class:`~evplan.ocp.Comfort` of the options of :func:`add_ocp_options`."""
+    from evplan.errors import InputError
     from evplan.ocp import Comfort
 
+    if args.cabin_warmup_s is not None and args.cabin_band_k is None:
+        raise InputError("--cabin-warmup-s applies with --cabin-band-k (a planned heating)")
+    warmup = {} if args.cabin_warmup_s is None else {"cabin_warmup_s": args.cabin_warmup_s}
     return Comfort(
         max_acceleration_mps2=args.max_acceleration_mps2,
         max_deceleration_mps2=args.max_deceleration_mps2,
         max_jerk_mps3=None if args.max_jerk_mps3 <= 0 else args.max_jerk_mps3,
         weight=args.comfort_weight,
         cabin_band_k=args.cabin_band_k,
-        cabin_warmup_s=args.cabin_warmup_s,
+        **warmup,
     )
 
 
 #: Library argument names that are not the option's own name.
-ALIASES = {"weight": "comfort_weight", "horizon": "horizon_s", "out_dir": "out"}
+ALIASES = {
+    "weight": "comfort_weight",
+    "horizon": "horizon_s",
+    "out_dir": "out",
+    "ambient_temp_c": "ambient_c",
+}
 
 
 def flag_of(parser: argparse.ArgumentParser, source: str | None) -> str | None:

@@ -148,13 +148,15 @@ def _range_vs_ambient(args, vehicle, cycle) -> int:
         )
     out = common.outputs(args, [*RANGE_AMBIENT_FILES, "range_vs_ambient.pdf"])
     table = range_vs_ambient(vehicle, cycle, initial_soc=args.initial_soc, progress=common.progress)
-    own = table[table["own"]]
-    for r in own.itertuples():
-        print(
-            f"  {r.ambient_temp_c:6.1f} °C: {r.range_km:6.1f} km "
-            f"({r.range_vs_own_22c_percent:+5.1f} % against 22 °C), "
-            f"HVAC {100 * r.hvac_share:4.1f} % of the energy"
-        )
+    for source, g in table.groupby("heat_source", sort=False):
+        own = " (the vehicle's own)" if bool(g["own"].iloc[0]) else ""
+        print(f"  {source.replace('_', ' ')}{own}:")
+        for r in g.itertuples():
+            print(
+                f"  {r.ambient_temp_c:6.1f} °C: {r.range_km:6.1f} km "
+                f"({r.range_vs_own_22c_percent:+5.1f} % against 22 °C), "
+                f"HVAC {100 * r.hvac_share:4.1f} % of the energy"
+            )
     summary = {"vehicle": vehicle.name, "cycle": cycle.name, "rows": table.to_dict("records")}
     files = {"range_vs_ambient.csv": table.to_csv(index=False), "summary.json": to_json(summary)}
     common.commit(

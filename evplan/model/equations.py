@@ -396,17 +396,23 @@ def cop(t_ref: Sym, lift_k: Sym, P: Params, sw: Switches = EXACT) -> Sym:
 
 
 def hvac_caps(
-    t_cab: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT
+    t_cab: Sym, P: Params, heat_pump: bool, sw: Switches = EXACT, supply_lift: bool = True
 ) -> tuple[Sym, Sym, Sym, Sym]:
     """The cabin HVAC's heating and cooling COPs [-] and the most heat it can put into
     and take out of the cabin [W] (``min(Q_max, P_max·COP)``).
 
-    ``COP_h = 1`` for a resistance heater; a heat pump's and the cooling COP from the
-    cabin's lift (:func:`cop`, as FASTSim's).
+    ``COP_h = 1`` for a resistance heater; a heat pump's and the cooling COP from the lift
+    between the ambient and, with ``supply_lift`` (``hvac.cop_lift = "supply"``), the air
+    the HVAC delivers, at least as warm (heating) or as cool (cooling) as the set point;
+    else the cabin's temperature (``"cabin"``, FASTSim's form: a soaked cabin then heats
+    at a COP of 8 at −30 °C). A heat pump's COP is at least 1 (a resistive element takes
+    over below).
     """
-    t_amb = P["environment.ambient_temp_c"]
-    cop_h = cop(t_cab, t_cab - t_amb, P, sw) if heat_pump else 1.0
-    cop_c = cop(t_cab, t_amb - t_cab, P, sw)
+    t_amb, t_set = P["environment.ambient_temp_c"], P["hvac.set_point_c"]
+    t_hot = sw.max(t_cab, t_set, 0.5) if supply_lift else t_cab
+    t_cold = sw.min(t_cab, t_set, 0.5) if supply_lift else t_cab
+    cop_h = sw.max(cop(t_hot, t_hot - t_amb, P, sw), 1.0, 0.05) if heat_pump else 1.0
+    cop_c = cop(t_cold, t_amb - t_cold, P, sw)
     q_max, p_max = P["hvac.max_thermal_power_w"], P["hvac.max_electrical_power_w"]
     q_heat = sw.min(q_max, p_max * cop_h, HVAC_WIDTH_W)
     q_cool = sw.min(q_max, p_max * cop_c, HVAC_WIDTH_W)
@@ -651,7 +657,7 @@ class ModelFunctions:
                 else bt.resistance_factor[0]
             )
             pump = vehicle.hvac.heat_source == "heat_pump"
-            caps = hvac_caps(t_cab, P, pump, sw)
+            caps = hvac_caps(t_cab, P, pump, sw, vehicle.hvac.cop_lift == "supply")
             cop_h, cop_c = caps[0], caps[1]
             ua = cabin_conductance(v, t_cab, P["environment.ambient_temp_c"], P, sw)
             q_cab = (

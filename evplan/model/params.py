@@ -325,7 +325,9 @@ class Hvac:
     deadband when the ambient is colder, plus it when warmer; ``Q_hold`` what the cabin
     loses at ``T_hold``), within the thermal and electrical limits; electrical power ``Q/COP``:
     1 for a resistance heater, ``COP = min(max_cop, cop_fraction_of_ideal·T/max(lift,
-    min_lift_k))`` for a heat pump and for cooling (``T`` and the lift: the cabin's).
+    min_lift_k))`` for a heat pump (at least 1) and for cooling; ``T`` and the lift from the
+    delivered air, at least as warm as the set point (``cop_lift = "supply"``), or from
+    the cabin (``"cabin"``, FASTSim's form).
     Pack: heated (same source) below ``pack_heat_below_c``, cooled above
     ``pack_cool_above_c``, proportionally up to its electrical limit (0: none).
     """
@@ -345,6 +347,9 @@ class Hvac:
     heat_source: str = field(
         default="resistance", metadata={"choices": ("resistance", "heat_pump")}
     )
+    #: the lift of the COP: from the ambient to the delivered air, at least the set point
+    #: ("supply"), or to the cabin's temperature ("cabin", FASTSim 3.1's form)
+    cop_lift: str = field(default="supply", metadata={"choices": ("supply", "cabin")})
     max_thermal_power_w: float = field(
         default=15000.0, metadata=_p(0, 1e5, doc="most heat the HVAC moves [W]")
     )
@@ -413,6 +418,12 @@ class BatteryThermal:
 
 #: The thermal tables: all three or none (a vehicle without them has no thermal states).
 THERMAL_SECTIONS: tuple[str, ...] = ("cabin", "hvac", "battery_thermal")
+
+
+def thermal_name(name: str) -> bool:
+    """Whether a dotted parameter acts only with a thermal model (the thermal tables and
+    the ambient temperature)."""
+    return name.split(".")[0] in THERMAL_SECTIONS or name == "environment.ambient_temp_c"
 
 
 #: The start temperatures: run settings, like the start SOC (not in ``p``, not structural).

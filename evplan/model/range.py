@@ -84,18 +84,44 @@ class RangeResult:
             "energy_wh_per_km": s["energy_wh_per_km"],
             "trace_miss_steps": s["trace_miss_steps"],
             "warnings": s["warnings"],
+            **{
+                k: s[k]
+                for k in (
+                    "ambient_temp_c",
+                    "cabin_start_c",
+                    "pack_start_c",
+                    "hvac_energy_wh",
+                    "precondition_grid_energy_wh",
+                )
+                if k in s
+            },
         }
 
     def report(self) -> str:
         """The range and how it ends, for the console."""
         s = self.summary()
         tag = " (SURROGATE trace)" if s["cycle_is_surrogate"] else ""
-        return (
+        text = (
             f"  range on repeated {s['cycle']}{tag}: {s['range_km']:.1f} km\n"
             f"  {s['cycles_completed']} complete cycles, SOC {s['initial_soc'] * 100:.1f} % -> "
             f"{s['min_soc_limit'] * 100:.1f} % at t = {s['depleted_at_s']:.0f} s, "
             f"{s['energy_wh_per_km']:.1f} Wh/km"
         )
+        r = self.run.summary
+        if "ambient_temp_c" in r:
+            share = r["hvac_energy_wh"] / r["battery_energy_wh"] if r["battery_energy_wh"] else 0
+            text += (
+                f"\n  ambient {r['ambient_temp_c']:.1f} °C (cabin {r['cabin_start_c']:.1f} °C, "
+                f"pack {r['pack_start_c']:.1f} °C at the start): HVAC "
+                f"{r['hvac_energy_wh'] / 1000:.2f} kWh, {100 * share:.1f} % of the energy"
+            )
+            if "precondition_grid_energy_wh" in r:
+                text += (
+                    f"\n  preconditioned {r['precondition_min']:g} min at up to "
+                    f"{r['precondition_kw']:g} kW: {r['precondition_grid_energy_wh']:.0f} Wh "
+                    "from the grid (not the battery)"
+                )
+        return text
 
     def files(self) -> dict[str, str]:
         """The result as ``{file name: text}`` (see :data:`RANGE_FILES`)."""

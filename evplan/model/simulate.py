@@ -44,7 +44,13 @@ from evplan.model.equations import (
     ModelFunctions,
     model_functions,
 )
-from evplan.model.params import SI_PARAMETER_NAMES, TABLE_PARAMETERS, Vehicle, thermal_start
+from evplan.model.params import (
+    SI_PARAMETER_NAMES,
+    TABLE_PARAMETERS,
+    Vehicle,
+    thermal_name,
+    thermal_start,
+)
 from evplan.units import J_PER_WH, m_to_km, radps_to_rpm, w_to_kw
 from evplan.validate import did_you_mean
 
@@ -568,7 +574,7 @@ def weather(
         vehicle = vehicle.replace(**changes)
     if (precondition_min is None) != (precondition_kw is None):
         raise InputError(
-            "give both precondition_min and precondition_kw (how long, at what grid power)",
+            "preconditioning needs both its time [min] and its grid power [kW]",
             source="precondition_min" if precondition_min is None else "precondition_kw",
         )
     if precondition_min is not None:
@@ -992,7 +998,7 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str, temps=None) -> Simul
 def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndarray) -> dict:
     """The thermal figures of a run: temperatures at the start and end [°C], the HVAC's
     electrical energy [Wh] and mean power [W], and the heat balances' closure (heat in
-    minus heat out against ``C ΔT``, relative)."""
+    minus heat out against ``C ΔT``, relative to the heat that flowed)."""
     cab, pack = vals["cabin_temp_c"], vals["pack_temp_c"]
     e = {k: float(vals[k] @ dt) for k in THERMAL_OUTPUTS if k.endswith("_w")}
     t_total = float(dt.sum())
@@ -1008,8 +1014,10 @@ def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndar
         + e["pack_ambient_heat_w"]
     )
 
-    def closure(q_in, c, d_t):
-        return abs(q_in - c * d_t) / max(abs(q_in), abs(c * d_t), 1e-9)
+    def closure(q_in, c, d_t, flows):
+        # relative to the heat that flowed (a cabin held at one temperature has C·ΔT ≈ 0)
+        through = sum(float(np.abs(vals[k]) @ dt) for k in flows)
+        return abs(q_in - c * d_t) / max(through, abs(c * d_t), 1e-9)
 
     pre = vehicle.meta.get("precondition")
     return {
@@ -1031,8 +1039,18 @@ def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndar
         "max_pack_temp_c": float(max(pack.max(initial=temps[1]), temps[1])),
         "hvac_energy_wh": e["hvac_power_w"] / J_PER_WH,
         "mean_hvac_power_w": e["hvac_power_w"] / t_total if t_total > 0 else 0.0,
-        "cabin_heat_closure": closure(cab_in, c_cab, end_c - float(temps[0])),
-        "pack_heat_closure": closure(pack_in, c_pack, end_p - float(temps[1])),
+        "cabin_heat_closure": closure(
+            cab_in,
+            c_cab,
+            end_c - float(temps[0]),
+            ("cabin_hvac_heat_w", "cabin_ambient_heat_w", "cabin_to_pack_heat_w"),
+        ),
+        "pack_heat_closure": closure(
+            pack_in,
+            c_pack,
+            end_p - float(temps[1]),
+            ("pack_hvac_heat_w", "pack_loss_heat_w", "cabin_to_pack_heat_w", "pack_ambient_heat_w"),
+        ),
     }
 
 
@@ -1123,6 +1141,12 @@ def _variant_vehicles(vehicle: Vehicle, variants: dict) -> tuple[dict, list[Vehi
     arrays = {}
     for name, values in variants.items():
         if name not in allowed:
+            if thermal_name(str(name)) and not vehicle.thermal:
+                raise InputError(
+                    f"{vehicle.name} has no thermal model, so {name} changes nothing: add "
+                    "[cabin], [hvac] and [battery_thermal] to its file",
+                    source="variants",
+                )
             hint = did_you_mean(str(name), allowed)
             why = (
                 " (baked into this vehicle's tabulated motor map)"

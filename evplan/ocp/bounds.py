@@ -93,6 +93,8 @@ def lower_bounds(vehicle: Vehicle, trip: Trip, trip_time_s: float) -> dict:
         "no_stop_soc_drop": soc(no_stop),
         "same_stops_soc_drop": soc(same),
         "fixed_schedule_soc_drop": None if fixed is None else soc(fixed),
+        # the HVAC's energy is not in the bounds: still bounds, but loose in the cold
+        "hvac_excluded": vehicle.thermal,
     }
 
 

@@ -20,7 +20,7 @@ import pandas as pd
 from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import to_json, write_files
-from evplan.model.params import Vehicle
+from evplan.model.params import Vehicle, thermal_start
 from evplan.model.simulate import SimulationResult
 from evplan.ocp.trip import Comfort
 from evplan.units import m_to_km
@@ -148,6 +148,8 @@ class OcpResult(PlanResult):
     #: when the plan chose the heating (a cabin band): the thermostat driving the same
     #: speed profile (None otherwise)
     thermostat_simulation: SimulationResult | None = None
+    #: and a thermostat holding the band's edge (the plan's comfort floor) on it
+    edge_thermostat_simulation: SimulationResult | None = None
 
     #: Files :meth:`write` may write.
     FILES: ClassVar[tuple[str, ...]] = (
@@ -204,6 +206,16 @@ class OcpResult(PlanResult):
         b = self.thermostat_simulation.summary["soc_drop"]
         return 100 * (b - self.resimulated_soc_drop) / b
 
+    @property
+    def heating_saving_vs_edge_percent(self) -> float:
+        """What choosing the heating saves against a thermostat that holds the cabin band's
+        edge on the same speed profile [%]: the timing's share of the saving (NaN when
+        the thermostat drove the HVAC)."""
+        if not (self.edge_thermostat_simulation and self.simulation):
+            return math.nan
+        b = self.edge_thermostat_simulation.summary["soc_drop"]
+        return 100 * (b - self.resimulated_soc_drop) / b
+
     def thermal_summary(self) -> dict:
         """A thermal vehicle's figures: ambient, how the HVAC was driven, its energy, and
         with a planned heating the thermostat's on the same profile (empty otherwise)."""
@@ -211,6 +223,7 @@ class OcpResult(PlanResult):
             return {}
         s = self.simulation.summary if self.simulation else {}
         t = self.thermostat_simulation.summary if self.thermostat_simulation else {}
+        e = self.edge_thermostat_simulation.summary if self.edge_thermostat_simulation else {}
         c = self.comfort
         pre = self.vehicle.meta.get("precondition") or {}
         return {
@@ -225,6 +238,8 @@ class OcpResult(PlanResult):
             "thermostat_soc_drop": t.get("soc_drop"),
             "thermostat_hvac_energy_wh": t.get("hvac_energy_wh"),
             "heating_saving_percent": self.heating_saving_percent,
+            "edge_thermostat_soc_drop": e.get("soc_drop"),
+            "heating_saving_vs_edge_percent": self.heating_saving_vs_edge_percent,
         }
 
     @property
@@ -290,6 +305,8 @@ class OcpResult(PlanResult):
                 "saving_percent",
                 "same_time_saving_percent",
                 "heating_saving_percent",
+                "heating_saving_vs_edge_percent",
+                "edge_thermostat_soc_drop",
                 "hvac_energy_wh",
                 "thermostat_soc_drop",
                 "thermostat_hvac_energy_wh",
@@ -307,6 +324,7 @@ class OcpResult(PlanResult):
             ("baseline", self.baseline),
             ("same_time_baseline", self.same_time_baseline),
             ("thermostat_same_profile", self.thermostat_simulation),
+            ("thermostat_band_edge_same_profile", self.edge_thermostat_simulation),
             ("optimal", self.simulation),
         )
         for label, res in runs:
@@ -328,6 +346,7 @@ class OcpResult(PlanResult):
             ("baseline", "change_percent"),
             ("same_time_baseline", "same_time_change_percent"),
             ("thermostat_same_profile", "thermostat_change_percent"),
+            ("thermostat_band_edge_same_profile", "thermostat_band_edge_change_percent"),
         ):
             if base in rows and "optimal" in rows:
                 df.loc[name] = 100 * (df.loc["optimal"] - df.loc[base]) / df.loc[base].abs()
@@ -365,25 +384,39 @@ class OcpResult(PlanResult):
                 f"kW: {s['precondition_grid_energy_wh']:.0f} Wh from the grid (not the battery)"
             )
         if s.get("hvac") is not None:
-            lines.append(
-                f"ambient {s['ambient_temp_c']:.1f} °C, HVAC {s['hvac']}: "
-                f"{s['hvac_energy_wh']:.0f} Wh"
-                + (
-                    f"; the thermostat on the same speed profile: SOC drop "
-                    f"{s['thermostat_soc_drop'] * 100:.4f} %-pt, HVAC "
-                    f"{s['thermostat_hvac_energy_wh']:.0f} Wh: planning the heating "
-                    f"{_saves(s['heating_saving_percent'])} (cabin within ±{s['cabin_band_k']:g} K "
-                    f"of the set point from {s['cabin_warmup_s']:.0f} s)"
-                    if s["hvac"] == "planned"
-                    else ""
-                )
-            )
+            lines += self.hvac_lines()
         lines.append(f"lower bounds: {bounds_text(s['bounds'])}")
         lines.append(
             f"solver {s['solver']}: {s['status']}, {s['iterations']} iterations, "
             f"{s['solve_time_s']:.2f} s (+ {s['build_time_s']:.2f} s to build the NLP)"
         )
         return "\n".join(lines)
+
+    def hvac_lines(self) -> list[str]:
+        """A thermal vehicle's lines: the ambient and how the HVAC ran; with a planned
+        HVAC what it saves against the thermostat at its set point and against one that
+        holds the band's edge, on the same speed profile."""
+        s = self.summary()
+        if s.get("hvac") is None or not self.success:
+            return []
+        v = self.vehicle
+        cab, pack = thermal_start(v)
+        start = f"cabin {cab:.1f} °C, pack {pack:.1f} °C"
+        lines = [
+            f"ambient {s['ambient_temp_c']:.1f} °C ({start} at the start), HVAC "
+            f"{s['hvac']}: {s['hvac_energy_wh']:.0f} Wh"
+        ]
+        if s["hvac"] == "planned":
+            lines.append(
+                f"planned HVAC (cabin within ±{s['cabin_band_k']:g} K of "
+                f"{v.hvac.set_point_c:g} °C from {s['cabin_warmup_s']:.0f} s) against the "
+                f"thermostat on the same speeds: SOC drop {s['thermostat_soc_drop'] * 100:.4f} "
+                f"%-pt, HVAC {s['thermostat_hvac_energy_wh']:.0f} Wh: "
+                f"{_saves(s['heating_saving_percent'])}; against a thermostat holding the "
+                f"band's edge ({s['edge_thermostat_soc_drop'] * 100:.4f} %-pt): "
+                f"{_saves(s['heating_saving_vs_edge_percent'])}"
+            )
+        return lines
 
     def baseline_lines(self) -> list[str]:
         """What the optimum saves against its baseline, with the baseline's trip time
@@ -424,7 +457,9 @@ def bounds_text(b: dict) -> str:
     parts.append(f"same-stops {b['same_stops_soc_drop'] * 100:.4f}")
     if b.get("fixed_schedule_soc_drop") is not None:
         parts.append(f"fixed-schedule {b['fixed_schedule_soc_drop'] * 100:.4f}")
-    return ", ".join(parts) + " %-pt (ideal drivetrain, constant speed, auxiliaries included)"
+    tail = " %-pt (ideal drivetrain, constant speed, auxiliaries included"
+    tail += "; the HVAC not: no bound in the cold)" if b.get("hvac_excluded") else ")"
+    return ", ".join(parts) + tail
 
 
 #: Files :meth:`OcpResult.write` may write.

@@ -176,7 +176,8 @@ def stage_function(
     if hvac_control:  # the HVAC's limits at the cabin's start-of-interval temperature
         q = kw_to_w(at["hvac_cabin_heat_kw"])
         pump = vehicle.hvac.heat_source == "heat_pump"
-        _, _, q_heat, q_cool = hvac_caps(at["cabin_temp_c"], P, pump, fns.sw)
+        supply = vehicle.hvac.cop_lift == "supply"
+        _, _, q_heat, q_cool = hvac_caps(at["cabin_temp_c"], P, pump, fns.sw, supply)
         q_max = P["hvac.max_thermal_power_w"]
         y["hvac_heat_margin"] = (q - q_heat) / q_max
         y["hvac_cool_margin"] = (-q - q_cool) / q_max

@@ -22,7 +22,7 @@ from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
 from evplan.ocp.bounds import fastest_kinematic_s, least_soc_drop, lower_bounds
-from evplan.ocp.problem import Solution, TripNLP
+from evplan.ocp.problem import BAND_MARGIN_K, Solution, TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
 from evplan.ocp.trip import Comfort, Trip
 
@@ -102,13 +102,17 @@ def solve_trip(
     bounds = lower_bounds(vehicle, trip, total) if sol.success else {}
     # the plan chose the heating: the thermostat driving the same speed profile, to say
     # what choosing it saves
-    thermostat = (
-        simulate(vehicle, profile)
-        if sim is not None and sol.hvac_cabin_heat_w is not None
-        else None
-    )
+    planned = sim is not None and sol.hvac_cabin_heat_w is not None
+    thermostat = simulate(vehicle, profile) if planned else None
+    # and a thermostat that holds the band's edge (the plan's comfort floor), so that what
+    # the timing saves is told apart from what the lower cabin temperature saves
+    edge = None
+    if planned:
+        db = min(max(comfort.cabin_band_k - BAND_MARGIN_K, 0.0), 5.0)
+        edge = simulate(vehicle.replace(**{"hvac.deadband_k": db}), profile)
     res = OcpResult(
         thermostat_simulation=thermostat,
+        edge_thermostat_simulation=edge,
         success=sol.success and not violations,
         violations=violations,
         status=sol.status,
@@ -270,10 +274,37 @@ def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
     return sol, start, profile, sim, scale
 
 
+def _band_reached_s(vehicle: Vehicle, comfort: Comfort) -> float | None:
+    """When the cabin first enters the band with the HVAC at its limits, parked [s] (0 when
+    it starts inside; None: not within an hour)."""
+    from evplan.cycles import DriveCycle
+
+    t = np.arange(0.0, 3600.5, 1.0)
+    parked = DriveCycle(name="warm-up", time_s=t, speed_mps=np.zeros_like(t))
+    fast = vehicle.replace(**{"hvac.gain_w_per_k": 1e5, "hvac.deadband_k": 0.0})
+    ts = simulate(fast, parked).timeseries
+    dev = (ts["cabin_temp_c"] - vehicle.hvac.set_point_c).abs().to_numpy()
+    inside = np.flatnonzero(dev <= comfort.cabin_band_k - BAND_MARGIN_K)
+    return float(ts["time_s"].iloc[inside[0]]) if inside.size else None
+
+
 def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
     """Why a solve failed: the limit is below the fastest trip (infeasible), or the
     solver stalled. Returns the message, the kind and the fastest trip time (or None)."""
     message, failure, t_min = f"solver did not converge: {sol.status}", "stalled", None
+    if comfort.cabin_band_k is not None:  # can the cabin be in the band by the warm-up?
+        reach = _band_reached_s(vehicle, comfort)
+        if reach is None or reach > comfort.cabin_warmup_s:
+            when = "not within an hour" if reach is None else f"at about {reach:.0f} s"
+            return (
+                f"infeasible: the cabin band ({vehicle.hvac.set_point_c:g} ± "
+                f"{comfort.cabin_band_k:g} °C from {comfort.cabin_warmup_s:g} s) is out of "
+                f"reach: the HVAC at its limits brings the cabin into it {when} (parked); "
+                "give a later cabin_warmup_s (--cabin-warmup-s), a wider band, a warmer or "
+                "cooler start (--cabin-start-c) or preconditioning",
+                "infeasible",
+                None,
+            )
     if nlp.free_timing:
         try:
             t_min = minimum_time(vehicle, trip, comfort, guesses)

@@ -51,6 +51,13 @@ def _stats_lines(res) -> list[str]:
         lines += ["  " + line for line in res.baseline_lines()]
     if b:
         lines.append(f"Lower bounds: {bounds_text(b)}")
+    lines += res.hvac_lines()
+    if s.get("precondition_grid_energy_wh") is not None:
+        lines.append(
+            f"Preconditioned {s['precondition_min']:g} min at up to {s['precondition_kw']:g} kW "
+            f"before departure: {s['precondition_grid_energy_wh']:.0f} Wh from the grid (not "
+            "the battery)"
+        )
     lines.append(
         f"Comfort weight: {res.comfort_weight:g}"
         + (f" (term {res.comfort_term:.4g} in the objective)" if res.comfort_weight else " (off)")
@@ -283,33 +290,60 @@ def audit_page(res: OcpResult) -> Figure:
 
 def climate_page(res: OcpResult) -> Figure:
     """A thermal vehicle: cabin and pack temperature and the HVAC's electrical power over
-    the trip, the plan against the thermostat on the same speed profile (when the plan
-    chose the heating) and against the reference, the cabin band shaded."""
+    the trip, the plan against the thermostat on the same speed profile (at its set point
+    and holding the band's edge, when the plan chose the HVAC) or against the reference,
+    the cabin band shaded."""
+    from evplan.model.params import thermal_start
+
     v = res.vehicle
     planned = res.thermostat_simulation is not None
+    cab0, pack0 = thermal_start(v)
     fig = F.new_figure(
         F.A4_LANDSCAPE,
-        title=f"{res.name}: cabin climate at {v.environment.ambient_temp_c:g} °C, "
-        + ("the planned heating against the thermostat" if planned else "thermostat heating"),
+        title=f"{res.name}: cabin climate at {v.environment.ambient_temp_c:g} °C (start: cabin "
+        f"{cab0:.1f} °C, pack {pack0:.1f} °C), "
+        + ("the planned HVAC against the thermostat" if planned else "thermostat HVAC"),
     )
     gs = fig.add_gridspec(4, 1, height_ratios=[1.0, 1.0, 0.8, 0.5])
     axes = [fig.add_subplot(gs[i]) for i in range(3)]
-    runs = [("optimal" + (" (planned heating)" if planned else ""), res.simulation, "optimal")]
+    runs = [("optimal" + (" (planned HVAC)" if planned else ""), res.simulation, "optimal", "-")]
     if planned:
-        runs.append(("thermostat, same speed profile", res.thermostat_simulation, "baseline"))
+        runs.append(("thermostat, same speeds", res.thermostat_simulation, "baseline", "--"))
+        if res.edge_thermostat_simulation is not None:
+            runs.append(
+                (
+                    "thermostat at the band's edge, same speeds",
+                    res.edge_thermostat_simulation,
+                    "paper",
+                    ":",
+                )
+            )
     elif res.baseline is not None:
-        runs.append((_ref_label(res), res.baseline, "baseline"))
-    for name, sim, color in runs:
+        runs.append((_ref_label(res), res.baseline, "baseline", "-"))
+    for name, sim, color, ls in runs:
         ts = sim.timeseries
-        kw = {"color": F.COLORS[color], "name": name}
-        if color == "baseline" and planned:
-            kw["ls"] = "--"
+        kw = {"color": F.COLORS[color], "name": name, "ls": ls}
         F.plot_series(axes[0], ts, "cabin_temp_c", unit_label="Cabin [°C]", **kw)
-        F.plot_series(axes[1], ts, "hvac_power_w", scale=w_to_kw(1.0), unit_label="HVAC [kW]", **kw)
+        F.plot_series(
+            axes[1],
+            ts,
+            "hvac_power_w",
+            scale=w_to_kw(1.0),
+            unit_label="HVAC, electrical [kW]",
+            **kw,
+        )
         F.plot_series(axes[2], ts, "pack_temp_c", unit_label="Pack [°C]", **kw)
+    ts = res.simulation.timeseries
+    axes[1].plot(
+        ts["time_s"],
+        w_to_kw(ts["pack_hvac_heat_w"]),
+        color="#8c564b",
+        lw=0.8,
+        label="of it: pack conditioning heat (optimal)",
+    )
     c = res.comfort
     if c.cabin_band_k is not None:
-        t_end = res.simulation.timeseries["time_s"].iloc[-1]
+        t_end = ts["time_s"].iloc[-1]
         lo, hi = v.hvac.set_point_c - c.cabin_band_k, v.hvac.set_point_c + c.cabin_band_k
         axes[0].fill_between(
             [c.cabin_warmup_s, t_end],
@@ -323,6 +357,7 @@ def climate_page(res: OcpResult) -> Figure:
     for ax in axes[:2]:
         ax.label_outer()
     F.legend(axes[0])
+    F.legend(axes[1])
     s = res.summary()
     lines = [
         f"HVAC electrical energy: optimal {s['hvac_energy_wh']:.0f} Wh of "
@@ -332,8 +367,11 @@ def climate_page(res: OcpResult) -> Figure:
         lines.append(
             f"The thermostat on the same speed profile: SOC drop "
             f"{s['thermostat_soc_drop'] * 100:.3f} %-pt, HVAC {s['thermostat_hvac_energy_wh']:.0f} "
-            f"Wh; planning the heating {_saves_text(s['heating_saving_percent'])} of the SOC "
-            "drop (the cabin kept inside its band, checked on the re-simulated drive)."
+            f"Wh: planning the HVAC {_saves_text(s['heating_saving_percent'])} of the SOC drop. "
+            f"A thermostat holding the band's edge: {s['edge_thermostat_soc_drop'] * 100:.3f} "
+            f"%-pt: the planned timing {_saves_text(s['heating_saving_vs_edge_percent'])} (the "
+            "rest is the lower cabin temperature the band allows). The cabin stays inside its "
+            "band on the re-simulated drive (checked)."
         )
     F.text_block(fig.add_subplot(gs[3]), lines)
     return fig

@@ -47,6 +47,7 @@ import pandas as pd
 
 from evplan.errors import InputError
 from evplan.io import OutputSet, atomic_write, parse_toml, read_text_file, to_json
+from evplan.model.params import thermal_name
 from evplan.validate import did_you_mean, is_number, number
 
 JOBS = ("simulate", "range", "optimize", "forward")
@@ -71,6 +72,8 @@ _SIM_COLUMNS = (
     "trace_miss_steps",
     "depleted",
 )
+#: What a thermal vehicle's simulate cases add.
+_THERMAL_COLUMNS = ("hvac_energy_wh",)
 #: Grid variants per task for ``simulate`` (a fiftieth of that for the slower jobs).
 VARIANTS_PER_TASK = 500
 RESULT_FILES = ("results.csv", "results.parquet", "study.toml", "provenance.json", "study.pdf")
@@ -243,6 +246,13 @@ def _check_names(study: Study, src: str) -> None:
         veh = _in_study(load_vehicle, _resolve(v, base, ".toml"), src, f"vehicles[{i}]")
         for name in study.grid:
             if name not in veh.variable_parameters():
+                if thermal_name(name) and not veh.thermal:
+                    raise InputError(
+                        f"{veh.name} has no thermal model, so {name} changes nothing: use a "
+                        "thermal vehicle (e.g. fastsim_chevrolet_bolt_ev_2020_thermal) or add "
+                        "[cabin], [hvac] and [battery_thermal] to its file",
+                        source=_where(src, "grid", name),
+                    )
                 hint = did_you_mean(name, veh.variable_parameters())
                 raise InputError(
                     f"{veh.name} cannot vary this.{hint} Variable: see "
@@ -301,7 +311,8 @@ def run_task(spec: dict) -> list[dict]:
                 s = simulate(vehicle, cycle).summary
             except EvplanError as exc:
                 return [{**head, "success": False, "failure": str(exc)}]
-            return [{**head, **{k: s[k] for k in _SIM_COLUMNS}, "success": True, "failure": ""}]
+            cols = _SIM_COLUMNS + (_THERMAL_COLUMNS if vehicle.thermal else ())
+            return [{**head, **{k: s[k] for k in cols}, "success": True, "failure": ""}]
         bad: dict[int, str] = {}
         try:  # the common case: every value valid (the batch validates each variant)
             table = simulate_batch(vehicle, cycle, variants)
@@ -321,10 +332,11 @@ def run_task(spec: dict) -> list[dict]:
                 rows.append({**case(i), "success": False, "failure": bad[i]})
                 continue
             r = table.iloc[good.index(i)]
+            cols = _SIM_COLUMNS + (_THERMAL_COLUMNS if vehicle.thermal else ())
             rows.append(
                 {
                     **case(i),
-                    **{k: r[k] for k in _SIM_COLUMNS},
+                    **{k: r[k] for k in cols},
                     "success": bool(r["feasible"]),
                     "failure": r["failure"],
                 }

@@ -112,11 +112,15 @@ def thermal_tables(d: dict, source: str, fs: str) -> tuple[dict, dict[str, str]]
             hv + ("pwr_aux_for_hvac_cab_max_watts" if both else "pwr_aux_for_hvac_max_watts"),
         ),
         "cop_fraction_of_ideal": take("hvac.cop_fraction_of_ideal", hv + "frac_of_ideal_cop"),
+        "cop_lift": "cabin",
         "min_lift_k": 5.0,
         "max_cop": 20.0,
         "pack_gain_w_per_k": PACK_GAIN_W_PER_K,
     }
     src["hvac.heat_source"] = f"{fs}: {hv}{'cabin_heat_source' if both else 'heat_source'}"
+    src["hvac.cop_lift"] = (
+        "FASTSim 3.1 (hvac_sys_for_lumped_cabin*.rs): the COP's lift is the cabin's"
+    )
     src["hvac.min_lift_k"] = (
         "FASTSim 3.1 (hvac_sys_for_lumped_cabin*.rs): COP from a lift of 5 K at least"
     )
