@@ -83,6 +83,8 @@ def main() -> None:
             f"{s['soc_drop'] * 100:.3f} %-pt; thermostat on the same speeds "
             f"{s['thermostat_soc_drop'] * 100:.3f} %-pt "
             f"(saves {s['heating_saving_percent']:.2f} %); "
+            f"a thermostat at the band's edge {s['edge_thermostat_soc_drop'] * 100:.3f} %-pt "
+            f"(saves {s['heating_saving_vs_edge_percent']:.2f} %); "
             f"the thermostat's own optimum {th.resimulated_soc_drop * 100:.3f} %-pt "
             f"(saves {100 * (1 - r.resimulated_soc_drop / th.resimulated_soc_drop):.2f} %); HVAC "
             f"{s['hvac_energy_wh']:.0f} vs {s['thermostat_hvac_energy_wh']:.0f} Wh"

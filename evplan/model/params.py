@@ -59,7 +59,7 @@ class Environment:
     gravity_mps2: float = field(default=9.81, metadata=_p(9.7, 9.9, doc="gravity g [m/s²]"))
     ambient_temp_c: float = field(
         default=22.0,
-        metadata=_p(-50, 60, doc="ambient air temperature (acts only with a thermal model) [°C]"),
+        metadata=_p(-50, 60, doc="ambient air temperature [°C]"),
     )
 
 

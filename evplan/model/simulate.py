@@ -985,6 +985,7 @@ def _assemble(vehicle, cycle, soc0, block, p, kernels: str, temps=None) -> Simul
         block[0, columns.index("ambient_temp_c")] = vehicle.environment.ambient_temp_c
         block[0, columns.index("cabin_temp_c")] = temps[0]
         block[0, columns.index("pack_temp_c")] = temps[1]
+        block[0, columns.index("hvac_heating_cop")] = np.nan  # no interval yet
         summary.update(thermal_summary(vehicle, temps, vals, cycle.dt_s[:n]))
     else:  # no thermal model: no thermal columns
         keep = [i for i, c in enumerate(columns) if c not in THERMAL_OUTPUTS]
