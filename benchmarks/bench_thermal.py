@@ -38,11 +38,14 @@ def median_time(fn, repeats: int) -> tuple[float, object]:
 def main() -> None:
     udds = evplan.load_cycle("udds")
     cold, warm = evplan.load_vehicle(COLD), evplan.load_vehicle(WARM)
-    t_w, _ = median_time(lambda: evplan.simulate(warm, udds), 30)
-    t_c, _ = median_time(lambda: evplan.simulate(cold, udds, ambient_temp_c=-6.7), 30)
+    t_w, _ = median_time(lambda: evplan.simulate(warm, udds), 100)
+    t_c, _ = median_time(lambda: evplan.simulate(cold, udds, ambient_temp_c=-6.7), 100)
+    winter = cold.replace(**{"environment.ambient_temp_c": -6.7})
+    t_v, _ = median_time(lambda: evplan.simulate(winter, udds), 100)
     print(
-        f"simulate UDDS: thermal {t_c * 1e3:.2f} ms, one temperature {t_w * 1e3:.2f} ms "
-        f"({t_c / t_w:.2f}x; goal 1.5x)"
+        f"simulate UDDS: thermal {t_v * 1e3:.2f} ms on a vehicle set to -6.7 °C "
+        f"({t_v / t_w:.2f}x), {t_c * 1e3:.2f} ms with ambient_temp_c= per call (a new "
+        f"vehicle each call: {t_c / t_w:.2f}x); one temperature {t_w * 1e3:.2f} ms; goal 1.5x"
     )
 
     def opt(v, **kw):
