@@ -16,6 +16,14 @@ from evplan.model.range import estimate_range, range_vs_ambient
 from evplan.ocp.trip import Comfort
 
 BOLT = "fastsim_chevrolet_bolt_ev_2020_thermal"
+#: A winter highway trip: HWFET with its stops, at -10 °C, the cabin and pack warm at the start.
+WINTER_HWFET = {
+    "cycle": "hwfet",
+    "mode": "same-stops",
+    "ambient_temp_c": -10.0,
+    "cabin_start_c": 21.0,
+    "pack_start_c": 15.0,
+}
 
 
 def test_range_falls_in_the_cold_and_a_heat_pump_keeps_more_of_it():
@@ -47,14 +55,7 @@ def test_a_sweep_over_the_ambient_soaks_each_variant_at_its_ambient():
 
 
 def test_a_plan_carries_the_temperatures_and_re_simulates_to_its_prediction():
-    r = evplan.optimize(
-        BOLT,
-        cycle="hwfet",
-        mode="same-stops",
-        ambient_temp_c=-10.0,
-        cabin_start_c=21.0,
-        pack_start_c=15.0,
-    )
+    r = evplan.optimize(BOLT, **WINTER_HWFET)
     assert r.success, r.message
     assert abs(r.mismatch_percent) < 0.5
     s = r.summary()
@@ -65,16 +66,7 @@ def test_a_plan_carries_the_temperatures_and_re_simulates_to_its_prediction():
 
 
 def test_the_planned_heating_keeps_the_band_and_beats_the_thermostat_on_the_same_drive():
-    comfort = Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0)
-    r = evplan.optimize(
-        BOLT,
-        cycle="hwfet",
-        mode="same-stops",
-        ambient_temp_c=-10.0,
-        cabin_start_c=21.0,
-        pack_start_c=15.0,
-        comfort=comfort,
-    )
+    r = evplan.optimize(BOLT, **WINTER_HWFET, comfort=Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0))
     assert r.success, r.message
     ts = r.simulation.timeseries
     assert (ts["cabin_temp_c"] - 22.0).abs().max() <= 2.0 + 1e-6  # the band, re-simulated
@@ -105,13 +97,7 @@ def test_cli_weather_options_give_the_librarys_answers(tmp_path):
     assert main(args) == 0
     cli = json.loads((out / "summary.json").read_text())
     lib = evplan.optimize(
-        BOLT,
-        cycle="hwfet",
-        mode="same-stops",
-        ambient_temp_c=-10.0,
-        cabin_start_c=21.0,
-        pack_start_c=15.0,
-        comfort=Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0),
+        BOLT, **WINTER_HWFET, comfort=Comfort(cabin_band_k=2.0, cabin_warmup_s=0.0)
     ).summary()
     for key in ("soc_drop", "hvac_energy_wh", "heating_saving_percent"):
         assert cli[key] == pytest.approx(lib[key], rel=1e-9), key
