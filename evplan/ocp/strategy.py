@@ -385,7 +385,13 @@ def solve_with_starts(
     stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
     x0 = nlp.scaled_start(limit) if stretched else None
     start = "the reference stretched to the time limit" if stretched else "the reference"
-    for mu, max_iter in (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None)):
+    order = (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None))
+    if nlp.hvac_control and nlp.comfort.cabin_warmup_s > 0:
+        # a planned warm-up is bang-bang (off, then full heat): the adaptive barrier first
+        # (UDDS soaked at -6.7 °C: 422 iterations against 572; with the band from the
+        # start, monotone first stays better: 46 against 88)
+        order = (("adaptive", 2 * cap), ("monotone", cap), ("monotone", None))
+    for mu, max_iter in order:
         sol = run(x0=x0, mu=mu, max_iter=max_iter)
         if sol.success:
             break
