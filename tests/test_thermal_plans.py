@@ -79,6 +79,15 @@ def test_the_planned_heating_keeps_the_band_and_beats_the_thermostat_on_the_same
     assert ts["hvac_power_w"].max() <= 5000.0 + 5000.0 + 1.0
 
 
+def test_options_that_would_be_ignored_are_refused(capsys):
+    base = ["range", "--vehicle", BOLT, "--cycle", "hwfet", "--vs-ambient"]
+    assert main([*base, "--cabin-start-c", "20"]) == 2
+    assert main([*base, "--precondition-min", "10", "--precondition-kw", "3"]) == 2
+    assert main(["optimize", "--vehicle", BOLT, "--cycle", "hwfet", "--cabin-warmup-s", "100"]) == 2
+    err = capsys.readouterr().err
+    assert "--vs-ambient starts soaked" in err and "applies with --cabin-band-k" in err
+
+
 def test_a_band_for_a_vehicle_without_temperatures_is_refused():
     with pytest.raises(InputError, match="no thermal model"):
         evplan.optimize(

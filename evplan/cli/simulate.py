@@ -146,6 +146,12 @@ def _range_vs_ambient(args, vehicle, cycle) -> int:
         raise InputError(
             "--ambient-c and --vs-ambient exclude each other (the curve spans -30 to 45 °C)"
         )
+    given = (args.precondition_min, args.precondition_kw, args.cabin_start_c, args.pack_start_c)
+    if any(x is not None for x in given):
+        raise InputError(
+            "--vs-ambient starts soaked at every temperature; preconditioning and start "
+            "temperatures apply to one --ambient-c"
+        )
     out = common.outputs(args, [*RANGE_AMBIENT_FILES, "range_vs_ambient.pdf"])
     table = range_vs_ambient(vehicle, cycle, initial_soc=args.initial_soc, progress=common.progress)
     for source, g in table.groupby("heat_source", sort=False):
