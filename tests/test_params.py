@@ -19,7 +19,7 @@ from evplan.model import (
     vehicle_from_toml,
     vehicle_to_toml,
 )
-from evplan.model.params import _SECTIONS
+from evplan.model.params import _SECTIONS, thermal_name
 from evplan.units import rpm_to_radps
 
 
@@ -33,7 +33,7 @@ def test_packaged_vehicle_loads_and_every_number_has_a_source(name):
         for f in dataclasses.fields(getattr(v, sec)):
             if f.name.startswith("map_") or getattr(getattr(v, sec), f.name) in ((), None):
                 continue  # numerical settings of the lookup table, or no numbers at all
-            if f"{sec}.{f.name}" == "environment.ambient_temp_c" and not v.thermal:
+            if thermal_name(f"{sec}.{f.name}") and not v.thermal:
                 continue  # read by the thermal model only
             assert f"{sec}.{f.name}" in sources, f"{name}: no source for {sec}.{f.name}"
     if v.charging is not None:  # the optional [charging] table: every key sourced too

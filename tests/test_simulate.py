@@ -326,7 +326,10 @@ def test_batch_equals_replace_and_simulate_for_every_variable_name():
     cyc = evplan.load_cycle("us06").resample(1.0)
     names = veh.variable_parameters()
     thermal = {n for n in PARAMETER_NAMES if n.split(".")[0] in THERMAL_SECTIONS}
-    assert set(PARAMETER_NAMES) - thermal - {"environment.ambient_temp_c"} <= set(names)
+    assert set(PARAMETER_NAMES) - thermal - {
+        "environment.ambient_temp_c",
+        "environment.solar_load_w",
+    } <= set(names)
     keys = (
         "final_soc",
         "battery_energy_wh",

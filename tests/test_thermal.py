@@ -179,3 +179,20 @@ def test_thermal_tables_come_as_three_with_located_errors():
     bad = text.replace("resistance_temp_c = [0.0, 23.0", "resistance_temp_c = [30.0, 23.0")
     with pytest.raises(InputError, match="increase strictly"):
         vehicle_from_toml(bad)
+
+
+def test_the_sun_heats_the_cabin_the_balance_counts_it_and_the_thermostat_cools_it():
+    v = evplan.load_vehicle(BOLT)
+    cyc = evplan.load_cycle("udds")
+    shade = evplan.simulate(v, cyc, ambient_temp_c=30.0).summary
+    sun = evplan.simulate(
+        v.replace(**{"environment.solar_load_w": 800.0}), cyc, ambient_temp_c=30.0
+    )
+    s = sun.summary
+    assert s["cabin_heat_closure"] < 1e-9
+    assert sun.timeseries["cabin_solar_heat_w"].iloc[1:].eq(800.0).all()
+    assert s["hvac_energy_wh"] > shade["hvac_energy_wh"]  # more to cool
+    late = sun.timeseries[sun.timeseries["time_s"] > 600]
+    assert abs(late["cabin_temp_c"].mean() - (v.hvac.set_point_c + v.hvac.deadband_k)) < 0.5
+    with pytest.raises(InputError, match="no thermal model"):
+        evplan.simulate_batch(make_vehicle(), cyc, {"environment.solar_load_w": [0.0, 500.0]})

@@ -459,7 +459,7 @@ def hvac_thermostat(
     of a step.
 
     ``Q = Q_hold + gain·(T_hold − T_cab)``, ``Q_hold = U·A·(T_hold − T_amb) +
-    G_cab·(T_hold − T_pack)`` the loss at ``T_hold`` (so the cabin settles on it);
+    G_cab·(T_hold − T_pack) − Q_sun`` the net loss at ``T_hold`` (so the cabin settles on it);
     ``T_hold = T_set − deadband·tanh(T_set − T_amb)``, the deadband's edge on the side of
     the ambient (FASTSim's thermostat waits there); clamped to :func:`hvac_caps`.
     """
@@ -469,7 +469,10 @@ def hvac_thermostat(
     ua = cabin_conductance(v, t_cab, t_amb, P, sw) if ua is None else ua
     g_cab = P["battery_thermal.conductance_to_cabin_w_per_k"]
     q_req = (
-        ua * (t_set - t_amb) + g_cab * (t_set - t_pack) + P["hvac.gain_w_per_k"] * (t_set - t_cab)
+        ua * (t_set - t_amb)
+        + g_cab * (t_set - t_pack)
+        - P["environment.solar_load_w"]
+        + P["hvac.gain_w_per_k"] * (t_set - t_cab)
     )
     _, _, q_heat, q_cool = hvac_caps(t_cab, P, heat_pump, sw) if caps is None else caps
     return sw.max(sw.min(q_req, q_heat, HVAC_WIDTH_W), -q_cool, HVAC_WIDTH_W)
@@ -694,14 +697,16 @@ class ModelFunctions:
             q_cp = P["battery_thermal.conductance_to_cabin_w_per_k"] * (t_cab - t_pack)
             q_pa = P["battery_thermal.conductance_to_ambient_w_per_k"] * (t_amb - t_pack)
             q_loss = bs[1 + BATTERY_OUTPUTS.index("battery_loss_w")]
+            q_sun = P["environment.solar_load_w"]
             nxt += [
-                t_cab + dt * (q_cab + q_amb - q_cp) / P["cabin.heat_capacity_j_per_k"],
+                t_cab + dt * (q_cab + q_amb + q_sun - q_cp) / P["cabin.heat_capacity_j_per_k"],
                 t_pack
                 + dt * (q_pack + q_loss + q_cp + q_pa) / P["battery_thermal.heat_capacity_j_per_k"],
             ]
             th = [t_amb, *nxt[-2:], q_cab, q_pack, p_hvac, q_amb, q_cp, q_pa, q_loss, cop_h]
+            th.append(q_sun)
         else:  # no temperatures: NaN, and no heat
-            th = [nan, nan, nan] + [0.0] * 7 + [nan]
+            th = [nan, nan, nan] + [0.0] * 7 + [nan, 0.0]
         th = [t + 0 * v for t in th]
         x_next = ca.vertcat(*nxt) if self.n_states > 1 else soc_next
         extra = [q_cmd] if hvac_control else []
@@ -908,6 +913,7 @@ THERMAL_OUTPUTS: tuple[str, ...] = (
     "pack_ambient_heat_w",
     "pack_loss_heat_w",  # the battery's own loss
     "hvac_heating_cop",
+    "cabin_solar_heat_w",  # the sun's heat into the cabin
 )
 
 #: Outputs of :attr:`ModelFunctions.step` after ``soc_next``, in order.

@@ -61,6 +61,10 @@ class Environment:
         default=22.0,
         metadata=_p(-50, 60, doc="ambient air temperature [°C]"),
     )
+    solar_load_w: float = field(
+        default=0.0,
+        metadata=_p(0, 5000, doc="sunlight absorbed by the cabin [W]"),
+    )
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -423,7 +427,10 @@ THERMAL_SECTIONS: tuple[str, ...] = ("cabin", "hvac", "battery_thermal")
 def thermal_name(name: str) -> bool:
     """Whether a dotted parameter acts only with a thermal model (the thermal tables and
     the ambient temperature)."""
-    return name.split(".")[0] in THERMAL_SECTIONS or name == "environment.ambient_temp_c"
+    return name.split(".")[0] in THERMAL_SECTIONS or name in (
+        "environment.ambient_temp_c",
+        "environment.solar_load_w",
+    )
 
 
 #: The start temperatures: run settings, like the start SOC (not in ``p``, not structural).
@@ -662,7 +669,7 @@ class Vehicle:
             baked = TABLE_PARAMETERS if self.motor.map_method != "analytic" else ()
         if not self.thermal:  # nothing reads them (the ambient temperature neither)
             baked += tuple(n for n in PARAMETER_NAMES if n.split(".")[0] in THERMAL_SECTIONS)
-            baked += ("environment.ambient_temp_c",)
+            baked += ("environment.ambient_temp_c", "environment.solar_load_w")
         return tuple(n for n in PARAMETER_NAMES if n not in baked) + RUN_PARAMETERS
 
     def to_dict(self) -> dict[str, Any]:
@@ -677,7 +684,7 @@ class Vehicle:
                 for k, v in d.items()
                 if v != ()  # an optional table not given
                 and v is not None  # a start temperature not set (the ambient)
-                and (self.thermal or f"{sec}.{k}" != "environment.ambient_temp_c")
+                and (self.thermal or not thermal_name(f"{sec}.{k}"))
             }
         if self.charging is not None:
             out["charging"] = {

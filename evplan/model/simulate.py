@@ -1007,7 +1007,12 @@ def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndar
     c_pack = vehicle.battery_thermal.heat_capacity_j_per_k
     end_c = float(cab[-1]) if cab.size else float(temps[0])
     end_p = float(pack[-1]) if pack.size else float(temps[1])
-    cab_in = e["cabin_hvac_heat_w"] + e["cabin_ambient_heat_w"] - e["cabin_to_pack_heat_w"]
+    cab_in = (
+        e["cabin_hvac_heat_w"]
+        + e["cabin_ambient_heat_w"]
+        + e["cabin_solar_heat_w"]
+        - e["cabin_to_pack_heat_w"]
+    )
     pack_in = (
         e["pack_hvac_heat_w"]
         + e["pack_loss_heat_w"]
@@ -1044,7 +1049,12 @@ def thermal_summary(vehicle: Vehicle, temps: np.ndarray, vals: dict, dt: np.ndar
             cab_in,
             c_cab,
             end_c - float(temps[0]),
-            ("cabin_hvac_heat_w", "cabin_ambient_heat_w", "cabin_to_pack_heat_w"),
+            (
+                "cabin_hvac_heat_w",
+                "cabin_ambient_heat_w",
+                "cabin_solar_heat_w",
+                "cabin_to_pack_heat_w",
+            ),
         ),
         "pack_heat_closure": closure(
             pack_in,

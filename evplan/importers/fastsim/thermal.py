@@ -170,6 +170,7 @@ def thermal_tables(d: dict, source: str, fs: str) -> tuple[dict, dict[str, str]]
     src["battery_thermal.min_temp_c"] = "evplan default: -30 °C (a plan's lower pack limit)"
     src["battery_thermal.max_temp_c"] = "evplan default: 55 °C (a plan's upper pack limit)"
     src["environment.ambient_temp_c"] = "evplan default: 22 °C (FASTSim's thrml files' state)"
+    src["environment.solar_load_w"] = "evplan default: 0 W, no sun (FASTSim's cycles carry none)"
     return {"cabin": cabin, "hvac": hvac, "battery_thermal": battery_thermal}, src
 
 
