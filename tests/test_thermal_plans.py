@@ -159,3 +159,25 @@ def test_preconditioning_draws_on_the_grid_within_its_power_and_saves_battery():
         evplan.simulate(v, cyc, precondition_min=30.0)
     with pytest.raises(InputError, match=r"\(0, 50\]"):
         evplan.simulate(v, cyc, precondition_min=30.0, precondition_kw=0.0)
+
+
+def test_a_band_that_cannot_be_kept_is_infeasible_before_any_solve():
+    """Known up front (no IPOPT iteration): a warm-up past the trip's end, a band the HVAC
+    at its limits reaches only after the warm-up, a band it cannot hold at all."""
+    cases = (
+        (
+            {"ambient_temp_c": -10.0},
+            Comfort(cabin_band_k=2.0, cabin_warmup_s=5000.0),
+            "never holds",
+        ),
+        (
+            {"ambient_temp_c": -10.0},
+            Comfort(cabin_band_k=2.0, cabin_warmup_s=100.0),
+            "after the warm-up",
+        ),
+        ({"ambient_temp_c": -30.0}, Comfort(cabin_band_k=0.5, cabin_warmup_s=0.0), "cannot keep"),
+    )
+    for weather, comfort, text in cases:
+        r = evplan.optimize(BOLT, cycle="hwfet", mode="same-stops", comfort=comfort, **weather)
+        assert not r.success and r.failure == "infeasible" and r.iterations == 0
+        assert text in r.message

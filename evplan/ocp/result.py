@@ -416,6 +416,20 @@ class OcpResult(PlanResult):
                 f"band's edge ({s['edge_thermostat_soc_drop'] * 100:.4f} %-pt): "
                 f"{_saves(s['heating_saving_vs_edge_percent'])}"
             )
+            c, set_c = self.comfort, v.hvac.set_point_c
+            for name, sim in (
+                ("the thermostat", self.thermostat_simulation),
+                ("the band-edge thermostat", self.edge_thermostat_simulation),
+            ):
+                ts = sim.timeseries
+                after = ts[ts["time_s"] >= c.cabin_warmup_s]["cabin_temp_c"]
+                worst = float((after - set_c).abs().max()) if len(after) else 0.0
+                if worst > c.cabin_band_k + 0.01:
+                    lines.append(
+                        f"note: {name} does not keep the band either (the cabin "
+                        f"{worst:.1f} K from the set point after {c.cabin_warmup_s:g} s): "
+                        "that comparison is not at equal comfort"
+                    )
         return lines
 
     def baseline_lines(self) -> list[str]:
@@ -458,7 +472,7 @@ def bounds_text(b: dict) -> str:
     if b.get("fixed_schedule_soc_drop") is not None:
         parts.append(f"fixed-schedule {b['fixed_schedule_soc_drop'] * 100:.4f}")
     tail = " %-pt (ideal drivetrain, constant speed, auxiliaries included"
-    tail += "; the HVAC not: no bound in the cold)" if b.get("hvac_excluded") else ")"
+    tail += "; the HVAC not: loose in the cold)" if b.get("hvac_excluded") else ")"
     return ", ".join(parts) + tail
 
 

@@ -18,6 +18,7 @@ import numpy as np
 from evplan.cycles import DriveCycle
 from evplan.driving.rules import on_road
 from evplan.errors import InfeasibleError
+from evplan.model.equations import Params, cabin_conductance
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
@@ -70,7 +71,7 @@ def solve_trip(
         )
     limit = trip_time_s if trip_time_s is not None else trip.trip_time_limit_s
     short, t_min = _too_soon(vehicle, trip, comfort, limit, nlp, guesses)
-    short = _battery_too_small(vehicle, trip) or short
+    short = _battery_too_small(vehicle, trip) or _band_check(vehicle, trip, comfort, limit) or short
     if short:  # no drive fits the battery's window or the time: known before solving
         res = _failed(vehicle, trip, nlp, mode, short, comfort, baseline, solver, limit)
         return dataclasses.replace(res, fastest_trip_time_s=t_min), nlp, None
@@ -274,37 +275,78 @@ def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
     return sol, start, profile, sim, scale
 
 
-def _band_reached_s(vehicle: Vehicle, comfort: Comfort) -> float | None:
-    """When the cabin first enters the band with the HVAC at its limits, parked [s] (0 when
-    it starts inside; None: not within an hour)."""
+def _band_check(vehicle: Vehicle, trip: Trip, comfort: Comfort, limit: float | None) -> str:
+    """Why a cabin band cannot be kept, known before solving ("" when it may be): the
+    warm-up is not before the trip's end, or the HVAC at its limits does not bring the
+    cabin into the band by the warm-up, or cannot hold it there to the trip's end, even
+    driving steadily at the speed where the cabin loses least (an optimistic case)."""
     from evplan.cycles import DriveCycle
 
-    t = np.arange(0.0, 3600.5, 1.0)
-    parked = DriveCycle(name="warm-up", time_s=t, speed_mps=np.zeros_like(t))
-    fast = vehicle.replace(**{"hvac.gain_w_per_k": 1e5, "hvac.deadband_k": 0.0})
-    ts = simulate(fast, parked).timeseries
-    dev = (ts["cabin_temp_c"] - vehicle.hvac.set_point_c).abs().to_numpy()
-    inside = np.flatnonzero(dev <= comfort.cabin_band_k - BAND_MARGIN_K)
-    return float(ts["time_s"].iloc[inside[0]]) if inside.size else None
+    if comfort.cabin_band_k is None:
+        return ""
+    durations = [ph.duration_s for ph in trip.phases]
+    t_trip = limit
+    if t_trip is None and all(d is not None for d in durations):
+        t_trip = sum(durations) + trip.dwell_total_s
+    band, t_w = comfort.cabin_band_k, comfort.cabin_warmup_s
+    if t_trip is not None and math.isfinite(t_trip) and t_w >= t_trip:
+        return (
+            f"the cabin band never holds: its warm-up ({t_w:g} s, cabin_warmup_s) is not "
+            f"before the trip's end ({t_trip:.0f} s); give a shorter warm-up"
+        )
+    # over the trip (its limit or schedule), else an hour past the warm-up
+    known = t_trip is not None and math.isfinite(t_trip)
+    horizon = float(t_trip) if known else max(3600.0, t_w + 900.0)
+    t = np.arange(0.0, horizon + 0.5, 1.0)
+    set_c, amb = vehicle.hvac.set_point_c, vehicle.environment.ambient_temp_c
+    heating = amb < set_c
+    # the HVAC at its limits: a thermostat aiming at the band's far edge (full heat, or
+    # full cooling, until there), with a gain the explicit step keeps stable
+    aim = set_c + (band if heating else -band)
+    c_cab = vehicle.cabin.heat_capacity_j_per_k
+    fast = vehicle.replace(
+        **{"hvac.set_point_c": aim, "hvac.deadband_k": 0.0, "hvac.gain_w_per_k": 0.5 * c_cab}
+    )
+    edge = band - BAND_MARGIN_K
+    # the speed at which the cabin loses least (the outside coefficient depends on it): no
+    # drive keeps the cabin warmer (cooler) than a steady drive at that speed, up to the
+    # ramp from rest
+    P = Params(fast.parameter_vector())
+    grid = np.linspace(0.0, 45.0, 91)
+    ua = [float(cabin_conductance(v, set_c, amb, P)) for v in grid]
+    v_best = float(grid[int(np.argmin(ua))])
+    best, closest = None, -math.inf
+    for speed in (v_best,):
+        cyc = DriveCycle(name="warm-up", time_s=t, speed_mps=np.minimum(speed, t))
+        cab = simulate(fast, cyc).timeseries["cabin_temp_c"].to_numpy()
+        # how far inside the near edge of the band (positive: inside)
+        inside = (cab - (set_c - edge)) if heating else ((set_c + edge) - cab)
+        ok = inside >= 0
+        closest = max(closest, float(inside[-1]))
+        if ok[-1]:
+            first = int(np.flatnonzero(~ok)[-1] + 1) if (~ok).any() else 0
+            best = float(t[first]) if best is None else min(best, float(t[first]))
+    where = f"{set_c:g} ± {band:g} °C"
+    if best is None:
+        return (
+            f"infeasible: the HVAC at its limits cannot keep the cabin in its band ({where}) at "
+            f"{amb:g} °C to the trip's end (it ends {-closest:.1f} K outside it even at the "
+            f"speed where the cabin loses least, {v_best * 3.6:.0f} km/h); give a wider band "
+            "(cabin_band_k)"
+        )
+    if best > t_w:
+        return (
+            f"infeasible: the HVAC at its limits brings the cabin into its band ({where}) at "
+            f"about {best:.0f} s, after the warm-up ({t_w:g} s); give cabin_warmup_s of at "
+            "least that, a start nearer the set point (cabin_start_c) or preconditioning"
+        )
+    return ""
 
 
 def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
     """Why a solve failed: the limit is below the fastest trip (infeasible), or the
     solver stalled. Returns the message, the kind and the fastest trip time (or None)."""
     message, failure, t_min = f"solver did not converge: {sol.status}", "stalled", None
-    if comfort.cabin_band_k is not None:  # can the cabin be in the band by the warm-up?
-        reach = _band_reached_s(vehicle, comfort)
-        if reach is None or reach > comfort.cabin_warmup_s:
-            when = "not within an hour" if reach is None else f"at about {reach:.0f} s"
-            return (
-                f"infeasible: the cabin band ({vehicle.hvac.set_point_c:g} ± "
-                f"{comfort.cabin_band_k:g} °C from {comfort.cabin_warmup_s:g} s) is out of "
-                f"reach: the HVAC at its limits brings the cabin into it {when} (parked); "
-                "give a later cabin_warmup_s (--cabin-warmup-s), a wider band, a warmer or "
-                "cooler start (--cabin-start-c) or preconditioning",
-                "infeasible",
-                None,
-            )
     if nlp.free_timing:
         try:
             t_min = minimum_time(vehicle, trip, comfort, guesses)
