@@ -155,6 +155,9 @@ def test_preconditioning_draws_on_the_grid_within_its_power_and_saves_battery():
     assert warm["precondition_grid_energy_wh"] == pytest.approx(info["grid_energy_wh"])
     assert warm["cabin_start_c"] == pytest.approx(info["cabin_c"])
     assert warm["soc_drop"] < cold["soc_drop"] and warm["initial_soc"] == cold["initial_soc"]
+    # a nearly empty battery does not cut the preconditioning short: the grid supplies it
+    low = v.replace(**{"battery.initial_soc": 0.12, "battery.min_soc": 0.1})
+    assert precondition(low, 30.0, 7.4).meta["precondition"] == pytest.approx(info)
     with pytest.raises(InputError, match="needs both its time"):
         evplan.simulate(v, cyc, precondition_min=30.0)
     with pytest.raises(InputError, match=r"\(0, 50\]"):

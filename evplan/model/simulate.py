@@ -619,7 +619,13 @@ def precondition(vehicle: Vehicle, minutes: float, power_kw: float) -> Vehicle:
             "hvac.max_electrical_power_w": cab_w,
             "hvac.pack_max_electrical_power_w": pack_w,
             "auxiliaries.power_w": 0.0,
+            # the grid as the supply: no loss heating the pack, and a store that never
+            # runs out (the vehicle's own SOC is not drawn on)
             "battery.cell_resistance_ohm": 1e-12,
+            "battery.cells_in_parallel": 100.0,
+            "battery.cell_capacity_ah": 500.0,
+            "battery.min_soc": 0.0,
+            "battery.initial_soc": vehicle.battery.max_soc,
         }
     )
     t = np.arange(0.0, float(minutes) * 60.0 + 0.5, 1.0)
