@@ -1,6 +1,6 @@
 """The robustness grid of the solve: iterations, success and time per case.
 
-Run: ``python benchmarks/bench_robustness.py`` (about 4 minutes here). Every packaged
+Run: ``python benchmarks/bench_robustness.py`` (about 3 minutes here). Every packaged
 cycle same-schedule, and same-stops at {0.9, 0.95, 1.0, 1.2, 1.5} × its duration; every
 packaged route at 1.05 × and 1.5 × its minimum time (Nissan Leaf). Prints one line per
 case (iterations, the start that converged, wall time including the build) and the
@@ -45,8 +45,10 @@ def main() -> None:
         t0 = time.perf_counter()
         try:
             r = evplan.optimize(LEAF, **kw)
-            line = f"{r.iterations:>5} it  {'ok' if r.success else 'FAILED'}  {r.initial_guess}"
-            within += r.success and r.iterations <= 60
+            clear = r.failure == "infeasible" and r.message.startswith("infeasible:")
+            state = "ok" if r.success else ("infeasible (said clearly)" if clear else "FAILED")
+            line = f"{r.iterations:>5} it  {state}  {r.initial_guess or r.message[:60]}"
+            within += (r.success or clear) and r.iterations <= 60
         except EvplanError as exc:
             line = f"error: {' '.join(str(exc).split())[:90]}"
         total += 1

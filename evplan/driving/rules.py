@@ -12,11 +12,13 @@ baseline and a plan are simulated on the same road.
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable
 
 import numpy as np
 
 from evplan.cycles import DriveCycle
+from evplan.errors import InputError
 from evplan.routes.route import Route
 from evplan.routes.signals import times_at
 
@@ -99,7 +101,10 @@ def reference_drive_lasting(
     """
 
     def duration(k: float) -> float:
-        return reference_drive(route, speed_factor=k).duration_s
+        try:
+            return reference_drive(route, speed_factor=k).duration_s
+        except InputError:  # so slow that the trace is longer than a cycle may be
+            return math.inf
 
     if duration(1.0) >= duration_s:
         return None

@@ -106,12 +106,17 @@ def least_soc_drop(vehicle: Vehicle, trip: Trip, longest_s: float = math.inf) ->
     least is at ``T* = (2 k D³ / P_aux)^(1/3)`` (or at ``longest_s`` when that is sooner).
     A drive needing more than the battery holds above ``min_soc`` cannot exist.
     """
+    t = min(max(best_pace_s(vehicle, trip), 1e-3), longest_s, 1e9)
+    return lower_bounds(vehicle, trip, t)["no_stop_soc_drop"]
+
+
+def best_pace_s(vehicle: Vehicle, trip: Trip) -> float:
+    """The driving time of the no-stop bound's least SOC drop,
+    ``T* = (2 k D³ / P_aux)^(1/3)`` [s] (infinite without auxiliaries; dwell excluded)."""
     rl = road_load(vehicle)
     k, d = rl["f2_n_s2_per_m2"], trip.distance_m
     p_aux = vehicle.auxiliaries.power_w
-    t_best = (2 * k * d**3 / p_aux) ** (1 / 3) if p_aux > 0 else longest_s
-    t = min(max(t_best, 1e-3), longest_s, 1e9)
-    return lower_bounds(vehicle, trip, t)["no_stop_soc_drop"]
+    return (2 * k * d**3 / p_aux) ** (1 / 3) if p_aux > 0 else math.inf
 
 
 def fastest_kinematic_s(trip: Trip, comfort) -> float:

@@ -113,6 +113,11 @@ def check_solver(solver: str) -> None:
         raise InputError(f"must be one of {', '.join(SOLVERS)}, got {solver!r}", source="solver")
 
 
+#: The longest free step [s], unless the phase's distance per interval needs more at
+#: :data:`SLOWEST_MEAN_MPS` [m/s].
+MAX_STEP_S = 30.0
+SLOWEST_MEAN_MPS = 1.0
+
 #: IPOPT's iteration cap for one solve.
 MAX_ITERATIONS = TRIP_SETTINGS.max_iter
 
@@ -250,7 +255,10 @@ class TripNLP:
                 smp.H_i.extend([-1] * m)
                 smp.H_c.extend([ph.duration_s / m] * m)
             else:
-                h_idx = entry["h"] = tr.variables(m, 0.05, 30.0, t_guess / m)
+                # a step up to 30 s, or as long as its share of the distance takes at
+                # 1 m/s (a long leg on few intervals must still be drivable at speed)
+                h_max = max(MAX_STEP_S, ph.distance_m / m / SLOWEST_MEAN_MPS)
+                h_idx = entry["h"] = tr.variables(m, 0.05, h_max, t_guess / m)
                 smp.H_i.extend(h_idx)
                 smp.H_c.extend([0.0] * m)
             lo_s, hi_s = ph.start_m, ph.start_m + ph.distance_m
@@ -493,6 +501,7 @@ class TripNLP:
         x0: np.ndarray | None = None,
         max_iter: int | None = None,
         mu: str = "monotone",
+        line_search: str = "filter",
         progress: Callable[[str], None] | None = None,
         windows: list[tuple[float, float]] | None = None,
         soc_floor: float | None = None,
@@ -511,6 +520,8 @@ class TripNLP:
             Iteration cap of this attempt (default :data:`MAX_ITERATIONS`).
         mu : {"monotone", "adaptive"}
             IPOPT's barrier strategy.
+        line_search : {"filter", "penalty"}
+            IPOPT's globalisation: its filter or an exact-penalty merit function.
         progress : callable, optional
             Called with a short line (iteration, objective) about every second.
         windows : list of (earliest, latest), optional
@@ -551,6 +562,7 @@ class TripNLP:
                 duals=duals,
                 max_iter=max_iter,
                 mu=mu,
+                line_search=line_search,
                 progress=progress,
             )
             iterations, solve_s = iterations + raw.iterations, solve_s + raw.solve_time_s

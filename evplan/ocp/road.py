@@ -2,7 +2,7 @@
 
 The posted limit is piecewise constant and the elevation profile piecewise linear; the NLP
 needs C¹ functions of position, so both become sums of ``tanh`` steps of width
-``route.smoothing_m``. A limit *drop* is shifted ahead by four widths so that the smooth
+``route.smoothing_m``. A limit *drop* is shifted ahead by six widths so that the smooth
 limit never exceeds the posted one.
 """
 
@@ -24,13 +24,18 @@ from evplan.ocp.strategy import solve_trip
 from evplan.ocp.trip import Comfort, Phase, Trip
 from evplan.routes.route import Route
 
+#: How many smoothing widths a limit change is moved onto the lower side: 6 leaves the
+#: smooth limit at most 6e-6 × the change above the posted one (4 left 3.4e-4: 1.9e-3 m/s
+#: over a 50 → 30 km/h drop, above the audit's 1e-3 m/s).
+LIMIT_SHIFT_WIDTHS = 6.0
+
 
 def smooth_limit(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
     """Smooth speed limit never above the posted one, at symbolic positions ``s`` [m/s]."""
     w = route.smoothing_m
     v = float(route.limit_at(0.0)) + 0 * s
     for x, before, after in route.limit_changes():
-        shift = -4 * w if after < before else 4 * w
+        shift = -LIMIT_SHIFT_WIDTHS * w if after < before else LIMIT_SHIFT_WIDTHS * w
         v = v + (after - before) * 0.5 * (1 + ca.tanh((s - x - shift) / w))
     return v
 

@@ -22,7 +22,7 @@ from evplan.model.equations import Params, cabin_conductance
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
-from evplan.ocp.bounds import fastest_kinematic_s, least_soc_drop, lower_bounds
+from evplan.ocp.bounds import best_pace_s, fastest_kinematic_s, least_soc_drop, lower_bounds
 from evplan.ocp.problem import BAND_MARGIN_K, Solution, TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
 from evplan.ocp.trip import Comfort, Trip
@@ -389,9 +389,14 @@ def solve_with_starts(
 
     1. With ``warm`` (e.g. the neighbouring Pareto point): warm-start primal and dual.
     2. From the guess (the reference cycle, or the route's trapezoids) stretched in time
-       to the limit, IPOPT with the monotone barrier strategy.
-    3. The same start with the adaptive strategy.
-    4. The same start, monotone, with the full iteration budget.
+       to the limit, IPOPT with the adaptive barrier strategy and the *penalty* line
+       search. IPOPT's default filter can accept a two-cycle of full Newton steps for
+       ever (measured: 70 iterations alternating between two points on HWFET); an exact
+       penalty merit function must decrease, which a cycle cannot. Where this line
+       search would need a restoration phase (it has none) it stops; the filter with
+       the monotone barrier goes on from that point.
+    3. From the same start, the filter line search with the monotone barrier strategy,
+       then the adaptive one, then monotone with the full iteration budget.
 
     Every attempt but the last is capped at :data:`FIRST_ATTEMPT_MAX_ITER` iterations, so
     a start that stalls costs seconds. The returned solution counts the iterations and the
@@ -425,19 +430,45 @@ def solve_with_starts(
             return done(sol, "the previous solution (warm start, primal and dual)")
     limit = trip_time_limit_s
     stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
-    x0 = nlp.scaled_start(limit) if stretched else None
-    start = "the reference stretched to the time limit" if stretched else "the reference"
-    order = (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None))
-    if nlp.hvac_control and nlp.comfort.cabin_warmup_s > 0:
-        # a planned warm-up is bang-bang (off, then full heat): the adaptive barrier first
-        # (UDDS soaked at -6.7 °C: 422 iterations against 572; with the band from the
-        # start, monotone first stays better: 46 against 88)
-        order = (("adaptive", 2 * cap), ("monotone", cap), ("monotone", None))
-    for mu, max_iter in order:
+    start = "the reference"
+    x0 = None
+    if stretched:
+        t_start = _start_time_s(nlp, limit)
+        x0 = nlp.scaled_start(t_start)
+        start = (
+            "the reference stretched to the time limit"
+            if t_start >= limit
+            else f"the reference stretched to {t_start:.0f} s (the least-energy pace is sooner "
+            "than the limit)"
+        )
+    sol = run(x0=x0, mu="adaptive", line_search="penalty", max_iter=cap)
+    if sol.success:
+        return done(sol, f"{start}, IPOPT adaptive barrier, penalty line search")
+    if sol.status == "Invalid_Option":
+        # the penalty line search has no restoration phase: where it would need one it
+        # stops, mostly close to the optimum; the filter goes on from there
+        sol = run(x0=sol.x, mu="monotone", max_iter=cap)
+        if sol.success:
+            return done(
+                sol,
+                f"{start}, IPOPT adaptive barrier with the penalty line search, then "
+                "monotone with the filter from where it stopped",
+            )
+    for mu, max_iter in (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None)):
         sol = run(x0=x0, mu=mu, max_iter=max_iter)
         if sol.success:
             break
-    return done(sol, f"{start}, IPOPT {mu} barrier")
+    return done(sol, f"{start}, IPOPT {mu} barrier, filter line search")
+
+
+def _start_time_s(nlp: TripNLP, limit: float) -> float:
+    """The trip time the start is stretched to: the limit, or, when even the slower of
+    the guess and the no-stop bound's least-energy pace (:func:`best_pace_s`) is sooner,
+    that (the limit then rarely binds; NREL surrogate at 1.5 × its duration: 120
+    iterations instead of 792)."""
+    guess = float(nlp.samples(nlp.x0)[1].sum())
+    best = best_pace_s(nlp.vehicle, nlp.trip) + nlp.trip.dwell_total_s
+    return min(limit, max(best, guess))
 
 
 def minimum_time(
@@ -458,7 +489,7 @@ def minimum_time(
     nlp = TripNLP(vehicle, free, comfort, objective="time")
     if guesses is not None:
         nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
-    sol = nlp.solve()
+    sol, _ = solve_with_starts(nlp, None)
     if not sol.success:
         raise InfeasibleError(
             f"cannot find the shortest trip time: the minimum-time problem failed ({sol.status})"

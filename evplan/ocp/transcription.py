@@ -244,6 +244,7 @@ def ipopt_options(
     warm: bool,
     max_iter: int | None = None,
     mu: str = "monotone",
+    line_search: str = "filter",
     callback: ca.Callback | None = None,
 ) -> dict:
     """The IPOPT options of a solve: MUMPS with AMD ordering (about 25 % less per iteration
@@ -259,6 +260,9 @@ def ipopt_options(
         # monotone converges on every packaged cycle and trip time tried; adaptive is the
         # fallback (see docs/ocp_formulation.md)
         "ipopt.mu_strategy": mu,
+        # "penalty": an exact-penalty merit function instead of the filter, which can
+        # accept a two-cycle of full Newton steps for ever (docs/ocp_formulation.md)
+        "ipopt.line_search_method": line_search,
         "ipopt.linear_solver": "mumps",
         "ipopt.mumps_pivot_order": 0,
     }
@@ -309,12 +313,24 @@ class BuiltNLP:
         self._progress: Callable[[str], None] | None = None
         self._callback = _IterationCallback(self, blocks.n_x, blocks.n_g) if progress else None
 
-    def solver(self, *, warm: bool, max_iter: int | None = None, mu: str = "monotone"):
+    def solver(
+        self,
+        *,
+        warm: bool,
+        max_iter: int | None = None,
+        mu: str = "monotone",
+        line_search: str = "filter",
+    ):
         """IPOPT for a cold or a warm start, built once per setting."""
-        key = (warm, max_iter, mu)
+        key = (warm, max_iter, mu, line_search)
         if key not in self._solvers:
             opts = ipopt_options(
-                self.settings, warm=warm, max_iter=max_iter, mu=mu, callback=self._callback
+                self.settings,
+                warm=warm,
+                max_iter=max_iter,
+                mu=mu,
+                line_search=line_search,
+                callback=self._callback,
             )
             self._solvers[key] = self.blocks.solver("eco", opts)
         return self._solvers[key]
@@ -331,6 +347,7 @@ class BuiltNLP:
         duals: tuple[np.ndarray, np.ndarray] | None = None,
         max_iter: int | None = None,
         mu: str = "monotone",
+        line_search: str = "filter",
         progress: Callable[[str], None] | None = None,
     ) -> RawSolve:
         """Solve once from ``x0`` (default the guess), warm-started with ``duals =
@@ -347,7 +364,7 @@ class BuiltNLP:
         if duals is not None:
             args.update(lam_g0=duals[0], lam_x0=duals[1])
         warm = duals is not None or self.settings.always_warm
-        solver = self.solver(warm=warm, max_iter=max_iter, mu=mu)
+        solver = self.solver(warm=warm, max_iter=max_iter, mu=mu, line_search=line_search)
         self._progress = progress
         t0 = time.perf_counter()
         if self._callback is None:

@@ -36,7 +36,7 @@ Format (all keys optional except ``[route] length_m``)::
     elevation_m = [120.0, 160.0, 135.0]
 
 In the NLP, limits and grade become smooth functions of position (tanh steps of width
-``smoothing_m``); a speed-limit *drop* is shifted ahead by four widths so the smooth
+``smoothing_m``); a speed-limit *drop* is shifted ahead by six widths so the smooth
 limit never exceeds the posted one.
 """
 
