@@ -441,10 +441,18 @@ def solve_with_starts(
             else f"the reference stretched to {t_start:.0f} s (the least-energy pace is sooner "
             "than the limit)"
         )
-    sol = run(x0=x0, mu="adaptive", line_search="penalty", max_iter=cap)
-    if sol.success:
-        return done(sol, f"{start}, IPOPT adaptive barrier, penalty line search")
-    if sol.status == "Invalid_Option":
+    order = (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None))
+    if nlp.hvac_control and nlp.comfort.cabin_warmup_s > 0:
+        # a planned warm-up is bang-bang (off, then full heat): the adaptive barrier with
+        # the filter (UDDS soaked at -6.7 °C: 422 iterations; the penalty line search
+        # first: 722; monotone first: 572)
+        order = (("adaptive", 2 * cap), ("monotone", cap), ("monotone", None))
+        sol = None
+    else:
+        sol = run(x0=x0, mu="adaptive", line_search="penalty", max_iter=cap)
+        if sol.success:
+            return done(sol, f"{start}, IPOPT adaptive barrier, penalty line search")
+    if sol is not None and sol.status == "Invalid_Option":
         # the penalty line search has no restoration phase: where it would need one it
         # stops, mostly close to the optimum; the filter goes on from there
         sol = run(x0=sol.x, mu="monotone", max_iter=cap)
@@ -454,7 +462,7 @@ def solve_with_starts(
                 f"{start}, IPOPT adaptive barrier with the penalty line search, then "
                 "monotone with the filter from where it stopped",
             )
-    for mu, max_iter in (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None)):
+    for mu, max_iter in order:
         sol = run(x0=x0, mu=mu, max_iter=max_iter)
         if sol.success:
             break
@@ -489,7 +497,12 @@ def minimum_time(
     nlp = TripNLP(vehicle, free, comfort, objective="time")
     if guesses is not None:
         nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
-    sol, _ = solve_with_starts(nlp, None)
+    # the filter with the monotone barrier: on this problem it is the faster (UDDS 118
+    # iterations against 120, NEDC 116 against 190, WLTC 179 against 305 with the penalty
+    # line search); the other attempts only when it fails
+    sol = nlp.solve()
+    if not sol.success:
+        sol, _ = solve_with_starts(nlp, None)
     if not sol.success:
         raise InfeasibleError(
             f"cannot find the shortest trip time: the minimum-time problem failed ({sol.status})"
