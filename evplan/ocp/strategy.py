@@ -398,6 +398,8 @@ def solve_with_starts(
     3. From the same start, the filter line search with the monotone barrier strategy,
        then the adaptive one, then monotone with the full iteration budget.
 
+    A planned cabin warm-up skips attempt 2 and begins with the adaptive filter attempt.
+
     Every attempt but the last is capped at :data:`FIRST_ATTEMPT_MAX_ITER` iterations, so
     a start that stalls costs seconds. The returned solution counts the iterations and the
     solve time of all attempts.
@@ -441,32 +443,30 @@ def solve_with_starts(
             else f"the reference stretched to {t_start:.0f} s (the least-energy pace is sooner "
             "than the limit)"
         )
-    order = (("monotone", cap), ("adaptive", 2 * cap), ("monotone", None))
+    # (barrier, line search, cap): the penalty line search first (see above), except for a
+    # planned warm-up, which is bang-bang (off, then full heat) and converges best with
+    # the adaptive barrier and the filter (UDDS soaked at -6.7 °C: 422 iterations; the
+    # penalty line search first: 722; monotone first: 572)
+    order = [
+        ("adaptive", "penalty", cap),
+        ("monotone", "filter", cap),
+        ("adaptive", "filter", 2 * cap),
+        ("monotone", "filter", None),
+    ]
     if nlp.hvac_control and nlp.comfort.cabin_warmup_s > 0:
-        # a planned warm-up is bang-bang (off, then full heat): the adaptive barrier with
-        # the filter (UDDS soaked at -6.7 °C: 422 iterations; the penalty line search
-        # first: 722; monotone first: 572)
-        order = (("adaptive", 2 * cap), ("monotone", cap), ("monotone", None))
-        sol = None
-    else:
-        sol = run(x0=x0, mu="adaptive", line_search="penalty", max_iter=cap)
-        if sol.success:
-            return done(sol, f"{start}, IPOPT adaptive barrier, penalty line search")
-    if sol is not None and sol.status == "Invalid_Option":
-        # the penalty line search has no restoration phase: where it would need one it
-        # stops, mostly close to the optimum; the filter goes on from there
-        sol = run(x0=sol.x, mu="monotone", max_iter=cap)
-        if sol.success:
-            return done(
-                sol,
-                f"{start}, IPOPT adaptive barrier with the penalty line search, then "
-                "monotone with the filter from where it stopped",
-            )
-    for mu, max_iter in order:
-        sol = run(x0=x0, mu=mu, max_iter=max_iter)
+        order = [order[2], order[1], order[3]]
+    for mu, line_search, max_iter in order:
+        how = f"IPOPT {mu} barrier, {line_search} line search"
+        sol = run(x0=x0, mu=mu, line_search=line_search, max_iter=max_iter)
+        if not sol.success and line_search == "penalty" and sol.status == "Invalid_Option":
+            # IPOPT's penalty line search has no restoration phase: where it would need
+            # one it stops (this status), mostly close to the optimum; the filter with
+            # the monotone barrier goes on from there
+            sol = run(x0=sol.x, mu="monotone", max_iter=cap)
+            how += ", then monotone with the filter from where it stopped"
         if sol.success:
             break
-    return done(sol, f"{start}, IPOPT {mu} barrier, filter line search")
+    return done(sol, f"{start}, {how}")
 
 
 def _start_time_s(nlp: TripNLP, limit: float) -> float:

@@ -257,8 +257,7 @@ def ipopt_options(
         "ipopt.max_iter": max_iter or settings.max_iter,
         "ipopt.tol": settings.tol,
         "ipopt.acceptable_tol": settings.acceptable_tol,
-        # monotone converges on every packaged cycle and trip time tried; adaptive is the
-        # fallback (see docs/ocp_formulation.md)
+        # which barrier strategy and line search, in which order: solve_with_starts
         "ipopt.mu_strategy": mu,
         # "penalty": an exact-penalty merit function instead of the filter, which can
         # accept a two-cycle of full Newton steps for ever (docs/ocp_formulation.md)
