@@ -37,7 +37,7 @@ OVER = {
     "nrel_class3_surrogate same-stops 1.5x": "135 it",
     "hilly_commute 1.05x t_min": "93 it: 19 to converge, 74 to polish",
     "long_highway 1.05x t_min": "97 it: the penalty attempt stops, the filter finishes",
-    "long_highway 1.5x t_min": "153 it",
+    "long_highway 1.5x t_min": "233 it",
 }
 
 

@@ -53,14 +53,16 @@ def reference_drive(
     v = speed_factor * route.limit_at(s).astype(float)
     stops = {int(np.argmin(np.abs(s - x))): dw for x, dw in route.stops}
     rest = {0, s.size - 1, *stops}
-    for i in rest:
-        v[i] = 0.0
-    for i in range(s.size - 1):  # accelerate to the limit
-        if i + 1 not in rest:
-            v[i + 1] = min(v[i + 1], np.sqrt(v[i] ** 2 + 2 * acceleration_mps2 * ds[i]))
-    for i in range(s.size - 2, -1, -1):  # brake for what lies ahead
-        if i not in rest:
-            v[i] = min(v[i], np.sqrt(v[i + 1] ** 2 + 2 * deceleration_mps2 * ds[i]))
+    at_rest = np.zeros(s.size, dtype=bool)
+    at_rest[list(rest)] = True
+    u = np.where(at_rest, 0.0, v**2)  # the speed squared: the passes are linear in it
+    # accelerate to the limit: u_i = min over j <= i of (u_j + 2 a (s_i - s_j)), the
+    # recurrence u_{i+1} = min(u_{i+1}, u_i + 2 a ds_i) solved at once as a running minimum
+    u = 2 * acceleration_mps2 * s + np.minimum.accumulate(u - 2 * acceleration_mps2 * s)
+    # brake for what lies ahead: u_i = min over j >= i of (u_j + 2 b (s_j - s_i))
+    tail = (u + 2 * deceleration_mps2 * s)[::-1]
+    u = np.minimum.accumulate(tail)[::-1] - 2 * deceleration_mps2 * s
+    v = np.where(at_rest, 0.0, np.sqrt(np.maximum(u, 0.0)))
     dt = 2 * ds / np.maximum(v[1:] + v[:-1], 1e-9)
     t = np.concatenate([[0.0], np.cumsum(dt)])
     times, speeds = [t], [v]
