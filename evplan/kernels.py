@@ -37,6 +37,8 @@ ENV_SWITCH = "EVPLAN_KERNELS"
 
 _LOADED: dict[str, list[ca.Function]] = {}
 _FAILED: set[str] = set()
+#: the loaded kernels by the SHA-256 of their Functions' serialised form
+_SEEN: dict[str, list[ca.Function]] = {}
 
 
 def _compiler() -> str | None:
@@ -93,6 +95,13 @@ def compiled(
     cc = _compiler()
     if kernel_path() == "interpreted" or cc is None:
         return functions, "interpreted"
+    # the same Functions again (a re-plan builds its NLP anew): known by their serialised
+    # form, which takes a fraction of a millisecond against ~20 ms to generate the C
+    quick = hashlib.sha256(
+        "\n".join([name, repr(differentiable), *(f.serialize() for f in functions)]).encode()
+    ).hexdigest()
+    if quick in _SEEN:
+        return _SEEN[quick], "compiled"
     cg = ca.CodeGenerator(f"{name}.c", {"with_header": False})
     for i, f in enumerate(functions):
         cg.add(f)
@@ -104,6 +113,7 @@ def compiled(
         "\n".join([source, cc, " ".join(CFLAGS), ca.__version__]).encode()
     ).hexdigest()[:20]
     if key in _LOADED:
+        _SEEN[quick] = _LOADED[key]
         return _LOADED[key], "compiled"
     if key in _FAILED:
         return functions, "interpreted"
@@ -121,7 +131,7 @@ def compiled(
             stacklevel=2,
         )
         return functions, "interpreted"
-    _LOADED[key] = loaded
+    _LOADED[key] = _SEEN[quick] = loaded
     return loaded, "compiled"
 
 

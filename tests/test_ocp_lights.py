@@ -12,8 +12,14 @@ import evplan
 from evplan.cli import main
 from evplan.driving.rules import reference_drive, stop_at_red_drive
 from evplan.errors import InputError
-from evplan.ocp.lights import candidate_windows, optimize_lights, window_sequences
-from evplan.routes import TrafficLight, crossings, load_route, read_route_text
+from evplan.ocp.lights import (
+    _reachable,
+    candidate_windows,
+    optimize_lights,
+    window_sequences,
+)
+from evplan.routes import Route, TrafficLight, crossings, load_route, read_route_text
+from evplan.units import kmh_to_mps
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 HEAD = """
@@ -220,7 +226,9 @@ def test_cli_writes_the_lights_report(tmp_path, capsys):
     text = capsys.readouterr().out
     assert "passed at" in text and "saves" in text
     doc = json.loads((out / "summary.json").read_text())
-    assert doc["window_sequences_solved"] == doc["window_sequences_feasible"] >= 1
+    assert 1 <= doc["window_sequences_solved"] <= doc["window_sequences_feasible"]
+    rows = (out / "windows.csv").read_text().strip().splitlines()[1:]
+    assert doc["window_search_nlp_solves"] == len(rows) >= doc["window_sequences_solved"]
     pages = pdf_pages(out / "traffic_lights.pdf")
     assert len(pages) == 5
     assert pages[0].startswith("Eco-driving through traffic lights: three_lights")
@@ -235,9 +243,70 @@ def test_nearest_windows_choice_equals_full_enumeration(trip_time_s):
     """The cut to the sequences nearest the lights-blind optimum loses nothing here: the
     best of the nearest 3 is the best of all (11 and 32 feasible sequences)."""
     r = load_route("three_lights")
-    few = optimize_lights(LEAF, r, trip_time_s, max_sequences=3, baselines=False)
-    every = optimize_lights(LEAF, r, trip_time_s, max_sequences=200, baselines=False)
+    few = optimize_lights(
+        LEAF, r, trip_time_s, max_sequences=3, baselines=False, window_search="nearest"
+    )
+    every = optimize_lights(
+        LEAF, r, trip_time_s, max_sequences=200, baselines=False, window_search="nearest"
+    )
     assert len(every.candidates) == every.n_sequences > 3
     assert few.windows == every.windows
     drops = every.candidates["soc_drop"].dropna()
     assert few.optimum.resimulated_soc_drop == pytest.approx(drops.min(), rel=1e-9)
+
+
+def red_wave(n_lights: int, spacing_m: float = 500.0) -> Route:
+    """Lights every ``spacing_m`` whose green ends 2 s before a driver at the 50 km/h
+    limit arrives: the lights-blind optimum meets red nearly everywhere."""
+    v = kmh_to_mps(50.0)
+    text = [
+        "[route]",
+        'name = "red_wave"',
+        f"length_m = {spacing_m * (n_lights + 1)}",
+        "default_speed_limit_kmh = 50.0",
+    ]
+    for i in range(1, n_lights + 1):
+        t_arrive = spacing_m * i / v + v / 4  # at the limit after 2 m/s² from rest
+        text += [
+            "[[light]]",
+            f"position_m = {spacing_m * i}",
+            "green_s = 30.0",
+            "amber_s = 3.0",
+            "red_s = 37.0",
+            f"offset_s = {t_arrive - 32.0:.1f}",
+        ]
+    return read_route_text("\n".join(text), "red_wave")
+
+
+def test_reachability_of_fixed_windows_is_exact():
+    """Passing times with t_{i+1} - t_i >= travel_i fit windows iff the forward pass of
+    earliest times stays inside them (free lights only carry the travel time)."""
+    windows = [[(0.0, 10.0), (50.0, 60.0)], [(20.0, 30.0), (70.0, 80.0)], [(40.0, 45.0)]]
+    travel = np.array([15.0, 15.0])
+    assert _reachable((0, 0, 0), windows, travel)  # 0 -> 15..30 -> 40
+    assert not _reachable((1, 0, None), windows, travel)  # 50 + 15 > 30
+    assert _reachable((1, 1, None), windows, travel)
+    assert not _reachable((None, 1, 0), windows, travel)  # 70 + 15 > 45
+    assert _reachable((0, None, 0), windows, np.array([20.0, 25.0]))  # 0 + 45 = 45
+    assert not _reachable((0, None, 0), windows, np.array([20.0, 25.0 + 1e-9]))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(
+    ("route", "trip_time_s"),
+    [("three_lights", 520.0), ("three_lights", 600.0), ("red_wave", 460.0)],
+)
+def test_branch_and_bound_finds_the_best_of_all_window_sequences(route, trip_time_s):
+    """The best-first search's plan is the best of every feasible sequence solved one by
+    one (32, 54 and 35 sequences), with fewer NLP solves than sequences."""
+    r = red_wave(4) if route == "red_wave" else load_route(route)
+    bound = optimize_lights(LEAF, r, trip_time_s, baselines=False)
+    every = optimize_lights(
+        LEAF, r, trip_time_s, max_sequences=200, baselines=False, window_search="nearest"
+    )
+    assert len(every.candidates) == every.n_sequences == bound.n_sequences
+    assert bound.success and "proved" in bound.method
+    assert len(bound.candidates) < every.n_sequences
+    best_of_all = every.candidates["soc_drop"].min()
+    assert bound.optimum.resimulated_soc_drop <= best_of_all * (1 + 1e-6)
+    assert all(crossings(bound.as_cycle(), r.lights)["green"])

@@ -55,10 +55,18 @@ def add_parsers(sub) -> None:
         f"(default: {lights['margin_s']:g})",
     )
     opt.add_argument(
+        "--window-search",
+        choices=("bound", "nearest"),
+        help="routes with traffic lights: how the green windows are chosen: 'bound', a "
+        "best-first branch and bound that proves its choice the best; 'nearest', the "
+        f"sequences nearest the lights-blind optimum (default: {lights['window_search']})",
+    )
+    opt.add_argument(
         "--max-sequences",
         type=common.number_type(lo=1, hi=200, integer=True),
-        help="routes with traffic lights: solve every green-window sequence up to this "
-        f"count, else the nearest ones (default: {lights['max_sequences']})",
+        help="routes with traffic lights, --window-search nearest: solve every "
+        "green-window sequence up to this count, else the nearest ones "
+        f"(default: {lights['max_sequences']})",
     )
     common.add_ocp_options(opt)
     common.add_precondition_options(opt)
@@ -75,7 +83,11 @@ def run(args) -> int:
     vehicle = as_vehicle(args.vehicle)
     route = as_route(args.route, args.speed_limits) if args.route else None
     lights = route is not None and bool(route.lights)
-    for flag, value in (("--margin-s", args.margin_s), ("--max-sequences", args.max_sequences)):
+    for flag, value in (
+        ("--margin-s", args.margin_s),
+        ("--max-sequences", args.max_sequences),
+        ("--window-search", args.window_search),
+    ):
         if value is not None and not lights:
             raise InputError(f"{flag} applies to a --route with traffic lights")
     if route is not None and route.lights:
@@ -103,7 +115,11 @@ def run(args) -> int:
         solver=args.solver,
         **{
             k: v
-            for k, v in (("margin_s", args.margin_s), ("max_sequences", args.max_sequences))
+            for k, v in (
+                ("margin_s", args.margin_s),
+                ("max_sequences", args.max_sequences),
+                ("window_search", args.window_search),
+            )
             if v is not None
         },
         progress=common.say(args),

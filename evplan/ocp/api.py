@@ -51,6 +51,7 @@ def optimize(
     speed_limits: str | Path | None = None,
     margin_s: float = DEFAULT_MARGIN_S,
     max_sequences: int = DEFAULT_MAX_SEQUENCES,
+    window_search: str = "bound",
     progress: Callable[[str], None] | None = None,
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
@@ -87,7 +88,11 @@ def optimize(
     margin_s : float
         Routes with lights: pass this far inside every green window [s].
     max_sequences : int
-        Routes with lights: window sequences solved exhaustively up to this count.
+        Routes with lights, ``window_search="nearest"`` (or after the bound search's
+        cap): window sequences solved exhaustively up to this count, else the nearest.
+    window_search : {"bound", "nearest"}
+        Routes with lights: how the green windows are chosen (see
+        :func:`evplan.ocp.lights.optimize_lights`).
     progress : callable, optional
         Called with a short line about every second while IPOPT iterates.
     ambient_temp_c, cabin_start_c, pack_start_c : float, optional
@@ -150,6 +155,7 @@ def optimize(
                 comfort=comfort,
                 margin_s=margin_s,
                 max_sequences=max_sequences,
+                window_search=window_search,
                 progress=progress,
             )
         return optimize_route(

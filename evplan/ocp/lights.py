@@ -11,10 +11,15 @@ enumeration with the NLP inside:
    counts as red) that overlap this range are the candidates.
 2. Window sequences are the combinations of candidates in which each light can still be
    reached after the previous one (the fastest travel between them fits).
-3. Every sequence, or, beyond ``max_sequences``, the ``max_sequences`` whose windows lie
-   nearest the lights-blind optimum's passing times, is solved as the same NLP with the
-   windows as bounds on the passing-time rows (warm-started from the lights-blind
-   optimum), re-simulated, and the lowest re-simulated SOC drop wins.
+3. A best-first branch and bound (:func:`best_first_windows`, the default) searches
+   them: a node bounds the passing times of some lights only, so its NLP optimum is a
+   lower bound on every sequence below it; the node with the lowest bound is expanded
+   (branching on the light its optimum passes farthest from green) until the lowest
+   one passes every light on green, which is then the best sequence. The other search
+   (``window_search="nearest"``) solves every sequence, or, beyond ``max_sequences``,
+   those whose windows lie nearest the lights-blind optimum's passing times, and the
+   lowest re-simulated SOC drop wins. Either way each sequence is the same NLP with the
+   windows as bounds on the passing-time rows, warm-started, then re-simulated.
 
 Stopping at red is inside this formulation: the NLP's speeds may reach zero, so a plan
 can stand before a light and pass when its window opens.
@@ -27,6 +32,8 @@ lights-blind optimum forced to stop wherever it meets red (:func:`lights_blind_d
 from __future__ import annotations
 
 import dataclasses
+import heapq
+import itertools
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -36,6 +43,7 @@ import numpy as np
 import pandas as pd
 
 from evplan.driving.rules import reference_drive, stop_at_red_drive
+from evplan.errors import InputError
 from evplan.io import to_json
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
@@ -43,7 +51,7 @@ from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.problem import TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
-from evplan.ocp.strategy import solve_trip
+from evplan.ocp.strategy import solve_trip, solve_with_starts
 from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes.route import Route
 from evplan.routes.signals import crossings, red_light_stops, times_at
@@ -254,6 +262,13 @@ class LightsResult(PlanResult):
             raise AttributeError(name)
         return getattr(self.optimum, name)
 
+    @property
+    def sequences_solved(self) -> int:
+        """Window sequences solved with every light bounded (the branch and bound's
+        relaxations, which leave some lights free, not counted)."""
+        c = self.candidates
+        return int(len(c) - (c["role"] == "relaxation").sum()) if "role" in c else len(c)
+
     def crossings(self) -> pd.DataFrame:
         """Every light as each drive passes it (``drive`` column: optimal, rule, blind)."""
         parts = []
@@ -310,7 +325,8 @@ class LightsResult(PlanResult):
                 "passing_time_bounds_s": [list(w) for w in self.windows],
                 "window_choice": self.method,
                 "window_sequences_feasible": self.n_sequences,
-                "window_sequences_solved": len(self.candidates),
+                "window_sequences_solved": self.sequences_solved,
+                "window_search_nlp_solves": len(self.candidates),
                 "stop_at_red_soc_drop": fig("stop_at_red", "soc_drop"),
                 "stop_at_red_trip_time_s": fig("stop_at_red", "trip_time_s"),
                 "stop_at_red_stops": self.rule_stops,
@@ -396,6 +412,7 @@ def optimize_lights(
     max_sequences: int = DEFAULT_MAX_SEQUENCES,
     baselines: bool = True,
     progress: Callable[[str], None] | None = None,
+    window_search: str = "bound",
 ) -> LightsResult:
     """The eco-optimal drive of a route that passes every traffic light on green.
 
@@ -416,7 +433,17 @@ def optimize_lights(
         Also compute the two baselines (the lights-blind one costs a few NLP solves).
     progress : callable, optional
         Called with a short line per sequence and while IPOPT iterates.
+    window_search : {"bound", "nearest"}
+        How the window sequence is chosen: ``"bound"`` (default), the best-first branch
+        and bound of :func:`best_first_windows` (it hands over to the nearest
+        ``max_sequences`` after :data:`MAX_SEARCH_SOLVES` solves without a proven
+        optimum); ``"nearest"``, every feasible sequence up to ``max_sequences``, else the
+        ``max_sequences`` nearest the lights-blind optimum's passing times.
     """
+    if window_search not in SEARCHES:
+        raise InputError(
+            f"must be one of {', '.join(SEARCHES)}, got {window_search!r}", source="window_search"
+        )
     check_trip_time(trip_time_s)
     number(margin_s, "margin_s", lo=0.0, hi=60.0, hi_open=True, unit="s")
     number(max_sequences, "max_sequences", lo=1, hi=MAX_SEQUENCES, integer=True)
@@ -438,41 +465,62 @@ def optimize_lights(
     t_star = None
     if blind_plan.success:
         t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
-    windows, seqs, n_all, method = _choose_sequences(
-        route, trip_time_s, comfort, margin_s, max_sequences, t_star
-    )
+    rows, best, best_w, method, n_all = [], None, (), "", 0
     if blind_plan.failure == "infeasible":  # no drive fits at all, lights or none
-        seqs, method = [], "none solved: " + blind_plan.message
-    rows, best, best_w = [], None, ()
-    for j, q in enumerate(seqs):
-        w = [windows[i][k] for i, k in enumerate(q)]
-        say(
-            f"window sequence {j + 1}/{len(seqs)}: " + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
-        )
-        res, _, _ = solve_trip(
+        method = "none solved: " + blind_plan.message
+    elif window_search == "bound":
+        best, best_w, method, n_all = _bound_search(
             vehicle,
             trip,
-            mode="route",
-            comfort=comfort,
-            nlp=nlp,
-            grade_fn=grade_fn,
-            warm=blind_sol if blind_plan.success else None,
-            windows=w,
-            progress=progress,
-            baseline=rule,
+            nlp,
+            route,
+            trip_time_s,
+            comfort,
+            margin_s,
+            grade_fn,
+            rule,
+            blind_sol if blind_plan.success else None,
+            rows,
+            progress,
         )
-        ok = res.success and _passes_on_green(res, route.lights)
-        rows.append(_sequence_row(w, res, ok))
-        if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
-            best, best_w = res, tuple(w)
+    if best is None and not method.startswith("none"):
+        windows, seqs, n_all, nearest = _choose_sequences(
+            route, trip_time_s, comfort, margin_s, max_sequences, t_star
+        )
+        method = nearest if not method else f"{method}; then {nearest}"
+        for j, q in enumerate(seqs):
+            w = [windows[i][k] for i, k in enumerate(q)]
+            say(
+                f"window sequence {j + 1}/{len(seqs)}: "
+                + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
+            )
+            res, _, _ = solve_trip(
+                vehicle,
+                trip,
+                mode="route",
+                comfort=comfort,
+                nlp=nlp,
+                grade_fn=grade_fn,
+                warm=blind_sol if blind_plan.success else None,
+                windows=w,
+                progress=progress,
+                baseline=rule,
+            )
+            ok = res.success and _passes_on_green(res, route.lights)
+            rows.append(_sequence_row(w, res, ok) | {"role": "sequence"})
+            if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
+                best, best_w = res, tuple(w)
+        seqs_tried = len(seqs)
+    else:
+        seqs_tried = sum(1 for r in rows if r.get("role") != "relaxation")
     if best is None and blind_plan.failure == "infeasible":
         best = blind_plan
     if best is None:
-        kind = "infeasible" if not seqs else "stalled"
+        kind = "infeasible" if not n_all else "stalled"
         why = (
             "no green window sequence fits the trip-time limit"
-            if not seqs
-            else f"none of the {len(seqs)} window sequences tried could be solved"
+            if not n_all
+            else f"none of the {seqs_tried} window sequences tried could be solved"
         )
         best = dataclasses.replace(
             blind_plan,
@@ -508,6 +556,207 @@ def optimize_lights(
         blind_stops=blind_stops,
         baseline_violations=broken,
     )
+
+
+#: The most NLP solves of the window search (:func:`best_first_windows`); beyond it the
+#: search hands over to the nearest sequences (:data:`DEFAULT_MAX_SEQUENCES` of them).
+MAX_SEARCH_SOLVES = 120
+#: Attempts of :func:`evplan.ocp.strategy.solve_with_starts` per node of the search (the
+#: warm start from the parent node and the first cold start).
+NODE_ATTEMPTS = 2
+#: The window searches :func:`optimize_lights` offers.
+SEARCHES = ("bound", "nearest")
+
+
+def _reachable(fixed, windows, travel) -> bool:
+    """Whether the lights with a window (``fixed[i]``: index into ``windows[i]``, or None)
+    can all be passed in them in order: the earliest passing times, pushed light by light
+    by the fastest travel between lights, stay within the windows (difference bounds
+    ``t_{i+1} − t_i ≥ travel_i``: this forward pass is exact)."""
+    earliest = -math.inf
+    for i, k in enumerate(fixed):
+        if i:
+            earliest += travel[i - 1]
+        if k is not None:
+            lo, hi = windows[i][k]
+            earliest = max(earliest, lo)
+            if earliest > hi:
+                return False
+    return True
+
+
+def best_first_windows(
+    nlp: TripNLP,
+    trip_time_s: float,
+    windows: list[list[tuple[float, float]]],
+    t_fast: np.ndarray,
+    root,
+    *,
+    max_solves: int = MAX_SEARCH_SOLVES,
+    progress: Callable[[str], None] | None = None,
+    rows: list | None = None,
+):
+    """Best-first branch and bound over the green windows; yields candidate optima.
+
+    A node fixes the window of some lights and leaves the others free: its NLP (the same
+    trip NLP, only the fixed lights' passing-time rows bounded) is a *relaxation* of every
+    window sequence below it, so its optimum is a lower bound on theirs. The root is the
+    lights-blind optimum ``root``. The open node with the lowest bound is taken next:
+
+    * if its optimum passes every free light inside one of that light's windows, it is
+      feasible for that sequence and no open node can do better: it is yielded, as
+      ``(solution, window index per light)``; the caller re-simulates it and either keeps
+      it or asks for the next;
+    * else the free light its optimum passes farthest from a window is branched on: one
+      child per window of that light that keeps the fixed lights reachable
+      (:func:`_reachable`), solved lazily (a child waits in the queue with its parent's
+      bound and is solved, warm-started from the parent, when it comes first).
+
+    So the search cannot miss the best sequence as a nearest-first cut can (up to the
+    local optimality of each NLP solve), and it solves few NLPs where the lights-blind
+    optimum passes most lights on green. ``rows`` (a list) receives one dict per NLP
+    solve. Stops (returns) when the queue is empty or after ``max_solves`` solves; then
+    ``rows[-1]["role"]`` is ``"stopped"`` when the cap ended it.
+    """
+    rows = [] if rows is None else rows
+    n = len(windows)
+    travel = np.diff(t_fast)
+    say = progress or (lambda _m: None)
+    tick = itertools.count()
+    # (bound, tie, fixed window per light, solution (solved) or the parent's, solved?)
+    heap = [  # the root: the lights-blind optimum, or (without one) solved first
+        (root.objective, next(tick), (None,) * n, root, True)
+        if root is not None
+        else (-math.inf, next(tick), (None,) * n, None, False)
+    ]
+    solves = 0
+    while heap:
+        bound, _, fixed, sol, solved = heapq.heappop(heap)
+        if not solved:
+            if solves >= max_solves:
+                rows.append({"role": "stopped"})
+                return
+            solves += 1
+            w = [
+                windows[i][k] if k is not None else (-math.inf, math.inf)
+                for i, k in enumerate(fixed)
+            ]
+            say(f"window search, solve {solves}: " + _fixed_text(w))
+            # warm from the parent, then one cold start: a node that neither solves is
+            # left out (counted in the method's words), so one hard node costs seconds
+            child, _ = solve_with_starts(
+                nlp, trip_time_s, warm=sol, windows=w, max_attempts=NODE_ATTEMPTS
+            )
+            rows.append(_search_row(w, child, "relaxation"))
+            if child.success:
+                heapq.heappush(heap, (child.objective, next(tick), fixed, child, True))
+            continue
+        t_pass = sol.time_s[nlp.crossing_samples]
+        full, worst, branch = list(fixed), 0.0, None
+        for i, k in enumerate(fixed):
+            if k is not None:
+                continue
+            inside = [j for j, (lo, hi) in enumerate(windows[i]) if lo <= t_pass[i] <= hi]
+            if inside:
+                full[i] = inside[0]
+                continue
+            gap = min((_distance_to(wi, t_pass[i]) for wi in windows[i]), default=math.inf)
+            if gap > worst:
+                worst, branch = gap, i
+        if branch is None:
+            yield sol, tuple(full)
+            continue
+        for k in range(len(windows[branch])):
+            child_fixed = (*fixed[:branch], k, *fixed[branch + 1 :])
+            if _reachable(child_fixed, windows, travel):
+                heapq.heappush(heap, (bound, next(tick), child_fixed, sol, False))
+
+
+def _fixed_text(w) -> str:
+    return ", ".join("free" if math.isinf(a) else f"{a:.0f}-{b:.0f} s" for a, b in w)
+
+
+def _search_row(windows, sol, role: str) -> dict:
+    """One row of ``windows.csv`` for an NLP solve of the search (no re-simulation)."""
+    row = {
+        f"window_{i + 1}_s": "free" if math.isinf(a) else f"{a:.2f}-{b:.2f}"
+        for i, (a, b) in enumerate(windows)
+    }
+    row.update(
+        {
+            "role": role,
+            "success": bool(sol.success),
+            "status": sol.status,
+            "predicted_soc_drop": sol.predicted_soc_drop if sol.success else math.nan,
+            "soc_drop": math.nan,
+            "iterations": sol.iterations,
+            "solve_time_s": sol.solve_time_s,
+        }
+    )
+    return row
+
+
+def _bound_search(
+    vehicle,
+    trip,
+    nlp,
+    route,
+    trip_time_s,
+    comfort,
+    margin_s,
+    grade_fn,
+    rule,
+    root,
+    rows,
+    progress,
+):
+    """:func:`best_first_windows` from the lights-blind optimum ``root``; each optimum it
+    yields is solved with its windows (warm: no iterations to speak of), polished and
+    re-simulated, and the first that passes every light on green is the plan. Returns the
+    plan (None when the search ended without one), its windows, the method in words and
+    the number of feasible sequences."""
+    windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
+    seqs, cut = window_sequences([list(w) for w in windows], t_fast)  # only to count them
+    n_all = len(seqs)
+    of = f"more than {MAX_PARTIAL_SEQUENCES}" if cut else f"{n_all}"
+    if not n_all:
+        return None, (), "none solved: no green window sequence fits", 0
+    for sol, full in best_first_windows(
+        nlp, trip_time_s, windows, t_fast, root, progress=progress, rows=rows
+    ):
+        w = [windows[i][k] for i, k in enumerate(full)]
+        res, _, _ = solve_trip(
+            vehicle,
+            trip,
+            mode="route",
+            comfort=comfort,
+            nlp=nlp,
+            grade_fn=grade_fn,
+            warm=sol,
+            windows=w,
+            progress=progress,
+            baseline=rule,
+        )
+        ok = res.success and _passes_on_green(res, route.lights)
+        rows.append(_sequence_row(w, res, ok) | {"role": "optimum" if ok else "rejected"})
+        if ok:
+            relaxed = [r for r in rows if r.get("role") == "relaxation"]
+            failed = sum(1 for r in relaxed if not r["success"])
+            method = (
+                f"best-first branch and bound over the green windows: {len(relaxed)} relaxed "
+                f"NLP solves proved this the best of {of} feasible window sequences"
+            )
+            if failed:
+                method += (
+                    f" (but {failed} of them found no solution and were left out, as if infeasible)"
+                )
+            return res, tuple(w), method, n_all
+    solves = sum(1 for r in rows if r.get("role") == "relaxation")
+    stopped = bool(rows) and rows[-1].get("role") == "stopped"
+    if stopped:
+        rows.pop()
+    why = f"stopped at {solves} NLP solves" if stopped else "found no plan"
+    return None, (), f"the branch and bound over the green windows {why}", n_all
 
 
 def _choose_sequences(route, trip_time_s, comfort, margin_s, max_sequences, t_star):

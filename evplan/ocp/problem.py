@@ -20,6 +20,7 @@ tolerance: the discretisation cannot be exploited. See ``docs/ocp_formulation.md
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,6 +39,7 @@ from evplan.ocp.transcription import (
 )
 from evplan.ocp.trip import Comfort, Phase, Trip
 from evplan.units import kw_to_w, w_to_kw
+from evplan.validate import number
 
 
 @dataclass
@@ -81,14 +83,33 @@ BAND_LEAD_S = 120.0
 THERMAL_BOUNDS_C = {"cabin_temp_c": (-60.0, 80.0)}
 
 
-def start_state(vehicle: Vehicle) -> dict[str, float]:
+def start_state(vehicle: Vehicle, given: dict[str, float] | None = None) -> dict[str, float]:
     """The model state at the start of a trip: the start SOC, the battery at rest, a
-    thermal model's start temperatures (:func:`evplan.model.params.thermal_start`)."""
+    thermal model's start temperatures (:func:`evplan.model.params.thermal_start`); the
+    states in ``given`` (by name) replace those, each checked against its bounds."""
     out = dict.fromkeys(state_names(vehicle), 0.0)
     out["soc"] = vehicle.battery.initial_soc
     if vehicle.thermal:
         out["cabin_temp_c"], out["pack_temp_c"] = thermal_start(vehicle)
+    for name, value in (given or {}).items():
+        if name not in out:
+            raise InputError(
+                f"{vehicle.name} has no state {name!r}; its states are {', '.join(out)}",
+                source="initial_state",
+            )
+        lo, hi = _state_bounds(vehicle, name)
+        out[name] = number(value, name, lo=lo, hi=hi)
     return out
+
+
+def _state_bounds(vehicle: Vehicle, name: str) -> tuple[float, float]:
+    """The bounds a plan keeps state ``name`` within."""
+    if name == "soc":
+        return vehicle.battery.min_soc, vehicle.battery.max_soc
+    if name == "pack_temp_c":
+        bt = vehicle.battery_thermal
+        return bt.min_temp_c, bt.max_temp_c
+    return THERMAL_BOUNDS_C.get(name, (-1e3, 1e3))
 
 
 #: NLP solvers the planner offers.
@@ -188,8 +209,8 @@ class TripNLP:
         self.vehicle, self.trip, self.comfort, self.kind = vehicle, trip, comfort, objective
         self.solver_name = solver
         self.p = vehicle.parameter_vector()
-        self.soc0 = vehicle.battery.initial_soc
-        self.start = start_state(vehicle)
+        self.start = start_state(vehicle, trip.initial_state)
+        self.soc0 = self.start["soc"]
         self._build_args = (vehicle, trip, comfort, objective, solver)
         self.hvac_control = comfort.cabin_band_k is not None
         if self.hvac_control and not vehicle.thermal:
@@ -238,7 +259,8 @@ class TripNLP:
         phases, self._layout = [], []
         if trip.initial_dwell_s > 0:
             smp.dwell(trip.initial_dwell_s, trip.initial_dwell_intervals, 0.0)
-        at_rest = True  # the trip starts at rest
+        at_rest = trip.initial_speed_mps == 0  # the trip starts at rest, or under way
+        smp.V_c[0] = trip.initial_speed_mps
         for ph in trip.phases:
             m = ph.n_intervals
             first = len(smp.H_i)
@@ -346,7 +368,13 @@ class TripNLP:
         k = np.arange(n)
         prev = np.maximum(k - 1, 0)
         first = k > 0
-        tr.stage_input("v_prev", np.where(first, V_i[prev], -1), np.where(first, V_c[prev], 0.0))
+        # before the first interval: a trip under way carries its acceleration into the
+        # jerk bound (a previous interval of 1 s); at rest, the jerk there is not bounded
+        trip = self.trip
+        v_before = trip.initial_speed_mps - trip.initial_acceleration_mps2 * 1.0
+        tr.stage_input(
+            "v_prev", np.where(first, V_i[prev], -1), np.where(first, V_c[prev], v_before)
+        )
         tr.stage_input("v", V_i[k], V_c[k])
         tr.stage_input("v_next", V_i[k + 1], V_c[k + 1])
         tr.stage_input("h_prev", np.where(first, H_i[prev], -1), np.where(first, H_c[prev], 1.0))
@@ -378,9 +406,11 @@ class TripNLP:
         """The passing time of each crossing (a phase ending at speed): one row each, its
         bounds the green window chosen for it (unbounded until given to :meth:`solve`)."""
         out = []
+        self.crossing_samples = []  # the sample at each crossing (index into time_s)
         for first, m, _, ph in phases:
             if not ph.end_at_rest:
                 end = first + m
+                self.crossing_samples.append(end)
                 hv = H_i[:end][H_i[:end] >= 0]
                 fixed = float(H_c[:end][H_i[:end] < 0].sum())
                 out.append(tr.x_row(hv, -np.inf, np.inf, b=fixed))
@@ -543,8 +573,9 @@ class TripNLP:
                 )
             for r, (lo, hi) in zip(self.crossing_rows, windows, strict=True):
                 # IPOPT relaxes bounds by ~1e-8 relative: tighten so the result holds them
-                lbg[r] = lo + 1e-7 * max(1.0, abs(lo))
-                ubg[r] = hi - 1e-7 * max(1.0, abs(hi))
+                # (an infinite bound: a crossing left free)
+                lbg[r] = lo + 1e-7 * max(1.0, abs(lo)) if math.isfinite(lo) else -np.inf
+                ubg[r] = hi - 1e-7 * max(1.0, abs(hi)) if math.isfinite(hi) else np.inf
         if trip_time_limit_s is not None:
             if not self.free_timing:
                 raise InputError("this problem has a fixed schedule; the trip time cannot change")

@@ -54,27 +54,46 @@ def smooth_grade(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
 
 
 def trip_from_route(
-    route: Route, trip_time_s: float, *, spacing_m: float = 15.0
+    route: Route,
+    trip_time_s: float,
+    *,
+    spacing_m: float = 15.0,
+    start_m: float = 0.0,
+    min_intervals: int = 20,
+    **start,
 ) -> tuple[Trip, ca.Function]:
     """Phases of a route and the numeric grade function.
 
     One phase per leg between stop signs and lights: a leg ends at rest at a stop sign
     (then dwells) and at speed at a light (its passing time is one of ``Trip.crossings``,
     windowed by :func:`evplan.ocp.lights.optimize_lights`). Without windows the lights are
-    ignored.
+    ignored. Each leg has one interval per ``spacing_m``, at least ``min_intervals``.
+
+    ``start_m`` and ``start`` (``initial_speed_mps``, ``initial_acceleration_mps2``,
+    ``initial_state``: see :class:`evplan.ocp.trip.Trip`): the rest of the route from a
+    vehicle under way at ``start_m`` (the stop signs and lights behind it left out).
     """
     if not trip_time_s > 0:
         raise InputError(f"trip_time_s must be positive, got {trip_time_s}", source="trip_time_s")
+    if not 0.0 <= start_m < route.length_m:
+        raise InputError(
+            f"must be in [0, {route.length_m:g}) m (the route's length), got {start_m!r}",
+            source="start_m",
+        )
     # phase ends: stop signs (at rest, then dwell), lights (passed at speed), the end
     ends = sorted(
-        [(x, True, dw, "") for x, dw in route.stops]
-        + [(lt.position_m, False, 0.0, lt.label()) for lt in route.lights]
+        [(x, True, dw, "") for x, dw in route.stops if x > start_m]
+        + [
+            (lt.position_m, False, 0.0, lt.label())
+            for lt in route.lights
+            if lt.position_m > start_m
+        ]
         + [(route.length_m, True, 0.0, "")]
     )
-    phases, start = [], 0.0
+    phases, start_at = [], start_m
     for x, at_rest, dwell, _ in ends:
-        dist = x - start
-        n = int(np.clip(round(dist / spacing_m), 20, 400))
+        dist = x - start_at
+        n = int(np.clip(round(dist / spacing_m), min_intervals, 400))
         phases.append(
             Phase(
                 distance_m=dist,
@@ -82,26 +101,35 @@ def trip_from_route(
                 duration_s=None,
                 dwell_s=dwell,
                 dwell_intervals=1 if dwell > 0 else 0,
-                start_m=start,
+                start_m=start_at,
                 speed_limit_mps=functools.partial(smooth_limit, route),
                 grade=functools.partial(smooth_grade, route),
                 end_at_rest=at_rest,
             )
         )
-        start = x
+        start_at = x
     trip = Trip(
         phases=phases,
         name=route.name,
         trip_time_limit_s=float(trip_time_s),
         position_dependent=True,
-        net_elevation_change_m=route.net_elevation_change_m,
+        net_elevation_change_m=_rise_m(route, start_m),
         max_abs_grade=route.max_abs_grade,
         crossings=tuple(label for _, at_rest, _, label in ends if not at_rest),
         posted_limit_mps=route.limit_at,
+        **start,
     )
     s = ca.SX.sym("s")
     grade_fn = ca.Function("route_grade", [s], [smooth_grade(route, s)])
     return trip, grade_fn
+
+
+def _rise_m(route: Route, start_m: float) -> float:
+    """Elevation at the route's end minus at ``start_m`` [m]."""
+    if not route.elevation_m:
+        return 0.0
+    d, e = route.elevation_distance_m, route.elevation_m
+    return float(e[-1] - np.interp(start_m, d, e))
 
 
 def optimize_route(

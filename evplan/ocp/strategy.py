@@ -384,6 +384,7 @@ def solve_with_starts(
     progress: Callable[[str], None] | None = None,
     windows: list[tuple[float, float]] | None = None,
     soc_floor: float | None = None,
+    max_attempts: int | None = None,
 ) -> tuple[Solution, str]:
     """Solve ``nlp`` with the start strategy that converges, and say which start it was.
 
@@ -401,8 +402,9 @@ def solve_with_starts(
     A planned cabin warm-up skips attempt 2 and begins with the adaptive filter attempt.
 
     Every attempt but the last is capped at :data:`FIRST_ATTEMPT_MAX_ITER` iterations, so
-    a start that stalls costs seconds. The returned solution counts the iterations and the
-    solve time of all attempts.
+    a start that stalls costs seconds. ``max_attempts``: stop after that many of the
+    attempts above (the warm start counts as one; default all). The returned solution
+    counts the iterations and the solve time of all attempts.
     """
     attempts: list[Solution] = []
 
@@ -455,6 +457,10 @@ def solve_with_starts(
     ]
     if nlp.hvac_control and nlp.comfort.cabin_warmup_s > 0:
         order = [order[2], order[1], order[3]]
+    if max_attempts is not None:
+        order = order[: max(max_attempts - len(attempts), 0)]
+        if not order:
+            return done(sol, "the previous solution (warm start, primal and dual)")
     for mu, line_search, max_iter in order:
         how = f"IPOPT {mu} barrier, {line_search} line search"
         sol = run(x0=x0, mu=mu, line_search=line_search, max_iter=max_iter)

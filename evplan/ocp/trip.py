@@ -11,6 +11,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from evplan.errors import InputError
 from evplan.validate import MAX_TRIP_TIME_S, number
 
 
@@ -103,6 +104,33 @@ class Trip:
     #: the speed limit the user asked for, a number or a function of position [m/s] (the
     #: posted limit of a route; the NLP's smooth limit never exceeds it); None: no check
     posted_limit_mps: float | Callable | None = None
+    #: the speed [m/s] and acceleration [m/s²] at the start (a trip re-planned under way:
+    #: the first phase starts at speed, and the jerk bound holds from its first interval)
+    initial_speed_mps: float = 0.0
+    initial_acceleration_mps2: float = 0.0
+    #: the model state at the start by name (``soc``, polarisation voltages [V], a thermal
+    #: model's ``cabin_temp_c``, ``pack_temp_c`` [°C]); the names left out, and None: the
+    #: vehicle's start state (:func:`evplan.ocp.problem.start_state`)
+    initial_state: dict[str, float] | None = None
+
+    def __post_init__(self) -> None:
+        number(self.initial_speed_mps, "initial_speed_mps", lo=0.0, hi=100.0, unit="m/s")
+        number(
+            self.initial_acceleration_mps2,
+            "initial_acceleration_mps2",
+            lo=-10.0,
+            hi=10.0,
+            unit="m/s²",
+        )
+        if self.initial_speed_mps > 0 and self.initial_dwell_s > 0:
+            raise InputError(
+                "a trip that starts at speed cannot start with a dwell", source="initial_dwell_s"
+            )
+        if self.initial_speed_mps == 0 and self.initial_acceleration_mps2 < 0:
+            raise InputError(
+                "a trip that starts at rest cannot start braking",
+                source="initial_acceleration_mps2",
+            )
 
     def stops(self) -> list[tuple[float, float]]:
         """``(position_m, dwell_s)`` of every phase end at rest before the trip's end."""

@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
+import pandas as pd
 from matplotlib.figure import Figure
 
 from evplan.reports import figures as F
@@ -152,7 +153,7 @@ def lights_summary_page(res: LightsResult) -> Figure:
         title=f"Eco-driving through traffic lights: {res.route.name}, {res.vehicle.name}, "
         f"trip-time limit {res.trip_time_limit_s:.0f} s",
     )
-    gs = fig.add_gridspec(3, 1, height_ratios=[1.1, 0.8, 1.3])
+    gs = fig.add_gridspec(3, 1, height_ratios=[0.75, 0.8, 1.65])
     s = res.summary()
     vers = software_versions()
     head = [
@@ -212,27 +213,52 @@ def lights_summary_page(res: LightsResult) -> Figure:
     if res.success and len(cand):
         best = int(cand["soc_drop"].idxmin())
     rows = []
-    for i, r in cand.head(16).iterrows():
+    for i, r in _shown(cand, best, SHOWN_ROWS).iterrows():
         mark = " ◀ chosen" if i == best else ""
+        relaxed = r.get("role") == "relaxation"
+        if not r["success"]:
+            drop = f"failed: {r['status']}"
+        elif relaxed:  # a node of the branch and bound: its NLP optimum, a lower bound
+            drop = f"≥ {r['predicted_soc_drop'] * 100:.4f} (bound)"
+        else:
+            drop = f"{r['soc_drop'] * 100:.4f}{mark}"
         rows.append(
             [
                 *[str(r[c]) for c in wcols],
-                f"{r['soc_drop'] * 100:.4f}{mark}" if r["success"] else f"failed: {r['status']}",
+                drop,
                 f"{int(r['iterations'])}",
                 f"{r['solve_time_s']:.2f}",
             ]
         )
     if rows:
         names = [lt.label() for lt in res.route.lights]
+        searched = "role" in cand and (cand["role"] == "relaxation").any()
+        what = (
+            f"NLP solves of the window search ({len(cand)}; {res.n_sequences} feasible "
+            "sequences; 'free': that light not bounded"
+            if searched
+            else f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
+        )
         F.draw_table(
             fig.add_subplot(gs[2]),
             rows,
             [f"{n}: pass in [s]" for n in names] + ["SOC drop [%-pt]", "iterations", "solve [s]"],
             fontsize=F.NOTE_PT,
-            title=f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
-            + (", first 16 shown)" if len(cand) > 16 else ")"),
+            title=what
+            + (f", {len(rows)} shown with the chosen)" if len(cand) > SHOWN_ROWS else ")"),
         )
     return fig
+
+
+#: Rows of the window table on the first page (the chosen one always among them).
+SHOWN_ROWS = 12
+
+
+def _shown(cand, best, n: int):
+    """The first ``n`` rows of ``cand``, the chosen row ``best`` always among them."""
+    if len(cand) <= n or best is None or best < n:
+        return cand.head(n)
+    return pd.concat([cand.head(n - 1), cand.loc[[best]]])
 
 
 def _against(s: dict, name: str, what: str, stops: int) -> str:
