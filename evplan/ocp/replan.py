@@ -53,10 +53,11 @@ from evplan.model.simulate import SimulationResult, simulate, weather
 from evplan.ocp.audit import AT_REST_MPS, TOLERANCES, audit_route_drive
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
-from evplan.ocp.problem import start_state
+from evplan.ocp.problem import TripNLP, start_state
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
 from evplan.ocp.stage import Road, layout_of, stage_function
+from evplan.ocp.strategy import solve_with_starts
 from evplan.ocp.transcription import (
     HORIZON_SETTINGS,
     Transcription,
@@ -72,6 +73,20 @@ from evplan.validate import number
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
 TERMINAL_WEIGHT_PER_MPS = 0.05
+
+#: The lag behind (or lead on) the tracked plan beyond which the rest of the trip is
+#: re-solved [m] (measured: docs/ocp_formulation.md, "Re-solving the rest of the trip").
+DEFAULT_RESOLVE_LAG_M = 20.0
+#: Re-solves of the rest of a trip: one interval per this much road, at least
+#: :data:`RESOLVE_MIN_INTERVALS` per leg.
+RESOLVE_SPACING_M = 25.0
+RESOLVE_MIN_INTERVALS = 8
+#: No re-solve within this far of the next stop sign, light or the end [m] (the leg left
+#: is too short to plan), nor this soon after the previous one [s].
+RESOLVE_MIN_LEG_M = 30.0
+RESOLVE_COOLDOWN_S = 5.0
+#: The figures recorded per re-solve.
+_RESOLVE_COLUMNS = ("time_at_s", "position_m", "lag_m", "success", "iterations", "time_s")
 
 
 @dataclass(frozen=True)
@@ -466,6 +481,11 @@ class ReplanResult(PlanResult):
     build_time_s: float
     #: the rules the closed loop breaks, one line each (a failure)
     violations: tuple[str, ...] = ()
+    #: one row per re-solve of the rest of the trip (:func:`resolve_rest`): when, where,
+    #: the lag that asked for it [m], success, iterations and time, build included [s]
+    resolves: pd.DataFrame | None = None
+    #: the lag that asks for a re-solve [m] (None: never re-solved)
+    resolve_lag_m: float | None = None
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
@@ -515,6 +535,8 @@ class ReplanResult(PlanResult):
             if self.simulation is not None and lights
             else None
         )
+        rs = self.resolves
+        has_rs = rs is not None and len(rs) > 0
         s = {
             "success": self.success,
             "message": self.message,
@@ -539,6 +561,11 @@ class ReplanResult(PlanResult):
             "solve_time_p95_s": float(np.percentile(t, 95)) if t.size else None,
             "iterations_median": float(np.median(tr["iterations"])) if t.size else None,
             "build_time_s": self.build_time_s,
+            "resolve_lag_m": self.resolve_lag_m,
+            "resolves": 0 if rs is None else len(rs),
+            "resolves_succeeded": 0 if rs is None else int(rs["success"].sum()),
+            "resolve_time_median_s": float(rs["time_s"].median()) if has_rs else None,
+            "resolve_time_max_s": float(rs["time_s"].max()) if has_rs else None,
             "lights_passed_on_green": bool(cross["green"].all()) if cross is not None else None,
             "max_terminal_slack_m": float(tr["terminal_slack_m"].max()) if t.size else None,
             "depleted": self.simulation.summary["depleted"] if self.simulation else None,
@@ -621,6 +648,7 @@ def replan(
     ambient_temp_c: float | None = None,
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
+    resolve_lag_m: float | None = DEFAULT_RESOLVE_LAG_M,
 ) -> ReplanResult:
     """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
 
@@ -642,6 +670,12 @@ def replan(
         A thermal vehicle's ambient and start temperatures [°C]: the temperatures are
         states of the plan, the horizon and the plant; the thermostat drives the HVAC
         (a cabin band, the heating as a decision, is not offered in the closed loop).
+    resolve_lag_m : float or None
+        When the vehicle is this far behind or ahead of the plan it tracks, or a light
+        it has still to pass changes its timing, the rest of the trip is re-solved from
+        the measured state (:func:`resolve_rest`) and the loop tracks that plan from
+        then on [m]; None: never (the horizon alone rejoins the first plan). The default
+        is the measured one (docs/ocp_formulation.md, "Re-solving the rest of the trip").
 
     Returns
     -------
@@ -681,16 +715,14 @@ def replan(
             arrived=False,
             build_time_s=0.0,
         )
+    if resolve_lag_m is not None:
+        number(resolve_lag_m, "resolve_lag_m", lo=0.0, lo_open=True, unit="m")
     nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
-    prof = plan.as_cycle()
-    pt, pd_, pv = prof.time_s, prof.distance_m, prof.speed_mps
+    ref = _Reference.of_plan(plan, route)
 
     def reference(t):
-        if t >= pt[-1]:
-            return route.length_m, 0.0
-        return float(np.interp(t, pt, pd_)), float(np.interp(t, pt, pv))
+        return ref.at(t, route.length_m)
 
-    passing = crossings(prof, route.lights)["passing_time_s"].to_numpy() if route.lights else []
     v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
     plant = _Plant(vehicle, nlp.grade_fn, disturbances, step_s)
     rows, held, since = [], None, 0
@@ -698,8 +730,28 @@ def replan(
     # vehicle has stood there, then the end of its dwell)
     stop_until = {x: math.inf for x, _ in route.stops}
     dwell = dict(route.stops)
+    resolves: list[dict] = []
+    last_try = -math.inf
     while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
-        windows = _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort)
+        windows = _light_windows(route, disturbances, plant, ref.passing, margin_s, v_top, comfort)
+        resolved = None
+        if (
+            resolve_lag_m is not None
+            and plant.t - last_try >= RESOLVE_COOLDOWN_S
+            and _resolve_pays(ref, plant, route, disturbances, stop_until, resolve_lag_m)
+        ):
+            last_try = plant.t
+            new_ref, resolved = resolve_rest(
+                vehicle, route, trip_time_s, plant.state(), windows, comfort
+            )
+            resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
+            resolves.append(resolved)
+            if new_ref is not None:
+                ref = dataclasses.replace(new_ref, passing=_merge(ref.passing, new_ref.passing))
+                windows = _light_windows(
+                    route, disturbances, plant, ref.passing, margin_s, v_top, comfort
+                )
+        pt, pd_ = ref.time_s, ref.position_m
         for x in stop_until:
             at_rest = plant.v < AT_REST_MPS and abs(plant.s - x) < STOP_TOLERANCE_M
             if at_rest and math.isinf(stop_until[x]):
@@ -741,6 +793,8 @@ def replan(
         rows.append({**plant.row(), "plan_position_m": reference(plant.t)[0]})
         rows[-1]["command_mps"] = plant.advance(plan_v, comfort, route.length_m)
         rows[-1].update({k: sol[k] for k in _SOLVE_COLUMNS})
+        rows[-1]["resolve_time_s"] = resolved["time_s"] if resolved else 0.0
+        rows[-1]["resolved"] = bool(resolved and resolved["success"])
         if len(rows) % 30 == 0:
             ms = s_to_ms(sol["solve_time_s"])
             where = f"{plant.s:.0f} of {route.length_m:.0f} m"
@@ -780,6 +834,8 @@ def replan(
         plant_soc_drop=vehicle.battery.initial_soc - plant.soc,
         arrived=arrived,
         build_time_s=nlp.build_time_s,
+        resolves=pd.DataFrame(resolves, columns=list(_RESOLVE_COLUMNS)),
+        resolve_lag_m=resolve_lag_m,
     )
 
 
@@ -788,6 +844,121 @@ STOP_TOLERANCE_M = TOLERANCES["position_m"]
 
 #: The replan figures recorded per step of the closed loop.
 _SOLVE_COLUMNS = ("solve_time_s", "iterations", "success", "status", "terminal_slack_m")
+
+
+@dataclass(frozen=True)
+class _Reference:
+    """The plan the loop tracks: its samples (absolute time, position, speed) and the
+    passing time of every light of the route (those behind kept from earlier plans)."""
+
+    time_s: np.ndarray
+    position_m: np.ndarray
+    speed_mps: np.ndarray
+    passing: np.ndarray
+    #: the signal plans the plan was made with (a change asks for a re-solve)
+    made_at_s: float = 0.0
+
+    @classmethod
+    def of_plan(cls, plan: OcpResult, route: Route) -> _Reference:
+        prof = plan.as_cycle()
+        passing = (
+            crossings(prof, route.lights)["passing_time_s"].to_numpy()
+            if route.lights
+            else np.zeros(0)
+        )
+        return cls(prof.time_s, prof.distance_m, prof.speed_mps, passing)
+
+    def at(self, t: float, length_m: float) -> tuple[float, float]:
+        """Position [m] and speed [m/s] of the plan at time ``t`` (at rest at the end)."""
+        if t >= self.time_s[-1]:
+            return length_m, 0.0
+        return (
+            float(np.interp(t, self.time_s, self.position_m)),
+            float(np.interp(t, self.time_s, self.speed_mps)),
+        )
+
+
+def _merge(old: np.ndarray, new: np.ndarray) -> np.ndarray:
+    """Passing times: ``new`` for the last ``new.size`` lights, ``old`` for the rest."""
+    out = np.array(old, dtype=float)
+    if new.size:
+        out[out.size - new.size :] = new
+    return out
+
+
+def resolve_rest(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    state: dict,
+    windows: list[tuple[TrafficLight, float, float]],
+    comfort: Comfort = DEFAULT_COMFORT,
+) -> tuple[_Reference | None, dict]:
+    """The least-SOC rest of a trip from a measured state, as the plan to track.
+
+    The trip NLP of the route from ``state["position_m"]`` on (:func:`trip_from_route`
+    with the measured speed, acceleration and model state; one interval per
+    :data:`RESOLVE_SPACING_M`), the rest of ``trip_time_s`` as its limit and the lights
+    ahead bounded to ``windows`` (absolute times, as :func:`_light_windows` gives them),
+    built and solved from the route's guess (two attempts of
+    :func:`evplan.ocp.strategy.solve_with_starts`). Returns the plan (None when the solve
+    fails: the loop keeps the one it had) and the figures of the solve, build included.
+    """
+    t0 = time.perf_counter()
+    t_now, s_now = state["time_s"], state["position_m"]
+    v_now = max(state["speed_mps"], 0.0)
+    a_now = float(np.clip(state["acceleration_mps2"], -10.0, 10.0))
+    if v_now == 0.0:
+        a_now = max(a_now, 0.0)
+    trip, _ = trip_from_route(
+        route,
+        trip_time_s - t_now,
+        start_m=s_now,
+        spacing_m=RESOLVE_SPACING_M,
+        min_intervals=RESOLVE_MIN_INTERVALS,
+        initial_speed_mps=v_now,
+        initial_acceleration_mps2=a_now,
+        initial_state=state["model"],
+    )
+    nlp = TripNLP(vehicle, trip, comfort)
+    w = [(lo - t_now, hi - t_now) for _, lo, hi in windows] or None
+    sol, _ = solve_with_starts(nlp, trip.trip_time_limit_s, windows=w, max_attempts=2)
+    figures = {
+        "time_at_s": t_now,
+        "position_m": s_now,
+        "success": bool(sol.success),
+        "iterations": sol.iterations,
+        "time_s": time.perf_counter() - t0,
+    }
+    if not sol.success:
+        return None, figures
+    t = t_now + sol.time_s
+    v = sol.speed_mps
+    s = s_now + np.r_[0.0, np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(sol.time_s))]
+    passing = t_now + sol.time_s[nlp.crossing_samples]
+    return _Reference(t, s, v, np.asarray(passing, float), made_at_s=t_now), figures
+
+
+def _resolve_pays(ref: _Reference, plant, route, disturbances, stop_until, lag_m) -> bool:
+    """Whether the loop re-solves the rest of the trip now: the vehicle is ``lag_m`` off
+    the plan's position, or a light it has still to pass changed its timing after the
+    plan was made; and there is a leg to plan (moving, not held at a stop sign, at least
+    :data:`RESOLVE_MIN_LEG_M` from the next stop sign, light and the end; the loop tries
+    at most once per :data:`RESOLVE_COOLDOWN_S`)."""
+    ends = [x for x, _ in route.stops] + [lt.position_m for lt in route.lights]
+    ahead = [x - plant.s for x in [*ends, route.length_m] if x > plant.s]
+    if not ahead or min(ahead) < RESOLVE_MIN_LEG_M or plant.v < AT_REST_MPS:
+        return False
+    if any(math.isfinite(u) and plant.t < u for u in stop_until.values()):
+        return False  # dwelling at a stop sign
+    off = abs(ref.at(plant.t, route.length_m)[0] - plant.s) > lag_m
+    shifted = any(
+        d.kind == "light"
+        and ref.made_at_s < d.start_s <= plant.t
+        and route.lights[d.light - 1].position_m > plant.s
+        for d in disturbances
+    )
+    return off or shifted
 
 
 def _check_replan(route, horizon_s, step_s, disturbances, comfort):
@@ -849,12 +1020,24 @@ class _Plant:
         # the states after the SOC: polarisation voltages [V], a thermal model's cabin and
         # pack temperatures [°C], from the start state
         start = start_state(vehicle)
-        self.pol = np.array([start[s] for s in state_names(vehicle)[1:]])
+        self.state_names = state_names(vehicle)
+        self.pol = np.array([start[s] for s in self.state_names[1:]])
         self.times, self.speeds = [0.0], [0.0]
         self.winds = [_wind_at(disturbances, 0.0)]  # at the samples
 
     def arrived(self, length_m: float) -> bool:
         return self.s >= length_m - 0.05 and self.v < 0.05
+
+    def state(self) -> dict:
+        """The measured state: time, position, speed, acceleration and the model state
+        by name (for :func:`resolve_rest`)."""
+        return {
+            "time_s": self.t,
+            "position_m": self.s,
+            "speed_mps": self.v,
+            "acceleration_mps2": self.a,
+            "model": dict(zip(self.state_names, [self.soc, *self.pol], strict=True)),
+        }
 
     def row(self) -> dict:
         """The state at the step's start."""
