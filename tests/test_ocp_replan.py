@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 
+import numpy as np
 import pytest
 from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
+from evplan.driving.rules import on_road
 from evplan.errors import InputError
+from evplan.ocp.problem import TripNLP
 from evplan.ocp.replan import Disturbance, parse_disturbance, replan
+from evplan.ocp.road import trip_from_route
 from evplan.routes import crossings, load_route
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
@@ -141,3 +146,88 @@ def test_closed_loop_stands_at_every_stop_sign_for_its_dwell(route, limit, distu
     assert res.simulation.cycle.duration_s <= limit + 1e-6
     if not disturbances:
         assert abs(res.summary()["energy_gap_percent"]) < 5.0
+
+
+# ------------------------------------------------------------ re-solving the rest
+def test_trip_started_under_way_is_checked():
+    with pytest.raises(InputError, match="cannot start braking"):
+        trip_from_route(ROUTE, 200.0, start_m=100.0, initial_acceleration_mps2=-1.0)
+    with pytest.raises(InputError, match=r"must be in \[0, 3200\)"):
+        trip_from_route(ROUTE, 200.0, start_m=ROUTE.length_m)
+    trip, _ = trip_from_route(ROUTE, 200.0, start_m=1000.0, initial_speed_mps=10.0)
+    assert trip.phases[0].start_m == 1000.0 and len(trip.crossings) == 2  # two lights ahead
+    with pytest.raises(InputError, match="no state 'cabin_temp_c'"):
+        TripNLP(LEAF, dataclasses.replace(trip, initial_state={"cabin_temp_c": 20.0}))
+
+
+def test_rest_of_the_plan_from_its_own_state_is_its_own_tail():
+    """Bellman: re-solved from the plan's own state a third of the way, with the plan's
+    windows, the rest costs what the plan's tail costs (another grid: within 1 %) and
+    keeps the start: speed, acceleration (the jerk bound from the first interval), SOC."""
+    from evplan.ocp.lights import optimize_lights
+    from evplan.ocp.replan import _light_windows, _Plant, _Reference, resolve_rest
+
+    lights = optimize_lights(LEAF, ROUTE, 300.0, baselines=False)
+    plan = lights.optimum
+    ts = plan.simulation.timeseries
+    k = int(np.searchsorted(ts["time_s"], 100.0))
+    row = ts.iloc[k]
+    state = {
+        "time_s": float(row["time_s"]),
+        "position_m": float(row["distance_m"]),
+        "speed_mps": float(row["speed_mps"]),
+        "acceleration_mps2": float(row["acceleration_mps2"]),
+        "model": {"soc": float(row["soc"])},
+    }
+    plant = _Plant(LEAF, lambda s: 0.0, (), 1.0)
+    plant.t, plant.s, plant.v = state["time_s"], state["position_m"], state["speed_mps"]
+    ref = _Reference.of_plan(plan, ROUTE)
+    windows = _light_windows(ROUTE, (), plant, ref.passing, 1.0, 50 / 3.6, plan.comfort)
+    rest, figures = resolve_rest(LEAF, ROUTE, 300.0, state, windows)
+    assert figures["success"] and rest is not None
+    assert rest.speed_mps[0] == pytest.approx(state["speed_mps"], abs=1e-12)
+    assert rest.position_m[0] == state["position_m"] and rest.time_s[0] == state["time_s"]
+    tail = float(row["soc"]) - plan.simulation.summary["final_soc"]
+    cyc = evplan.DriveCycle(
+        name="rest", time_s=rest.time_s - rest.time_s[0], speed_mps=rest.speed_mps
+    )
+    _, grade_fn = trip_from_route(ROUTE, 300.0)
+    s0 = state["position_m"]
+    on = on_road(cyc, lambda d: np.asarray(grade_fn.map(d.size)(d.reshape(1, -1) + s0)))
+    sim = evplan.simulate(LEAF.replace(**{"battery.initial_soc": float(row["soc"])}), on)
+    assert sim.summary["soc_drop"] == pytest.approx(tail, rel=0.01)
+    assert rest.time_s[-1] <= 300.0 + 1e-6
+
+
+@pytest.mark.slow
+def test_resolving_after_a_hold_up_saves_energy_and_the_hindsight_bounds_it():
+    """Held behind a slow vehicle, re-solving the rest of the trip from the measured state
+    spends less than only rejoining the first plan; the hindsight optimum (the hold-up
+    known) lies between the plan and either closed loop."""
+    dist = [Disturbance("lead", 60, 100, 20 / 3.6)]
+    never = replan(LEAF, ROUTE, 300.0, disturbances=dist, resolve_lag_m=None)
+    resolved = replan(LEAF, ROUTE, 300.0, disturbances=dist, plan=never.plan)
+    assert never.success and resolved.success
+    assert never.summary()["resolves"] == 0 < resolved.summary()["resolves_succeeded"]
+    drop_never = never.simulation.summary["soc_drop"]
+    drop_resolved = resolved.simulation.summary["soc_drop"]
+    assert drop_resolved < 0.98 * drop_never
+    plan = never.plan.resimulated_soc_drop
+    for res in (never, resolved):
+        hs = res.hindsight
+        assert hs.success, hs.message
+        assert plan < hs.soc_drop <= res.simulation.summary["soc_drop"] * (1 + 1e-6)
+        assert res.cost_of_not_knowing_percent >= -1e-4
+        assert res.cost_of_disturbances_percent > 0
+
+
+@pytest.mark.slow
+def test_hindsight_knows_the_gust():
+    """A head-wind gust on an open road: no lag, so no re-solve; the hindsight optimum
+    (the gust known) spends less than the closed loop and more than the calm plan."""
+    res = replan(LEAF, ROUTE, 300.0, disturbances=[Disturbance("gust", 30, 90, 10.0)])
+    assert res.success and res.hindsight.success
+    assert res.plan.resimulated_soc_drop < res.hindsight.soc_drop
+    assert res.hindsight.soc_drop <= res.simulation.summary["soc_drop"]
+    # its re-simulation has the gust as wind
+    assert res.hindsight.simulation.timeseries["wind_speed_mps"].max() == pytest.approx(10.0)

@@ -60,6 +60,7 @@ from evplan.ocp.stage import Road, layout_of, stage_function
 from evplan.ocp.strategy import solve_with_starts
 from evplan.ocp.transcription import (
     HORIZON_SETTINGS,
+    SolverSettings,
     Transcription,
     dynamics_rows,
     vehicle_rows,
@@ -73,6 +74,9 @@ from evplan.validate import number
 #: Terminal slack weights: %-pt of SOC per metre behind the plan, per m/s off its speed.
 TERMINAL_WEIGHT_PER_M = 0.05
 TERMINAL_WEIGHT_PER_MPS = 0.05
+
+#: The most intervals of a horizon NLP (the hindsight optimum's grid is coarsened to it).
+MAX_HORIZON_INTERVALS = 2000
 
 #: The lag behind (or lead on) the tracked plan beyond which the rest of the trip is
 #: re-solved [m] (measured: docs/ocp_formulation.md, "Re-solving the rest of the trip").
@@ -240,10 +244,13 @@ class HorizonNLP:
         n_intervals: int = 30,
         step_s: float = 1.0,
         comfort: Comfort = DEFAULT_COMFORT,
+        wind_mps: np.ndarray | None = None,
+        settings: SolverSettings = HORIZON_SETTINGS,
     ):
-        if not (isinstance(n_intervals, int) and 2 <= n_intervals <= 2000):
+        if not (isinstance(n_intervals, int) and 2 <= n_intervals <= MAX_HORIZON_INTERVALS):
             raise InputError(
-                f"must be an integer in [2, 2000], got {n_intervals!r}", source="horizon"
+                f"must be an integer in [2, {MAX_HORIZON_INTERVALS}], got {n_intervals!r}",
+                source="horizon",
             )
         if not (isinstance(step_s, int | float) and 0.05 <= step_s <= 10):
             raise InputError(f"must be in [0.05, 10] s, got {step_s!r}", source="step_s")
@@ -255,6 +262,7 @@ class HorizonNLP:
         self.p = vehicle.parameter_vector()
         layout = layout_of(vehicle)
         self.pairs = len(layout.states)
+        self.blocks_states = layout.states  # the model's states after the SOC, in order
         tr = Transcription(layout, N)
         v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
         # layout: v_{-1..N} | s_0..N | soc_0..N | e_s, e_v | each further state _0..N
@@ -272,6 +280,8 @@ class HorizonNLP:
         tr.stage_input("h", -1, h)
         tr.stage_input("q", S[k])
         tr.stage_input("q_next", S[k + 1])
+        if wind_mps is not None:  # known head wind per interval (the hindsight optimum)
+            tr.stage_input("wind_mps", -1, np.asarray(wind_mps, float))
         for st, cols in X.items():
             tr.stage_input(st, cols[k])
             tr.stage_input(f"{st}_next", cols[k + 1])
@@ -307,7 +317,7 @@ class HorizonNLP:
             speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
         stage, _ = stage_function(vehicle, road)
-        self.nlp = tr.build(stage, self.p.size, HORIZON_SETTINGS, progress=False)
+        self.nlp = tr.build(stage, self.p.size, settings, progress=False)
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.lbg, self.ubg = (
             self.nlp.lbx,
@@ -332,6 +342,11 @@ class HorizonNLP:
         arrival_s: float = math.inf,
         polarization_v: tuple[float, ...] = (),
         holds: list[tuple[float, float]] = (),
+        reached: list[tuple[float, float]] = (),
+        caps: list[tuple[float, float, float]] = (),
+        x0: np.ndarray | None = None,
+        mu: str = "monotone",
+        line_search: str = "filter",
     ) -> dict:
         """One replan from the measured state.
 
@@ -349,7 +364,11 @@ class HorizonNLP:
         passed: the green phase to pass it in. The positions are bounded at the samples
         (before the light up to the first sample at or after ``onset + step``, past it
         from the last sample before ``end − step``), so the crossing, somewhere between
-        two samples, is inside the green phase.
+        two samples, is inside the green phase;
+        ``reached``: ``(position_m, from_s)``: at or past the position at every sample
+        from ``from_s`` on; ``caps``: ``(from_s, to_s, speed_mps)``: at most that speed
+        at the samples in ``(from_s, to_s]`` (both known only to the hindsight optimum);
+        ``x0``: the primal start (default: the previous plan one step on).
         """
         N, h = self.n, self.h
         lbx, ubx = self.lbx.copy(), self.ubx.copy()
@@ -383,6 +402,12 @@ class HorizonNLP:
         for x, until in holds:
             held = (t_k <= until + 1e-9) & (np.arange(N + 1) > 0)  # at rest there at until
             hi_s[held] = np.minimum(hi_s[held], x)
+        for x, since in reached:
+            lo_s[t_k >= since - 1e-9] = np.maximum(lo_s[t_k >= since - 1e-9], x)
+        v_hi = ubx[self.iv + 1 : self.iv + N + 2]
+        for a, b, cap in caps:
+            on = (t_k > a + 1e-9) & (t_k <= b + 1e-9) & (np.arange(N + 1) > 0)
+            v_hi[on] = np.minimum(v_hi[on], cap)
         lo_s[0] = hi_s[0] = position_m
         lo_s[:] = np.minimum(lo_s, hi_s)  # an infeasible pair is left to the slack/solver
         k_end = N if t_k[-1] <= arrival_s else int(np.argmax(t_k >= arrival_s - 1e-9))
@@ -391,7 +416,10 @@ class HorizonNLP:
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
         r = self.terminal_row0 + 3 * k_end
         lbg[r], ubg[r + 1], lbg[r + 2] = s_ref, v_ref, v_ref
-        x0 = self._shifted_start(lbx, ubx, v0, position_m, soc, polarization_v)
+        if x0 is None:
+            x0 = self._shifted_start(lbx, ubx, v0, position_m, soc, polarization_v)
+        else:
+            x0 = np.clip(x0, lbx, ubx)
         last = self._last
         raw = self.nlp.run(
             self.p,
@@ -401,6 +429,8 @@ class HorizonNLP:
             lbg=lbg,
             ubg=ubg,
             duals=(last["lam_g"], last["lam_x"]) if last is not None else None,
+            mu=mu,
+            line_search=line_search,
         )
         x = raw.x
         out = {
@@ -450,6 +480,202 @@ class HorizonNLP:
         return np.clip(x, lbx, ubx)
 
 
+#: The hindsight optimum: one solve of the whole trip, cold (from the closed loop); the
+#: penalty line search first, then the filter (see :func:`evplan.ocp.strategy.solve_with_starts`).
+HINDSIGHT_SETTINGS = SolverSettings(tol=1e-8, acceptable_tol=1e-6, max_iter=400, warm_mu_init=1e-4)
+HINDSIGHT_ATTEMPTS = (("adaptive", "penalty"), ("monotone", "filter"))
+
+
+@dataclass(frozen=True)
+class Hindsight:
+    """The least-SOC drive of a route knowing every disturbance in advance.
+
+    Attributes
+    ----------
+    success : bool
+        Solved, arrived and the re-simulated drive keeps every rule (``violations``).
+    simulation : SimulationResult or None
+        :func:`evplan.simulate` of the drive (with the gusts as wind).
+    soc_drop : float
+        Its re-simulated SOC drop [-] (nan on failure).
+    """
+
+    success: bool
+    status: str
+    message: str
+    simulation: SimulationResult | None
+    soc_drop: float
+    iterations: int
+    solve_time_s: float
+    step_s: float
+    violations: tuple[str, ...] = ()
+
+
+def hindsight_optimum(
+    vehicle: Vehicle,
+    route: Route,
+    trip_time_s: float,
+    disturbances,
+    closed_loop: SimulationResult,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+    step_s: float = 1.0,
+) -> Hindsight:
+    """The whole trip solved once, knowing the disturbances a closed loop met.
+
+    The horizon NLP (:class:`HorizonNLP`, the same stage and rules) over the whole trip
+    on a fixed grid of ``step_s`` (coarsened to :data:`MAX_HORIZON_INTERVALS` intervals),
+    from rest at the start to rest at the end by ``trip_time_s``, with the gusts as the
+    head wind of every interval, a slower vehicle ahead as a cap on the speed while it is
+    there, and the signal plans as they turned out. The combinatorial choices are the
+    closed loop's (``closed_loop``): each light is passed in the green phase the loop
+    passed it in, and the vehicle stands at each stop sign when the loop did. So it is an
+    upper bound on the best drive with full knowledge (another window or stop time may
+    do better) and the energy the loop spends above it is what not knowing cost it.
+    Started from the closed loop's own samples.
+    """
+    t0 = time.perf_counter()
+    n = math.floor(trip_time_s / step_s + 1e-9)
+    h = step_s
+    if n > MAX_HORIZON_INTERVALS:
+        n, h = MAX_HORIZON_INTERVALS, trip_time_s / MAX_HORIZON_INTERVALS
+    t_k = h * np.arange(n + 1)
+    wind = np.array([_wind_at(disturbances, t) for t in t_k])
+    nlp = HorizonNLP(
+        vehicle,
+        route,
+        n_intervals=n,
+        step_s=h,
+        comfort=comfort,
+        wind_mps=0.5 * (wind[1:] + wind[:-1]),
+        settings=HINDSIGHT_SETTINGS,
+    )
+    final = dataclasses.replace(route, lights=_known_lights(route, disturbances, math.inf))
+    cyc = closed_loop.cycle
+    windows = []
+    if final.lights:
+        passing = crossings(cyc, final.lights)["passing_time_s"].to_numpy()
+        for lt, tp in zip(final.lights, passing, strict=True):
+            lo, hi = lt.green_at(tp)
+            windows.append((lt, lo + margin_s, hi - margin_s))
+    holds, reached, caps = [], [], []
+    for x, dwell in route.stops:  # at rest there for the dwell, from when the loop got there
+        there = (np.abs(cyc.distance_m - x) < STOP_TOLERANCE_M) & (cyc.speed_mps < AT_REST_MPS)
+        if there.any():
+            t_arr = h * math.ceil(float(cyc.time_s[there].min()) / h - 1e-9)
+            t_end = t_arr + h * math.ceil(dwell / h - 1e-9)
+            holds.append((x, t_end))
+            reached.append((x - 0.5 * STOP_TOLERANCE_M, t_arr))
+            caps.append((t_arr - 0.5 * h, t_end, 0.0))
+    for d in disturbances:  # a slower vehicle ahead: at most its speed, from when the loop
+        if d.kind != "lead":  # got down to it (the loop brakes to it at the comfort bound)
+            continue
+        slow = (cyc.time_s > d.start_s) & (cyc.time_s <= d.end_s) & (cyc.speed_mps <= d.value)
+        if slow.any():
+            caps.append((float(cyc.time_s[slow].min()) - 0.5 * h, d.end_s, d.value))
+    ts = closed_loop.timeseries
+    tl = ts["time_s"].to_numpy()
+
+    def loop_at(col, default):
+        return np.interp(t_k, tl, ts[col].to_numpy()) if col in ts else np.full(n + 1, default)
+
+    v = np.interp(t_k, tl, cyc.speed_mps)
+    start = start_state(vehicle)
+    further = [  # the loop's own states where its time series has them
+        loop_at(st if st in ts or nlp.pairs > 1 else "polarization_voltage_v", start[st])
+        for st in nlp.blocks_states
+    ]
+    x0 = np.r_[
+        v[0],
+        v,
+        np.interp(t_k, tl, cyc.distance_m),
+        loop_at("soc", start["soc"]),
+        0.0,
+        0.0,
+        *further,
+    ]
+    iterations = 0
+    for mu, line_search in HINDSIGHT_ATTEMPTS:
+        sol = nlp.solve(
+            t_s=0.0,
+            position_m=0.0,
+            speed_mps=0.0,
+            acceleration_mps2=0.0,
+            soc=start["soc"],
+            reference=lambda _t: (route.length_m, 0.0),
+            windows=windows,
+            polarization_v=tuple(start[st] for st in nlp.blocks_states),
+            holds=holds,
+            reached=reached,
+            caps=caps,
+            x0=x0,
+            mu=mu,
+            line_search=line_search,
+        )
+        iterations += sol["iterations"]
+        if sol["success"]:
+            break
+    sol["iterations"] = iterations
+    dt = time.perf_counter() - t0
+    reached_end = sol["terminal_slack_m"] < TOLERANCES["position_m"]
+    if not (sol["success"] and reached_end):
+        why = sol["status"] if not sol["success"] else "it does not reach the end in time"
+        return Hindsight(
+            False,
+            sol["status"],
+            f"no hindsight optimum: {why}",
+            None,
+            math.nan,
+            sol["iterations"],
+            dt,
+            h,
+        )
+    speeds = np.maximum(sol["speed_mps"], 0.0)
+    drive = DriveCycle(
+        name=f"{route.name}_hindsight",
+        time_s=t_k,
+        speed_mps=np.where(speeds < 1e-7, 0.0, speeds),
+        provenance=f"evplan hindsight optimum on {route.name} (disturbances known)",
+    )
+    sim = simulate(vehicle, on_road(drive, nlp.grade_fn).replace(wind_speed_mps=wind))
+    led = _led(disturbances, h)
+    violations = tuple(
+        audit_route_drive(
+            sim,
+            final,
+            trip_time_limit_s=trip_time_s,
+            margin_s=margin_s,
+            comfort=comfort,
+            exempt=led,
+        )
+    )
+    ok = not violations
+    return Hindsight(
+        ok,
+        sol["status"],
+        "" if ok else "the hindsight optimum breaks: " + "; ".join(violations),
+        sim,
+        sim.summary["soc_drop"],
+        sol["iterations"],
+        dt,
+        h,
+        violations,
+    )
+
+
+def _led(disturbances, step_s: float):
+    """The times a slower vehicle ahead sets the speed (the driver brakes as it must:
+    exempt from the comfort bounds)."""
+    leads = [(d.start_s, d.end_s + step_s) for d in disturbances if d.kind == "lead"]
+
+    def led(t):
+        t = np.asarray(t)
+        return np.any([(t > a) & (t <= b) for a, b in leads], axis=0) if leads else t < 0
+
+    return led
+
+
 @dataclass(frozen=True, eq=False)
 class ReplanResult(PlanResult):
     """A closed-loop receding-horizon run.
@@ -486,6 +712,8 @@ class ReplanResult(PlanResult):
     resolves: pd.DataFrame | None = None
     #: the lag that asks for a re-solve [m] (None: never re-solved)
     resolve_lag_m: float | None = None
+    #: the whole trip solved knowing the disturbances (:func:`hindsight_optimum`)
+    hindsight: Hindsight | None = None
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
@@ -526,6 +754,25 @@ class ReplanResult(PlanResult):
         ref = self.plan.resimulated_soc_drop
         return 100 * (self.simulation.summary["soc_drop"] - ref) / ref
 
+    @property
+    def cost_of_not_knowing_percent(self) -> float:
+        """(closed-loop − hindsight) SOC drop / hindsight SOC drop [%]: what not knowing
+        the disturbances in advance cost (nan without a hindsight optimum)."""
+        hs = self.hindsight
+        if not (self.success and hs is not None and hs.success):
+            return math.nan
+        return 100 * (self.simulation.summary["soc_drop"] - hs.soc_drop) / hs.soc_drop
+
+    @property
+    def cost_of_disturbances_percent(self) -> float:
+        """(hindsight − plan) SOC drop / plan SOC drop [%]: what the disturbances cost
+        even a driver who knew them."""
+        hs = self.hindsight
+        if not (self.plan.success and hs is not None and hs.success):
+            return math.nan
+        ref = self.plan.resimulated_soc_drop
+        return 100 * (hs.soc_drop - ref) / ref
+
     def summary(self) -> dict:
         tr = self.trace
         t = tr["solve_time_s"].to_numpy()
@@ -535,7 +782,7 @@ class ReplanResult(PlanResult):
             if self.simulation is not None and lights
             else None
         )
-        rs = self.resolves
+        rs, hs = self.resolves, self.hindsight
         has_rs = rs is not None and len(rs) > 0
         s = {
             "success": self.success,
@@ -566,6 +813,11 @@ class ReplanResult(PlanResult):
             "resolves_succeeded": 0 if rs is None else int(rs["success"].sum()),
             "resolve_time_median_s": float(rs["time_s"].median()) if has_rs else None,
             "resolve_time_max_s": float(rs["time_s"].max()) if has_rs else None,
+            "hindsight_success": hs.success if hs is not None else None,
+            "hindsight_soc_drop": hs.soc_drop if hs is not None and hs.success else None,
+            "hindsight_message": hs.message if hs is not None else None,
+            "cost_of_not_knowing_percent": self.cost_of_not_knowing_percent,
+            "cost_of_disturbances_percent": self.cost_of_disturbances_percent,
             "lights_passed_on_green": bool(cross["green"].all()) if cross is not None else None,
             "max_terminal_slack_m": float(tr["terminal_slack_m"].max()) if t.size else None,
             "depleted": self.simulation.summary["depleted"] if self.simulation else None,
@@ -595,6 +847,15 @@ class ReplanResult(PlanResult):
                 f"  closed loop {s['soc_drop'] * 100:.4f} %-pt in {s['duration_s']:.0f} s; plan "
                 f"{s['plan_soc_drop'] * 100:.4f} %-pt in {s['plan_duration_s']:.0f} s; energy "
                 f"gap {s['energy_gap_percent']:+.2f} %"
+            )
+        hs = self.hindsight
+        if self.success and hs is not None:
+            lines.append(
+                f"  hindsight optimum (the disturbances known): {hs.soc_drop * 100:.4f} %-pt; "
+                f"not knowing cost {self.cost_of_not_knowing_percent:+.2f} %, the "
+                f"disturbances {self.cost_of_disturbances_percent:+.2f} %"
+                if hs.success
+                else f"  {hs.message}"
             )
         if s["solve_time_median_s"] is not None:
             lines.append(
@@ -649,6 +910,7 @@ def replan(
     cabin_start_c: float | None = None,
     pack_start_c: float | None = None,
     resolve_lag_m: float | None = DEFAULT_RESOLVE_LAG_M,
+    hindsight: bool = True,
 ) -> ReplanResult:
     """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
 
@@ -676,6 +938,10 @@ def replan(
         the measured state (:func:`resolve_rest`) and the loop tracks that plan from
         then on [m]; None: never (the horizon alone rejoins the first plan). The default
         is the measured one (docs/ocp_formulation.md, "Re-solving the rest of the trip").
+    hindsight : bool
+        With disturbances, also solve the whole trip knowing them
+        (:func:`hindsight_optimum`), to tell what not knowing them cost from what they
+        cost at all.
 
     Returns
     -------
@@ -804,12 +1070,7 @@ def replan(
     violations: tuple[str, ...] = ()
     if sim is not None:  # the closed loop against every rule of the route
         final = dataclasses.replace(route, lights=_known_lights(route, disturbances, math.inf))
-        leads = [(d.start_s, d.end_s + step_s) for d in disturbances if d.kind == "lead"]
-
-        def led(t):  # a slower vehicle ahead sets the speed: the driver brakes as it must
-            t = np.asarray(t)
-            return np.any([(t > a) & (t <= b) for a, b in leads], axis=0) if leads else t < 0
-
+        led = _led(disturbances, step_s)
         violations = tuple(
             audit_route_drive(
                 sim,
@@ -820,7 +1081,21 @@ def replan(
                 exempt=led,
             )
         )
+    hindsight_result = None
+    if hindsight and disturbances and sim is not None and not violations:
+        say("hindsight optimum (the disturbances known)")
+        hindsight_result = hindsight_optimum(
+            vehicle,
+            route,
+            trip_time_s,
+            disturbances,
+            sim,
+            comfort=comfort,
+            margin_s=margin_s,
+            step_s=step_s,
+        )
     return ReplanResult(
+        hindsight=hindsight_result,
         route=route,
         vehicle=vehicle,
         trip_time_limit_s=float(trip_time_s),
@@ -942,13 +1217,14 @@ def resolve_rest(
 def _resolve_pays(ref: _Reference, plant, route, disturbances, stop_until, lag_m) -> bool:
     """Whether the loop re-solves the rest of the trip now: the vehicle is ``lag_m`` off
     the plan's position, or a light it has still to pass changed its timing after the
-    plan was made; and there is a leg to plan (moving, not held at a stop sign, at least
+    plan was made; and there is a leg to plan and the vehicle follows its commands
+    (moving, not held up by a slower vehicle on the last step, not at a stop sign, at least
     :data:`RESOLVE_MIN_LEG_M` from the next stop sign, light and the end; the loop tries
     at most once per :data:`RESOLVE_COOLDOWN_S`)."""
     ends = [x for x, _ in route.stops] + [lt.position_m for lt in route.lights]
     ahead = [x - plant.s for x in [*ends, route.length_m] if x > plant.s]
-    if not ahead or min(ahead) < RESOLVE_MIN_LEG_M or plant.v < AT_REST_MPS:
-        return False
+    if not ahead or min(ahead) < RESOLVE_MIN_LEG_M or plant.v < AT_REST_MPS or plant.held:
+        return False  # nothing to plan, or held up (a plan now would not be followed)
     if any(math.isfinite(u) and plant.t < u for u in stop_until.values()):
         return False  # dwelling at a stop sign
     off = abs(ref.at(plant.t, route.length_m)[0] - plant.s) > lag_m
@@ -1023,6 +1299,7 @@ class _Plant:
         self.state_names = state_names(vehicle)
         self.pol = np.array([start[s] for s in self.state_names[1:]])
         self.times, self.speeds = [0.0], [0.0]
+        self.held = False
         self.winds = [_wind_at(disturbances, 0.0)]  # at the samples
 
     def arrived(self, length_m: float) -> bool:
@@ -1055,9 +1332,11 @@ class _Plant:
         slower vehicle ahead and by the end of the route; returns the command [m/s]."""
         h, v, t = self.h, self.v, self.t
         v_cmd = max(plan_v if plan_v is not None else v - comfort.max_deceleration_mps2 * h, 0)
+        wanted = v_cmd
         for d in self.disturbances:
             if d.kind == "lead" and d.active(t):
                 v_cmd = min(v_cmd, max(d.value, v - comfort.max_deceleration_mps2 * h))
+        self.held = v_cmd < wanted - 1e-9  # held up: the plant did not follow the command
         v_cmd = min(v_cmd, max(2 * (length_m - self.s) / h - v, 0.0))  # not past the end
         # the wind at the samples, its interval mean on the interval (as evplan.simulate)
         wind = 0.5 * (_wind_at(self.disturbances, t) + _wind_at(self.disturbances, t + h))
@@ -1087,4 +1366,14 @@ class _Plant:
         return on_road(cyc, self.grade_fn).replace(wind_speed_mps=np.asarray(self.winds))
 
 
-__all__ = ["Disturbance", "HorizonNLP", "ReplanResult", "full_plan", "parse_disturbance", "replan"]
+__all__ = [
+    "Disturbance",
+    "Hindsight",
+    "HorizonNLP",
+    "ReplanResult",
+    "full_plan",
+    "hindsight_optimum",
+    "parse_disturbance",
+    "replan",
+    "resolve_rest",
+]

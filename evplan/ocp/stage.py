@@ -9,7 +9,9 @@ call of the ``stage`` Function ``y_k = stage(z_k, p)``. Its inputs ``z_k`` are n
 * ``soc, soc_next`` and, per further state of the model (the polarisation voltages of an
   RC battery), ``<state>, <state>_next``: the model state at samples ``k`` and ``k + 1``;
 * ``q, q_next``: the position along the trip [m] on position-dependent trips (routes,
-  graded cycles), else the grade [-].
+  graded cycles), else the grade [-];
+* ``wind_mps``: the head wind on the interval [m/s] (a constant, zero unless the NLP
+  knows the wind: the hindsight optimum of a closed loop with gusts).
 
 Its outputs are :data:`STAGE_OUTPUTS`; every constraint and the objective of the NLPs is
 linear in them (:mod:`evplan.ocp.transcription`). The physics is the catalogue's ``step``
@@ -37,7 +39,18 @@ from evplan.units import kw_to_w
 _OUT = {n: i for i, n in enumerate(POWER_FLOW_OUTPUTS)}
 
 #: The inputs every stage has, in order (the model states follow as pairs).
-BASE_INPUTS = ("v_prev", "v", "v_next", "h_prev", "h", "soc", "soc_next", "q", "q_next")
+BASE_INPUTS = (
+    "v_prev",
+    "v",
+    "v_next",
+    "h_prev",
+    "h",
+    "soc",
+    "soc_next",
+    "q",
+    "q_next",
+    "wind_mps",
+)
 
 
 @dataclass(frozen=True)
@@ -156,7 +169,7 @@ def stage_function(
     # the decision in kW (scaled like the speeds); its previous interval's value only
     # enters the smoothing term
     controls = [kw_to_w(at["hvac_cabin_heat_kw"])] if hvac_control else []
-    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), 0, hn, p, *controls)
+    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), at["wind_mps"], hn, p, *controls)
     out = st[1:].__getitem__
     residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}
     y = {

@@ -33,6 +33,7 @@ DRIVES = {
     "stop_at_red": ("rule driver: at the limit, stops at red", F.COLORS["baseline"]),
     "lights_blind": ("lights-blind optimum, stopping at red", "#9467bd"),
     "closed_loop": ("receding-horizon closed loop", "#e377c2"),
+    "hindsight": ("hindsight optimum (disturbances known)", "#17becf"),
     "plan": ("full-horizon plan", F.COLORS["optimal"]),
 }
 
@@ -327,6 +328,28 @@ def replan_summary_page(res) -> Figure:
             f"{s_to_ms(s['solve_time_max_s']):.1f} ms; {s['iterations_median']:.0f} IPOPT "
             "iterations (median)",
         ]
+        if res.resolve_lag_m is not None:
+            rs = (
+                f"{s['resolves']} re-solves ({s['resolves_succeeded']} succeeded), "
+                f"median {s_to_ms(s['resolve_time_median_s']):.0f} ms, max "
+                f"{s_to_ms(s['resolve_time_max_s']):.0f} ms, build included"
+                if s["resolves"]
+                else "none was needed"
+            )
+            lines.append(
+                f"Rest of the trip re-solved from the measured state when {res.resolve_lag_m:g} m "
+                f"off the tracked plan or a light ahead changed its timing: {rs}."
+            )
+        hs = res.hindsight
+        if hs is not None:
+            lines.append(
+                f"Hindsight optimum (the disturbances known; the loop's green phases and stop "
+                f"times kept): {hs.soc_drop * 100:.4f} %-pt. Not knowing cost "
+                f"{res.cost_of_not_knowing_percent:+.2f} %; the disturbances cost "
+                f"{res.cost_of_disturbances_percent:+.2f} % over the plan."
+                if hs.success
+                else f"Hindsight optimum: {hs.message}."
+            )
         if s["lights_passed_on_green"] is not None:
             lines.append(
                 "Every light passed on green."
@@ -349,12 +372,23 @@ def replan_summary_page(res) -> Figure:
         color=F.COLORS["power"],
         label="failed replan",
     )
+    if "resolve_time_s" in tr:
+        rs = tr[tr["resolve_time_s"] > 0]
+        if len(rs):
+            ax.plot(
+                rs["time_s"],
+                s_to_ms(rs["resolve_time_s"]),
+                "o",
+                ms=3,
+                color=F.COLORS["soc"],
+                label="re-solve of the rest of the trip",
+            )
     ax.axhline(100, color="k", ls="--", lw=0.8)
     ax.annotate("100 ms goal", (0, 100), xytext=(3, 3), textcoords="offset points", fontsize=8)
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Solve time per replan [ms]")
     ax.grid(True, lw=0.3)
-    if len(bad):
+    if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=8)
     ax2 = fig.add_subplot(gs[1, 1])
     ax2.hist(s_to_ms(tr["solve_time_s"]), bins=40, color=F.COLORS["speed"])
@@ -374,6 +408,8 @@ def replan_drive_page(res) -> Figure:
     runs = [("plan", plan)]
     if res.simulation is not None:
         runs.append(("closed_loop", res.simulation.timeseries))
+    if res.hindsight is not None and res.hindsight.success:
+        runs.append(("hindsight", res.hindsight.simulation.timeseries))
     t_max = max(float(r["time_s"].iloc[-1]) for _, r in runs) * 1.03
     if res.route.lights:  # as known at the end: timing shifts applied
         signal_bands(ax1, res.final_route, t_max)
