@@ -1,9 +1,12 @@
 """Traffic lights and receding-horizon replanning: the figures of the lights issue.
 
-Run: ``python benchmarks/bench_lights.py`` (about a minute). Wall times on this machine.
+Run: ``python benchmarks/bench_lights.py`` (about four minutes). Wall times on this machine.
 
-* three_lights at several trip times: window sequences (feasible / solved), the chosen
-  windows against exhaustive enumeration, total time, savings against both baselines;
+* three_lights and red-wave routes (4 and 6 lights) at several trip times: the branch and
+  bound's NLP solves and time against solving every feasible sequence (up to 200), the
+  same plan or not, savings against both baselines;
+* re-solving the rest of three_lights from states along its plan (build included), and
+  the closed loop with and without re-solves against the hindsight optimum;
 * the replanning loop (30-s horizon at 1-s steps): per-replan solve time (median of the
   run, 95th percentile, max; median over 3 runs), energy gap against the full-horizon
   optimum, undisturbed and disturbed.
@@ -19,32 +22,103 @@ import numpy as np
 import evplan
 from evplan.ocp import optimize_lights
 from evplan.ocp.replan import Disturbance, replan
-from evplan.routes import load_route
+from evplan.routes import load_route, read_route_text
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 ROUTE = load_route("three_lights")
 
 
+def red_wave(n_lights: int, spacing_m: float = 500.0):
+    """Lights every 500 m whose green ends 2 s before a driver at the 50 km/h limit
+    arrives (the test suite's red wave)."""
+    v = 50 / 3.6
+    text = ["[route]", 'name = "red_wave"', f"length_m = {spacing_m * (n_lights + 1)}"]
+    text.append("default_speed_limit_kmh = 50.0")
+    for i in range(1, n_lights + 1):
+        off = spacing_m * i / v + v / 4 - 32.0
+        text += ["[[light]]", f"position_m = {spacing_m * i}", "green_s = 30.0"]
+        text += ["amber_s = 3.0", "red_s = 37.0", f"offset_s = {off:.1f}"]
+    return read_route_text("\n".join(text), "red_wave")
+
+
+def _pct(x) -> str:
+    return "n/a (breaks a rule)" if x is None else f"{x:5.1f}"
+
+
 def lights() -> None:
-    print("three_lights, nissan_leaf_30kwh: window choice (default: exhaustive up to 12)")
+    print("window choice: the branch and bound (default) against solving every sequence")
     print(
-        " T [s] | feasible | default picks = exhaustive | default s | exhaustive s | "
-        "saving vs rule / lights-blind [%] | stops rule / blind / optimum"
+        " route | T [s] | feasible | bound: NLP solves, s | every sequence: solved, s | "
+        "same plan | SOC drop bound / every [%-pt] | saving vs rule / lights-blind [%]"
     )
-    for T in (300.0, 400.0, 520.0, 600.0):
+    cases = [(ROUTE, T) for T in (300.0, 400.0, 520.0, 600.0)]
+    cases += [(red_wave(4), 460.0), (red_wave(6), 560.0), (red_wave(6), 650.0)]
+    for route, T in cases:
         t0 = time.perf_counter()
-        res = optimize_lights(LEAF, ROUTE, T)
+        res = optimize_lights(LEAF, route, T)
         t_def = time.perf_counter() - t0
         t0 = time.perf_counter()
-        every = optimize_lights(LEAF, ROUTE, T, max_sequences=10_000, baselines=False)
+        bound_only = optimize_lights(LEAF, route, T, baselines=False)
+        t_bound = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        every = optimize_lights(
+            LEAF, route, T, max_sequences=200, baselines=False, window_search="nearest"
+        )
         t_all = time.perf_counter() - t0
         s = res.summary()
-        same = res.windows == every.windows
+        same = bound_only.windows == every.windows
+        best_all = every.candidates["soc_drop"].min()
         print(
-            f" {T:5.0f} | {res.n_sequences:8d} | {same!s:>26} | {t_def:9.2f} | "
-            f"{t_all:12.2f} | {s['saving_vs_stop_at_red_percent']:6.1f} / "
-            f"{s['saving_vs_lights_blind_percent']:5.1f}{'':>21} | {res.rule_stops} / "
-            f"{res.blind_stops} / {s['optimal_red_light_stops']:.0f}"
+            f" {route.name}({len(route.lights)}) | {T:5.0f} | {res.n_sequences:8d} | "
+            f"{len(bound_only.candidates):3d}, {t_bound:6.2f} | {len(every.candidates):3d}, "
+            f"{t_all:6.2f} | {same!s:>5} | {bound_only.optimum.resimulated_soc_drop * 100:.5f}"
+            f" / {best_all * 100:.5f} | {_pct(s['saving_vs_stop_at_red_percent'])} / "
+            f"{_pct(s['saving_vs_lights_blind_percent'])} (whole call with baselines "
+            f"{t_def:.2f} s)"
+        )
+
+
+def resolving() -> None:
+    """Re-solving the rest of three_lights from states along its plan, and the closed
+    loop with and without re-solves against the hindsight optimum."""
+    from evplan.ocp.replan import _light_windows, _Plant, _Reference, resolve_rest
+
+    plan = optimize_lights(LEAF, ROUTE, 300.0, baselines=False).optimum
+    ts = plan.simulation.timeseries
+    ref = _Reference.of_plan(plan, ROUTE)
+    times = []
+    for t in np.linspace(20.0, 250.0, 12):
+        row = ts.iloc[int(np.searchsorted(ts["time_s"], t))]
+        plant = _Plant(LEAF, lambda s: 0.0, (), 1.0)
+        plant.t, plant.s, plant.v = row["time_s"], row["distance_m"], row["speed_mps"]
+        windows = _light_windows(ROUTE, (), plant, ref.passing, 1.0, 50 / 3.6, plan.comfort)
+        state = {
+            "time_s": float(row["time_s"]),
+            "position_m": float(row["distance_m"]),
+            "speed_mps": float(row["speed_mps"]),
+            "acceleration_mps2": float(row["acceleration_mps2"]),
+            "model": {"soc": float(row["soc"])},
+        }
+        _, fig = resolve_rest(LEAF, ROUTE, 300.0, state, windows)
+        times.append(fig["time_s"] * 1e3)
+    print(
+        "\nre-solving the rest of three_lights (300 s) from 12 states along its plan, "
+        f"build included: median {statistics.median(times):.0f} ms, max {max(times):.0f} ms"
+    )
+    print(" disturbance | closed loop, never re-solved | re-solved (20 m) | hindsight | plan")
+    for dist in (
+        [Disturbance("lead", 60, 100, 20 / 3.6)],
+        [Disturbance("light", 100, 100, 10.0, light=3)],
+        [Disturbance("gust", 30, 90, 10.0)],
+    ):
+        never = replan(LEAF, ROUTE, 300.0, disturbances=dist, plan=plan, resolve_lag_m=None)
+        again = replan(LEAF, ROUTE, 300.0, disturbances=dist, plan=plan)
+        a, b = never.simulation.summary["soc_drop"], again.simulation.summary["soc_drop"]
+        hs = again.hindsight.soc_drop if again.hindsight.success else float("nan")
+        print(
+            f" {dist[0].describe()} | {a * 100:.4f} | {b * 100:.4f} ({(b - a) / a * 100:+.1f} %, "
+            f"{again.summary()['resolves']} re-solves) | {hs * 100:.4f} | "
+            f"{plan.resimulated_soc_drop * 100:.4f}"
         )
 
 
@@ -78,4 +152,5 @@ def replanning() -> None:
 
 if __name__ == "__main__":
     lights()
+    resolving()
     replanning()

@@ -231,3 +231,23 @@ def test_hindsight_knows_the_gust():
     assert res.hindsight.soc_drop <= res.simulation.summary["soc_drop"]
     # its re-simulation has the gust as wind
     assert res.hindsight.simulation.timeseries["wind_speed_mps"].max() == pytest.approx(10.0)
+
+
+@pytest.mark.slow
+def test_thermal_vehicle_resolves_from_its_measured_temperatures():
+    """The Bolt's cabin and pack temperatures are states of the re-solve too: after the
+    hold-up it re-solves, and the hindsight optimum in the loop's trip time costs no more
+    than the loop (the HVAC draws while the clock runs)."""
+    bolt = evplan.load_vehicle("fastsim_chevrolet_bolt_ev_2020_thermal")
+    res = replan(
+        bolt,
+        ROUTE,
+        320.0,
+        disturbances=[Disturbance("lead", 60, 100, 20 / 3.6)],
+        ambient_temp_c=-5.0,
+    )
+    assert res.success and res.summary()["resolves_succeeded"] >= 1
+    hs = res.hindsight
+    assert hs.success, hs.message
+    assert hs.simulation.summary["duration_s"] <= res.simulation.summary["duration_s"] + 1e-9
+    assert hs.soc_drop <= res.simulation.summary["soc_drop"]

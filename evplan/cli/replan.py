@@ -20,7 +20,9 @@ def add_parsers(sub) -> None:
         help=HELP["replan"],
         description="Plan the whole route (through its traffic lights), then drive it in "
         "closed loop: every --step-s re-solve a --horizon-s horizon from the measured state "
-        "(terminal condition on the full plan), apply its first step to the plant, repeat. "
+        "(terminal condition on the full plan), apply its first step to the plant, repeat; "
+        "re-solve the rest of the trip when the vehicle falls off the plan; with disturbances, "
+        "compare against the hindsight optimum. "
         "Writes closed_loop.csv (state, command and solve time per step), timeseries.csv, "
         "summary.json and replan.pdf.",
     )
@@ -70,6 +72,23 @@ def add_parsers(sub) -> None:
         metavar="LIGHT,AT_S,SHIFT_S",
         help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (repeatable)",
     )
+    rp.add_argument(
+        "--resolve-lag-m",
+        type=common.number_type(lo=0.0, lo_open=True, hi=10000.0),
+        default=rdef["resolve_lag_m"],
+        help="re-solve the rest of the trip from the measured state when this far off the "
+        "tracked plan or when a light ahead changes its timing [m] (default: %(default)s)",
+    )
+    rp.add_argument(
+        "--no-resolve",
+        action="store_true",
+        help="never re-solve the rest of the trip (the horizon alone rejoins the first plan)",
+    )
+    rp.add_argument(
+        "--no-hindsight",
+        action="store_true",
+        help="skip the hindsight optimum (the whole trip solved knowing the disturbances)",
+    )
     common.add_ocp_options(rp)
     rp.set_defaults(func=run)
 
@@ -101,6 +120,8 @@ def run(args) -> int:
         comfort=common.comfort(args),
         **common.weather_arguments(args),
         margin_s=args.margin_s,
+        resolve_lag_m=None if args.no_resolve else args.resolve_lag_m,
+        hindsight=not args.no_hindsight,
         progress=common.say(args),
     )
     return common.deliver(out, res, ("replan.pdf", lambda p: write_replan_report(res, p)))

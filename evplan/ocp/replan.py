@@ -526,7 +526,9 @@ def hindsight_optimum(
 
     The horizon NLP (:class:`HorizonNLP`, the same stage and rules) over the whole trip
     on a fixed grid of ``step_s`` (coarsened to :data:`MAX_HORIZON_INTERVALS` intervals),
-    from rest at the start to rest at the end by ``trip_time_s``, with the gusts as the
+    from rest at the start to rest at the end in the closed loop's trip time (at most
+    ``trip_time_s``: the auxiliaries and the HVAC draw while the clock runs, so a longer
+    drive is not comparable), with the gusts as the
     head wind of every interval, a slower vehicle ahead as a cap on the speed while it is
     there, and the signal plans as they turned out. The combinatorial choices are the
     closed loop's (``closed_loop``): each light is passed in the green phase the loop
@@ -536,10 +538,15 @@ def hindsight_optimum(
     Started from the closed loop's own samples.
     """
     t0 = time.perf_counter()
-    n = math.floor(trip_time_s / step_s + 1e-9)
+    # the loop's own trip time: the auxiliaries and the HVAC draw while the clock runs, so
+    # a drive that lasts longer (standing at the end) is not comparable
+    duration = min(closed_loop.summary["duration_s"], trip_time_s)
+    n = math.ceil(duration / step_s - 1e-9)
     h = step_s
+    if n * h > trip_time_s + 1e-9:
+        n -= 1
     if n > MAX_HORIZON_INTERVALS:
-        n, h = MAX_HORIZON_INTERVALS, trip_time_s / MAX_HORIZON_INTERVALS
+        n, h = MAX_HORIZON_INTERVALS, duration / MAX_HORIZON_INTERVALS
     t_k = h * np.arange(n + 1)
     wind = np.array([_wind_at(disturbances, t) for t in t_k])
     nlp = HorizonNLP(
