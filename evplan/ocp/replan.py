@@ -315,6 +315,7 @@ class HorizonNLP:
             positional=True,
             grade=trip.phases[0].grade,
             speed_limit_mps=trip.phases[0].speed_limit_mps,
+            wind=wind_mps is not None,
         )
         stage, _ = stage_function(vehicle, road)
         self.nlp = tr.build(stage, self.p.size, settings, progress=False)

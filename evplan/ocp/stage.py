@@ -10,8 +10,8 @@ call of the ``stage`` Function ``y_k = stage(z_k, p)``. Its inputs ``z_k`` are n
   RC battery), ``<state>, <state>_next``: the model state at samples ``k`` and ``k + 1``;
 * ``q, q_next``: the position along the trip [m] on position-dependent trips (routes,
   graded cycles), else the grade [-];
-* ``wind_mps``: the head wind on the interval [m/s] (a constant, zero unless the NLP
-  knows the wind: the hindsight optimum of a closed loop with gusts).
+* ``wind_mps``: the head wind on the interval [m/s] (a constant; read only on a
+  :class:`Road` with ``wind``: the hindsight optimum of a closed loop with gusts).
 
 Its outputs are :data:`STAGE_OUTPUTS`; every constraint and the objective of the NLPs is
 linear in them (:mod:`evplan.ocp.transcription`). The physics is the catalogue's ``step``
@@ -140,6 +140,8 @@ class Road:
     positional: bool
     grade: float | Callable = 0.0
     speed_limit_mps: float | Callable = 40.0
+    #: the stage's ``wind_mps`` input is the head wind (else the wind is zero)
+    wind: bool = False
 
 
 def stage_function(
@@ -169,7 +171,10 @@ def stage_function(
     # the decision in kW (scaled like the speeds); its previous interval's value only
     # enters the smoothing term
     controls = [kw_to_w(at["hvac_cabin_heat_kw"])] if hvac_control else []
-    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), at["wind_mps"], hn, p, *controls)
+    # the head wind only where the NLP knows it: a literal zero otherwise, so that the
+    # expression graph (and so IPOPT's path, which round-off can move) stays as it was
+    wind = at["wind_mps"] if road.wind else 0
+    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), wind, hn, p, *controls)
     out = st[1:].__getitem__
     residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}
     y = {
