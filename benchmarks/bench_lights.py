@@ -83,7 +83,7 @@ def resolving() -> None:
     loop with and without re-solves against the hindsight optimum."""
     from evplan.ocp.replan import _light_windows, _Plant, _Reference, resolve_rest
 
-    plan = optimize_lights(LEAF, ROUTE, 300.0, baselines=False).optimum
+    plan = replan(LEAF, ROUTE, 300.0).plan
     ts = plan.simulation.timeseries
     ref = _Reference.of_plan(plan, ROUTE)
     times = []
@@ -123,7 +123,8 @@ def resolving() -> None:
 
 
 def replanning() -> None:
-    plan = optimize_lights(LEAF, ROUTE, 300.0, baselines=False).optimum
+    # the plan replan makes itself (half a step inside the loop's window margins)
+    plan = replan(LEAF, ROUTE, 300.0).plan
     cases = {
         "undisturbed": [],
         "gust + lead + light shift": [

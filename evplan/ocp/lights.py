@@ -87,6 +87,11 @@ def lights_blind_drive(
     """
     extra: dict[float, float] = {}
     by_pos = {lt.position_m: lt for lt in route.lights}
+    # dwells already tried at each red-light stop: the wait needed can flip between two
+    # values (a longer dwell changes the pace so that the stop is reached in another part
+    # of the red phase); a stop tried three times keeps the longest wait it needed and
+    # accepts waiting beyond the green onset (the driver leaves a little late)
+    tried: dict[float, list[float]] = {}
     res = None
     for _ in range(3 * len(route.lights) + 2):
         stops = tuple(sorted([*route.stops, *extra.items()]))
@@ -100,8 +105,12 @@ def lights_blind_drive(
         for x, dwell in list(extra.items()):  # wait from the arrival at rest to the green
             t_rest = times_at(cyc, x)[0]
             need = by_pos[x].next_green_s(t_rest) - t_rest
-            if not need <= dwell <= need + BLIND_WAIT_SLACK_S:  # leaves early, or waits long
-                extra[x], changed = need + 0.5 * BLIND_WAIT_SLACK_S, True
+            settled = len(tried.get(x, ())) >= BLIND_TRIES
+            if need <= dwell and (settled or dwell <= need + BLIND_WAIT_SLACK_S):
+                continue  # leaves at green (or, settled, a little after)
+            tried.setdefault(x, []).append(need)
+            wait = max(tried[x]) if len(tried[x]) >= BLIND_TRIES else need
+            extra[x], changed = wait + 0.5 * BLIND_WAIT_SLACK_S, True
         if changed:
             continue
         red = crossings(cyc, lights).query("~green")
@@ -116,6 +125,8 @@ def lights_blind_drive(
 #: The lights-blind driver waits at most this much beyond the green onset [s] (it leaves
 #: just after green: a departure exactly at the onset is round-off away from red).
 BLIND_WAIT_SLACK_S = 0.5
+#: Dwell updates of one red-light stop before it keeps the longest wait it needed.
+BLIND_TRIES = 3
 
 
 def _route_optimum(vehicle, route, trip_time_s, comfort, progress) -> OcpResult:

@@ -933,7 +933,10 @@ def replan(
     disturbances : sequence of Disturbance
         What the planner does not know in advance (see :class:`Disturbance`).
     plan : OcpResult, optional
-        The full-horizon plan to track (default: solved here, see :func:`full_plan`).
+        The full-horizon plan to track (default: solved here, see :func:`full_plan`,
+        with ``margin_s + step_s / 2`` inside every green window, so that the loop's
+        sampled window bounds stay inactive on it; a plan solved with ``margin_s`` itself
+        lies on them, and some replans may then fail and drive on the previous one).
     progress : callable, optional
         Called with a line about every 30 steps.
     ambient_temp_c, cabin_start_c, pack_start_c : float, optional
