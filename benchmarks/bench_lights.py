@@ -81,25 +81,12 @@ def lights() -> None:
 def resolving() -> None:
     """Re-solving the rest of three_lights from states along its plan, and the closed
     loop with and without re-solves against the hindsight optimum."""
-    from evplan.ocp.replan import _light_windows, _Plant, _Reference, resolve_rest
+    from evplan.ocp.replan import resolve_from_plan
 
     plan = replan(LEAF, ROUTE, 300.0).plan
-    ts = plan.simulation.timeseries
-    ref = _Reference.of_plan(plan, ROUTE)
     times = []
     for t in np.linspace(20.0, 250.0, 12):
-        row = ts.iloc[int(np.searchsorted(ts["time_s"], t))]
-        plant = _Plant(LEAF, lambda s: 0.0, (), 1.0)
-        plant.t, plant.s, plant.v = row["time_s"], row["distance_m"], row["speed_mps"]
-        windows = _light_windows(ROUTE, (), plant, ref.passing, 1.0, 50 / 3.6, plan.comfort)
-        state = {
-            "time_s": float(row["time_s"]),
-            "position_m": float(row["distance_m"]),
-            "speed_mps": float(row["speed_mps"]),
-            "acceleration_mps2": float(row["acceleration_mps2"]),
-            "model": {"soc": float(row["soc"])},
-        }
-        _, fig = resolve_rest(LEAF, ROUTE, 300.0, state, windows)
+        _, fig = resolve_from_plan(LEAF, ROUTE, plan, float(t), 300.0)
         times.append(fig["time_s"] * 1e3)
     print(
         "\nre-solving the rest of three_lights (300 s) from 12 states along its plan, "

@@ -165,25 +165,18 @@ def test_rest_of_the_plan_from_its_own_state_is_its_own_tail():
     windows, the rest costs what the plan's tail costs (another grid: within 1 %) and
     keeps the start: speed, acceleration (the jerk bound from the first interval), SOC."""
     from evplan.ocp.lights import optimize_lights
-    from evplan.ocp.replan import _light_windows, _Plant, _Reference, resolve_rest
+    from evplan.ocp.replan import resolve_from_plan
 
     lights = optimize_lights(LEAF, ROUTE, 300.0, baselines=False)
     plan = lights.optimum
     ts = plan.simulation.timeseries
-    k = int(np.searchsorted(ts["time_s"], 100.0))
-    row = ts.iloc[k]
+    row = ts.iloc[int(np.searchsorted(ts["time_s"], 100.0))]
     state = {
-        "time_s": float(row["time_s"]),
-        "position_m": float(row["distance_m"]),
-        "speed_mps": float(row["speed_mps"]),
-        "acceleration_mps2": float(row["acceleration_mps2"]),
-        "model": {"soc": float(row["soc"])},
+        "time_s": row["time_s"],
+        "position_m": row["distance_m"],
+        "speed_mps": row["speed_mps"],
     }
-    plant = _Plant(LEAF, lambda s: 0.0, (), 1.0)
-    plant.t, plant.s, plant.v = state["time_s"], state["position_m"], state["speed_mps"]
-    ref = _Reference.of_plan(plan, ROUTE)
-    windows = _light_windows(ROUTE, (), plant, ref.passing, 1.0, 50 / 3.6, plan.comfort)
-    rest, figures = resolve_rest(LEAF, ROUTE, 300.0, state, windows)
+    rest, figures = resolve_from_plan(LEAF, ROUTE, plan, 100.0, 300.0)
     assert figures["success"] and rest is not None
     assert rest.speed_mps[0] == pytest.approx(state["speed_mps"], abs=1e-12)
     assert rest.position_m[0] == state["position_m"] and rest.time_s[0] == state["time_s"]
@@ -197,6 +190,10 @@ def test_rest_of_the_plan_from_its_own_state_is_its_own_tail():
     sim = evplan.simulate(LEAF.replace(**{"battery.initial_soc": float(row["soc"])}), on)
     assert sim.summary["soc_drop"] == pytest.approx(tail, rel=0.01)
     assert rest.time_s[-1] <= 300.0 + 1e-6
+    # the jerk bound holds from the measured acceleration on
+    h1 = rest.time_s[1] - rest.time_s[0]
+    a1 = (rest.speed_mps[1] - rest.speed_mps[0]) / h1
+    assert abs(a1 - row["acceleration_mps2"]) / h1 <= 2.5 + 1e-6
 
 
 @pytest.mark.slow

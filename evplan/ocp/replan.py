@@ -995,7 +995,7 @@ def replan(
     if resolve_lag_m is not None:
         number(resolve_lag_m, "resolve_lag_m", lo=0.0, lo_open=True, unit="m")
     nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
-    ref = _Reference.of_plan(plan, route)
+    ref = TrackedPlan.of_plan(plan, route)
 
     def reference(t):
         return ref.at(t, route.length_m)
@@ -1133,9 +1133,10 @@ _SOLVE_COLUMNS = ("solve_time_s", "iterations", "success", "status", "terminal_s
 
 
 @dataclass(frozen=True)
-class _Reference:
-    """The plan the loop tracks: its samples (absolute time, position, speed) and the
-    passing time of every light of the route (those behind kept from earlier plans)."""
+class TrackedPlan:
+    """A plan the closed loop tracks: its samples (absolute time [s], position [m], speed
+    [m/s]) and the passing time of every light of the route [s] (for a re-solved rest,
+    those behind kept from earlier plans)."""
 
     time_s: np.ndarray
     position_m: np.ndarray
@@ -1145,7 +1146,7 @@ class _Reference:
     made_at_s: float = 0.0
 
     @classmethod
-    def of_plan(cls, plan: OcpResult, route: Route) -> _Reference:
+    def of_plan(cls, plan: OcpResult, route: Route) -> TrackedPlan:
         prof = plan.as_cycle()
         passing = (
             crossings(prof, route.lights)["passing_time_s"].to_numpy()
@@ -1179,7 +1180,7 @@ def resolve_rest(
     state: dict,
     windows: list[tuple[TrafficLight, float, float]],
     comfort: Comfort = DEFAULT_COMFORT,
-) -> tuple[_Reference | None, dict]:
+) -> tuple[TrackedPlan | None, dict]:
     """The least-SOC rest of a trip from a measured state, as the plan to track.
 
     The trip NLP of the route from ``state["position_m"]`` on (:func:`trip_from_route`
@@ -1222,10 +1223,43 @@ def resolve_rest(
     v = sol.speed_mps
     s = s_now + np.r_[0.0, np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(sol.time_s))]
     passing = t_now + sol.time_s[nlp.crossing_samples]
-    return _Reference(t, s, v, np.asarray(passing, float), made_at_s=t_now), figures
+    return TrackedPlan(t, s, v, np.asarray(passing, float), made_at_s=t_now), figures
 
 
-def _resolve_pays(ref: _Reference, plant, route, disturbances, stop_until, lag_m) -> bool:
+def resolve_from_plan(
+    vehicle: Vehicle,
+    route: Route,
+    plan: OcpResult,
+    at_s: float,
+    trip_time_s: float,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    margin_s: float = DEFAULT_MARGIN_S,
+) -> tuple[TrackedPlan | None, dict]:
+    """:func:`resolve_rest` from a plan's own (re-simulated) state at ``at_s``, with the
+    green windows the plan passes its lights in: the rest of the trip re-solved where
+    nothing went wrong (Bellman: it costs what the plan's tail costs)."""
+    ts = plan.simulation.timeseries
+    row = ts.iloc[int(np.searchsorted(ts["time_s"].to_numpy(), at_s))]
+    names = state_names(vehicle)
+    state = {
+        "time_s": float(row["time_s"]),
+        "position_m": float(row["distance_m"]),
+        "speed_mps": float(row["speed_mps"]),
+        "acceleration_mps2": float(row["acceleration_mps2"]),
+        "model": {"soc": float(row["soc"])}
+        | {n: float(row[n]) for n in names[1:] if n in ts.columns},
+    }
+    plant = _Plant(vehicle, lambda _s: 0.0, (), 1.0)
+    plant.t, plant.s, plant.v = state["time_s"], state["position_m"], state["speed_mps"]
+    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+    windows = _light_windows(
+        route, (), plant, TrackedPlan.of_plan(plan, route).passing, margin_s, v_top, comfort
+    )
+    return resolve_rest(vehicle, route, trip_time_s, state, windows, comfort)
+
+
+def _resolve_pays(ref: TrackedPlan, plant, route, disturbances, stop_until, lag_m) -> bool:
     """Whether the loop re-solves the rest of the trip now: the vehicle is ``lag_m`` off
     the plan's position, or a light it has still to pass changed its timing after the
     plan was made; and there is a leg to plan and the vehicle follows its commands
@@ -1382,9 +1416,11 @@ __all__ = [
     "Hindsight",
     "HorizonNLP",
     "ReplanResult",
+    "TrackedPlan",
     "full_plan",
     "hindsight_optimum",
     "parse_disturbance",
     "replan",
+    "resolve_from_plan",
     "resolve_rest",
 ]
