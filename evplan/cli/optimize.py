@@ -90,6 +90,11 @@ def run(args) -> int:
     ):
         if value is not None and not lights:
             raise InputError(f"{flag} applies to a --route with traffic lights")
+    if args.max_sequences is not None and args.window_search != "nearest":
+        raise InputError(
+            "--max-sequences applies to --window-search nearest (the default branch and "
+            "bound solves what it needs)"
+        )
     if route is not None and route.lights:
         from evplan.reports.lights import write_lights_report
 

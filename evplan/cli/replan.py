@@ -70,14 +70,15 @@ def add_parsers(sub) -> None:
         "--light",
         action="append",
         metavar="LIGHT,AT_S,SHIFT_S",
-        help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (repeatable)",
+        help="light number LIGHT (1, 2, ...) shifts its timing by SHIFT_S at AT_S (positive: "
+        "later; it applies to crossings from AT_S on; repeatable)",
     )
     rp.add_argument(
         "--resolve-lag-m",
         type=common.number_type(lo=0.0, lo_open=True, hi=10000.0),
-        default=rdef["resolve_lag_m"],
-        help="re-solve the rest of the trip from the measured state when this far off the "
-        "tracked plan or when a light ahead changes its timing [m] (default: %(default)s)",
+        help="re-solve the rest of the trip from the measured state when the vehicle is "
+        "this far behind or ahead of the tracked plan [m], in (0, 10000], or when a light "
+        f"ahead changes its timing (default: {rdef['resolve_lag_m']:g})",
     )
     rp.add_argument(
         "--no-resolve",
@@ -87,16 +88,18 @@ def add_parsers(sub) -> None:
     rp.add_argument(
         "--no-hindsight",
         action="store_true",
-        help="skip the hindsight optimum (the whole trip solved knowing the disturbances)",
+        help="skip the hindsight optimum (the whole trip solved knowing the disturbances, "
+        "with the closed loop's green phases, stop times and trip time kept)",
     )
     common.add_ocp_options(rp)
     rp.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from evplan.errors import InputError
     from evplan.ocp import ReplanResult, replan
     from evplan.ocp.inputs import as_route, as_vehicle
-    from evplan.ocp.replan import parse_disturbance
+    from evplan.ocp.replan import check_disturbances, parse_disturbance
     from evplan.reports.lights import write_replan_report
 
     vehicle, route = as_vehicle(args.vehicle), as_route(args.route)
@@ -105,6 +108,15 @@ def run(args) -> int:
         for kind in ("gust", "lead", "light")
         for text in getattr(args, kind) or []
     ]
+    if args.no_resolve and args.resolve_lag_m is not None:
+        raise InputError("give --resolve-lag-m or --no-resolve, not both")
+    lag = (
+        common.defaults(replan)["resolve_lag_m"]
+        if args.resolve_lag_m is None
+        else args.resolve_lag_m
+    )
+    lag = None if args.no_resolve else lag
+    check_disturbances(route, disturbances)  # before any output: a light that does not exist
     out = common.plan_outputs(args, ReplanResult, "replan.pdf")
     common.say(args)(
         f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "
@@ -120,7 +132,7 @@ def run(args) -> int:
         comfort=common.comfort(args),
         **common.weather_arguments(args),
         margin_s=args.margin_s,
-        resolve_lag_m=None if args.no_resolve else args.resolve_lag_m,
+        resolve_lag_m=lag,
         hindsight=not args.no_hindsight,
         progress=common.say(args),
     )

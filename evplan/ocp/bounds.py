@@ -125,7 +125,7 @@ def fastest_kinematic_s(trip: Trip, comfort) -> float:
     motor or battery limit: the real fastest trip is longer). A limit below this is
     infeasible without a solve."""
     a, b = comfort.max_acceleration_mps2, comfort.max_deceleration_mps2
-    total, v_in = trip.dwell_total_s, 0.0
+    total, v_in = trip.dwell_total_s, trip.initial_speed_mps
     for ph in trip.phases:
         s = np.linspace(ph.start_m, ph.start_m + ph.distance_m, 200)
         f = ph.speed_limit_mps

@@ -252,6 +252,8 @@ class LightsResult(PlanResult):
     blind_stops: int
     #: the rules each baseline breaks (a baseline that breaks one is not quoted against)
     baseline_violations: dict = dataclasses.field(default_factory=dict)
+    #: how the windows were chosen: "bound" (the branch and bound), "nearest"
+    window_search: str = "bound"
 
     FILES: ClassVar[tuple[str, ...]] = (
         "profile.csv",
@@ -335,6 +337,7 @@ class LightsResult(PlanResult):
                 "margin_s": self.margin_s,
                 "passing_time_bounds_s": [list(w) for w in self.windows],
                 "window_choice": self.method,
+                "window_search": self.window_search,
                 "window_sequences_feasible": self.n_sequences,
                 "window_sequences_solved": self.sequences_solved,
                 "window_search_nlp_solves": len(self.candidates),
@@ -406,7 +409,9 @@ def _saving_text(s: dict, name: str) -> str:
     if s[f"{name}_violations"]:
         return "; no saving quoted: it breaks " + "; ".join(s[f"{name}_violations"])
     saving = s[f"saving_vs_{name}_percent"]
-    return f"; the optimum saves {saving:.1f} %" if saving is not None else ""
+    if saving is None:
+        return ""
+    return f"; the optimum saves {round(saving, 1) + 0.0:.1f} %"  # no "-0.0"
 
 
 #: Files :meth:`LightsResult.write` may write.
@@ -477,6 +482,7 @@ def optimize_lights(
     if blind_plan.success:
         t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
     rows, best, best_w, method, n_all = [], None, (), "", 0
+    used_search = window_search
     if blind_plan.failure == "infeasible":  # no drive fits at all, lights or none
         method = "none solved: " + blind_plan.message
     elif window_search == "bound":
@@ -495,6 +501,7 @@ def optimize_lights(
             progress,
         )
     if best is None and not method.startswith("none"):
+        used_search = "nearest"
         windows, seqs, n_all, nearest = _choose_sequences(
             route, trip_time_s, comfort, margin_s, max_sequences, t_star
         )
@@ -557,7 +564,7 @@ def optimize_lights(
         trip_time_limit_s=float(trip_time_s),
         optimum=best,
         windows=best_w,
-        candidates=pd.DataFrame(rows),
+        candidates=_candidates_table(rows, len(route.lights), best_w),
         method=method,
         n_sequences=n_all,
         margin_s=margin_s,
@@ -566,6 +573,7 @@ def optimize_lights(
         blind=blind,
         blind_stops=blind_stops,
         baseline_violations=broken,
+        window_search=used_search,
     )
 
 
@@ -699,6 +707,7 @@ def _search_row(windows, sol, role: str) -> dict:
             "success": bool(sol.success),
             "status": sol.status,
             "predicted_soc_drop": sol.predicted_soc_drop if sol.success else math.nan,
+            "search_soc_drop": sol.predicted_soc_drop if sol.success else math.nan,
             "soc_drop": math.nan,
             "iterations": sol.iterations,
             "solve_time_s": sol.solve_time_s,
@@ -749,17 +758,29 @@ def _bound_search(
             baseline=rule,
         )
         ok = res.success and _passes_on_green(res, route.lights)
-        rows.append(_sequence_row(w, res, ok) | {"role": "optimum" if ok else "rejected"})
+        rows.append(
+            _sequence_row(w, res, ok)
+            | {"role": "optimum" if ok else "rejected", "search_soc_drop": sol.predicted_soc_drop}
+        )
         if ok:
             relaxed = [r for r in rows if r.get("role") == "relaxation"]
             failed = sum(1 for r in relaxed if not r["success"])
-            method = (
-                f"best-first branch and bound over the green windows: {len(relaxed)} relaxed "
-                f"NLP solves proved this the best of {of} feasible window sequences"
-            )
-            if failed:
-                method += (
-                    f" (but {failed} of them found no solution and were left out, as if infeasible)"
+            head = "best-first branch and bound over the green windows: "
+            if not relaxed:
+                method = head + (
+                    f"the lights-blind optimum passes every light on green, so it is the best "
+                    f"of {of} feasible window sequences (no search needed)"
+                )
+            elif failed:
+                method = head + (
+                    f"the best of {of} feasible window sequences after {len(relaxed)} relaxed "
+                    f"NLP solves, not proved: {failed} of them found no solution and were "
+                    "left out"
+                )
+            else:
+                method = head + (
+                    f"{len(relaxed)} relaxed NLP solves proved this the best of {of} feasible "
+                    "window sequences"
                 )
             return res, tuple(w), method, n_all
     solves = sum(1 for r in rows if r.get("role") == "relaxation")
@@ -792,6 +813,31 @@ def _choose_sequences(route, trip_time_s, comfort, margin_s, max_sequences, t_st
         "optimum's passing times, each solved"
     )
     return windows, seqs, n_all, method
+
+
+#: The columns of ``windows.csv`` after the windows, in order.
+CANDIDATE_COLUMNS = (
+    "role",
+    "success",
+    "status",
+    "predicted_soc_drop",
+    "search_soc_drop",
+    "soc_drop",
+    "iterations",
+    "solve_time_s",
+)
+
+
+def _candidates_table(rows: list[dict], n_lights: int, chosen) -> pd.DataFrame:
+    """The solves as ``windows.csv`` has them: one window column per light, then
+    :data:`CANDIDATE_COLUMNS`; the chosen sequence's row has the role ``optimum``."""
+    cols = [f"window_{i + 1}_s" for i in range(n_lights)] + list(CANDIDATE_COLUMNS)
+    table = pd.DataFrame(rows).reindex(columns=cols)
+    if chosen and len(table):
+        text = [f"{a:.2f}-{b:.2f}" for a, b in chosen]
+        same = (table[cols[:n_lights]] == text).all(axis=1) & (table["role"] != "relaxation")
+        table.loc[same & table["success"].astype(bool), "role"] = "optimum"
+    return table
 
 
 def _sequence_row(windows, res: OcpResult, ok: bool) -> dict:

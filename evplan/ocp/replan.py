@@ -51,6 +51,7 @@ from evplan.model.equations import model_functions, state_names
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate, weather
 from evplan.ocp.audit import AT_REST_MPS, TOLERANCES, audit_route_drive
+from evplan.ocp.bounds import fastest_kinematic_s
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
 from evplan.ocp.problem import TripNLP, start_state
@@ -193,6 +194,19 @@ def _known_lights(route: Route, disturbances, t_s: float) -> tuple[TrafficLight,
             lt = lights[d.light - 1]
             lights[d.light - 1] = dataclasses.replace(lt, offset_s=lt.offset_s + d.value)
     return tuple(lights)
+
+
+def lights_in_force(route: Route, disturbances, cycle: DriveCycle) -> Route:
+    """``route`` with each light at the signal timing in force when ``cycle`` passes it:
+    a timing shift at ``AT_S`` applies to a crossing from ``AT_S`` on, not before."""
+    if not route.lights:
+        return route
+    passing = crossings(cycle, route.lights)["passing_time_s"].to_numpy()
+    lights = tuple(
+        _known_lights(route, disturbances, float(t) if np.isfinite(t) else math.inf)[i]
+        for i, t in enumerate(passing)
+    )
+    return dataclasses.replace(route, lights=lights)
 
 
 def _wind_at(disturbances, t_s: float) -> float:
@@ -559,8 +573,8 @@ def hindsight_optimum(
         wind_mps=0.5 * (wind[1:] + wind[:-1]),
         settings=HINDSIGHT_SETTINGS,
     )
-    final = dataclasses.replace(route, lights=_known_lights(route, disturbances, math.inf))
     cyc = closed_loop.cycle
+    final = lights_in_force(route, disturbances, cyc)
     windows = []
     if final.lights:
         passing = crossings(cyc, final.lights)["passing_time_s"].to_numpy()
@@ -722,6 +736,9 @@ class ReplanResult(PlanResult):
     resolve_lag_m: float | None = None
     #: the whole trip solved knowing the disturbances (:func:`hindsight_optimum`)
     hindsight: Hindsight | None = None
+    #: the undisturbed plan solved the same way (on the hindsight's time grid, with the
+    #: plan's green phases and stop times): the reference of both costs below
+    hindsight_plan: Hindsight | None = None
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
@@ -733,7 +750,8 @@ class ReplanResult(PlanResult):
 
     @property
     def final_route(self) -> Route:
-        """The route with the signal plans as known at the end (timing shifts applied)."""
+        """The route with the signal plans as known at the end (timing shifts applied; a
+        crossing before a shift is judged by :func:`lights_in_force`)."""
         return dataclasses.replace(
             self.route, lights=_known_lights(self.route, self.disturbances, math.inf)
         )
@@ -762,31 +780,40 @@ class ReplanResult(PlanResult):
         ref = self.plan.resimulated_soc_drop
         return 100 * (self.simulation.summary["soc_drop"] - ref) / ref
 
+    def _hindsight_ok(self) -> bool:
+        hs, ref = self.hindsight, self.hindsight_plan
+        return bool(self.success and hs is not None and hs.success and ref and ref.success)
+
     @property
     def cost_of_not_knowing_percent(self) -> float:
-        """(closed-loop − hindsight) SOC drop / hindsight SOC drop [%]: what not knowing
-        the disturbances in advance cost (nan without a hindsight optimum)."""
-        hs = self.hindsight
-        if not (self.success and hs is not None and hs.success):
+        """(closed loop − hindsight optimum) SOC drop, in % of the undisturbed plan's solved
+        the same way (:attr:`hindsight_plan`): what not knowing the disturbances in advance
+        cost (nan without both)."""
+        if not self._hindsight_ok():
             return math.nan
-        return 100 * (self.simulation.summary["soc_drop"] - hs.soc_drop) / hs.soc_drop
+        ref = self.hindsight_plan.soc_drop
+        return 100 * (self.simulation.summary["soc_drop"] - self.hindsight.soc_drop) / ref
 
     @property
     def cost_of_disturbances_percent(self) -> float:
-        """(hindsight − plan) SOC drop / plan SOC drop [%]: what the disturbances cost
-        even a driver who knew them."""
-        hs = self.hindsight
-        if not (self.plan.success and hs is not None and hs.success):
+        """(hindsight optimum − the undisturbed plan solved the same way) SOC drop, in % of
+        the latter: what the disturbances cost even a driver who knew them. The two costs
+        add up to the closed loop's excess over that plan (both on one time grid: the
+        plan's own figure, on its distance grid, differs by up to ~0.2 %)."""
+        if not self._hindsight_ok():
             return math.nan
-        ref = self.plan.resimulated_soc_drop
-        return 100 * (hs.soc_drop - ref) / ref
+        ref = self.hindsight_plan.soc_drop
+        return 100 * (self.hindsight.soc_drop - ref) / ref
 
     def summary(self) -> dict:
         tr = self.trace
         t = tr["solve_time_s"].to_numpy()
         lights = self.route.lights
         cross = (
-            crossings(self.simulation.cycle, self.final_route.lights)
+            crossings(
+                self.simulation.cycle,
+                lights_in_force(self.route, self.disturbances, self.simulation.cycle).lights,
+            )
             if self.simulation is not None and lights
             else None
         )
@@ -823,6 +850,14 @@ class ReplanResult(PlanResult):
             "resolve_time_max_s": float(rs["time_s"].max()) if has_rs else None,
             "hindsight_success": hs.success if hs is not None else None,
             "hindsight_soc_drop": hs.soc_drop if hs is not None and hs.success else None,
+            "hindsight_keeps": (
+                "the closed loop's green phases, its stop-sign arrival times and its trip time"
+            ),
+            "hindsight_plan_soc_drop": (
+                self.hindsight_plan.soc_drop
+                if self.hindsight_plan is not None and self.hindsight_plan.success
+                else None
+            ),
             "hindsight_message": hs.message if hs is not None else None,
             "cost_of_not_knowing_percent": self.cost_of_not_knowing_percent,
             "cost_of_disturbances_percent": self.cost_of_disturbances_percent,
@@ -859,11 +894,19 @@ class ReplanResult(PlanResult):
         hs = self.hindsight
         if self.success and hs is not None:
             lines.append(
-                f"  hindsight optimum (the disturbances known): {hs.soc_drop * 100:.4f} %-pt; "
-                f"not knowing cost {self.cost_of_not_knowing_percent:+.2f} %, the "
-                f"disturbances {self.cost_of_disturbances_percent:+.2f} %"
-                if hs.success
-                else f"  {hs.message}"
+                f"  hindsight optimum (the disturbances known; the loop's green phases and "
+                f"stop times kept): {hs.soc_drop * 100:.4f} %-pt; of the undisturbed plan "
+                f"solved the same way ({self.hindsight_plan.soc_drop * 100:.4f}), not knowing "
+                f"cost {self.cost_of_not_knowing_percent:+.2f} %, the disturbances "
+                f"{self.cost_of_disturbances_percent:+.2f} %"
+                if self._hindsight_ok()
+                else f"  {hs.message or self.hindsight_plan.message}"
+            )
+        if s["resolves"]:
+            lines.append(
+                f"  re-solved the rest of the trip {s['resolves']} time"
+                f"{'s' if s['resolves'] > 1 else ''} ({s['resolves_succeeded']} succeeded), "
+                f"median {s_to_ms(s['resolve_time_median_s']):.0f} ms"
             )
         if s["solve_time_median_s"] is not None:
             lines.append(
@@ -1080,7 +1123,7 @@ def replan(
     sim = simulate(vehicle, plant.cycle(route.name)) if arrived else None
     violations: tuple[str, ...] = ()
     if sim is not None:  # the closed loop against every rule of the route
-        final = dataclasses.replace(route, lights=_known_lights(route, disturbances, math.inf))
+        final = lights_in_force(route, disturbances, sim.cycle)
         led = _led(disturbances, step_s)
         violations = tuple(
             audit_route_drive(
@@ -1092,21 +1135,16 @@ def replan(
                 exempt=led,
             )
         )
-    hindsight_result = None
+    hindsight_result = hindsight_plan = None
     if hindsight and disturbances and sim is not None and not violations:
         say("hindsight optimum (the disturbances known)")
-        hindsight_result = hindsight_optimum(
-            vehicle,
-            route,
-            trip_time_s,
-            disturbances,
-            sim,
-            comfort=comfort,
-            margin_s=margin_s,
-            step_s=step_s,
-        )
+        kw = {"comfort": comfort, "margin_s": margin_s, "step_s": step_s}
+        hindsight_result = hindsight_optimum(vehicle, route, trip_time_s, disturbances, sim, **kw)
+        # the reference on the same footing: the undisturbed plan solved the same way
+        hindsight_plan = hindsight_optimum(vehicle, route, trip_time_s, (), plan.simulation, **kw)
     return ReplanResult(
         hindsight=hindsight_result,
+        hindsight_plan=hindsight_plan,
         route=route,
         vehicle=vehicle,
         trip_time_limit_s=float(trip_time_s),
@@ -1197,6 +1235,9 @@ def resolve_rest(
     a_now = float(np.clip(state["acceleration_mps2"], -10.0, 10.0))
     if v_now == 0.0:
         a_now = max(a_now, 0.0)
+    figures = {"time_at_s": t_now, "position_m": s_now, "success": False, "iterations": 0}
+    if trip_time_s - t_now <= 0.0:  # the limit is already past: nothing fits
+        return None, figures | {"time_s": time.perf_counter() - t0}
     trip, _ = trip_from_route(
         route,
         trip_time_s - t_now,
@@ -1207,12 +1248,12 @@ def resolve_rest(
         initial_acceleration_mps2=a_now,
         initial_state=state["model"],
     )
+    if fastest_kinematic_s(trip, comfort) > trip.trip_time_limit_s:  # the rest cannot fit
+        return None, figures | {"time_s": time.perf_counter() - t0}
     nlp = TripNLP(vehicle, trip, comfort)
     w = [(lo - t_now, hi - t_now) for _, lo, hi in windows] or None
     sol, _ = solve_with_starts(nlp, trip.trip_time_limit_s, windows=w, max_attempts=2)
-    figures = {
-        "time_at_s": t_now,
-        "position_m": s_now,
+    figures |= {
         "success": bool(sol.success),
         "iterations": sol.iterations,
         "time_s": time.perf_counter() - t0,
@@ -1297,15 +1338,27 @@ def _check_replan(route, horizon_s, step_s, disturbances, comfort):
             "the horizon NLP minimises the SOC drop only; use a comfort weight of 0",
             source="comfort_weight",
         )
+    return n, check_disturbances(route, disturbances)
+
+
+def check_disturbances(route: Route, disturbances) -> tuple[Disturbance, ...]:
+    """The disturbances as a tuple, or a located error: a light that does not exist, a
+    timing shift of zero (it changes nothing)."""
     disturbances = tuple(disturbances)
     for d in disturbances:
+        if not isinstance(d, Disturbance):
+            raise InputError(f"expected a Disturbance, got {d!r}", source="disturbances")
         if d.kind == "light" and not 1 <= d.light <= len(route.lights):
             raise InputError(
                 f"light #{d.light} does not exist: route {route.name} has "
                 f"{len(route.lights)} lights",
                 source="light",
             )
-    return n, disturbances
+        if d.kind == "light" and d.value == 0:
+            raise InputError(
+                f"light #{d.light}: a timing shift of 0 s changes nothing", source="light"
+            )
+    return disturbances
 
 
 def _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort):
@@ -1417,8 +1470,10 @@ __all__ = [
     "HorizonNLP",
     "ReplanResult",
     "TrackedPlan",
+    "check_disturbances",
     "full_plan",
     "hindsight_optimum",
+    "lights_in_force",
     "parse_disturbance",
     "replan",
     "resolve_from_plan",

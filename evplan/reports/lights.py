@@ -33,7 +33,7 @@ DRIVES = {
     "stop_at_red": ("rule driver: at the limit, stops at red", F.COLORS["baseline"]),
     "lights_blind": ("lights-blind optimum, stopping at red", "#9467bd"),
     "closed_loop": ("receding-horizon closed loop", "#e377c2"),
-    "hindsight": ("hindsight optimum (disturbances known)", "#17becf"),
+    "hindsight": ("hindsight optimum (disturbances known)", "#ff7f0e"),
     "plan": ("full-horizon plan", F.COLORS["optimal"]),
 }
 
@@ -98,12 +98,13 @@ def distance_time_page(res: LightsResult) -> Figure:
     for lo, hi in res.windows:  # the chosen windows, margins applied
         ax.axvspan(lo, hi, color=SIGNAL["green"], alpha=0.06, lw=0)
     ax.axvline(res.trip_time_limit_s, color="k", ls="--", lw=0.8)
-    ax.annotate(
+    ax.annotate(  # left of the line: the limit may be the right edge of the axes
         f"trip-time limit {res.trip_time_limit_s:.0f} s",
         (res.trip_time_limit_s, 0),
-        xytext=(3, 3),
+        xytext=(-3, 3),
         textcoords="offset points",
         fontsize=8,
+        ha="right",
     )
     ax.set_xlim(0, t_max)
     ax.set_ylim(0, res.route.length_m * 1.02)
@@ -112,8 +113,8 @@ def distance_time_page(res: LightsResult) -> Figure:
     ax.grid(True, lw=0.3)
     F.legend(ax)
     ax.set_title(
-        "Bars at each light: green, amber, red; pale columns: the chosen green windows "
-        f"({res.margin_s:g} s margins)",
+        "Bars at each light: green, amber, red; pale columns: the chosen passing windows "
+        f"(green, {res.margin_s:g} s margins, cut to what the trip can reach)",
         loc="left",
         fontsize=F.PANEL_PT,
     )
@@ -191,7 +192,7 @@ def lights_summary_page(res: LightsResult) -> Figure:
                 f"{r['soc_drop'] * 100:.4f}",
                 f"{r['energy_wh_per_km']:.1f}",
                 f"{int(r['red_light_stops'])}",
-                f"{-r['saving_of_optimal_percent']:+.1f}",
+                f"{round(-r['saving_of_optimal_percent'], 1) + 0.0:+.1f}",  # no "-0.0"
             ]
         )
     F.draw_table(
@@ -221,6 +222,9 @@ def lights_summary_page(res: LightsResult) -> Figure:
             drop = f"failed: {r['status']}"
         elif relaxed:  # a node of the branch and bound: its NLP optimum, a lower bound
             drop = f"≥ {r['predicted_soc_drop'] * 100:.4f} (bound)"
+        elif r.get("search_soc_drop") == r.get("search_soc_drop") and mark:  # not nan
+            # on the search's footing (the smoothed NLP) too, to compare with the bounds
+            drop = f"{r['soc_drop'] * 100:.4f}{mark} (NLP {r['search_soc_drop'] * 100:.4f})"
         else:
             drop = f"{r['soc_drop'] * 100:.4f}{mark}"
         rows.append(
@@ -236,7 +240,8 @@ def lights_summary_page(res: LightsResult) -> Figure:
         searched = "role" in cand and (cand["role"] == "relaxation").any()
         what = (
             f"NLP solves of the window search ({len(cand)}; {res.n_sequences} feasible "
-            "sequences; 'free': that light not bounded"
+            "sequences; 'free': that light not bounded; bounds and 'NLP' on the smoothed "
+            "model, the chosen drop re-simulated"
             if searched
             else f"Window sequences solved ({len(cand)} of {res.n_sequences} feasible"
         )
@@ -330,7 +335,8 @@ def replan_summary_page(res) -> Figure:
         ]
         if res.resolve_lag_m is not None:
             rs = (
-                f"{s['resolves']} re-solves ({s['resolves_succeeded']} succeeded), "
+                f"{s['resolves']} re-solve{'s' if s['resolves'] > 1 else ''} "
+                f"({s['resolves_succeeded']} succeeded), "
                 f"median {s_to_ms(s['resolve_time_median_s']):.0f} ms, max "
                 f"{s_to_ms(s['resolve_time_max_s']):.0f} ms, build included"
                 if s["resolves"]
@@ -340,15 +346,16 @@ def replan_summary_page(res) -> Figure:
                 f"Rest of the trip re-solved from the measured state when {res.resolve_lag_m:g} m "
                 f"off the tracked plan or a light ahead changed its timing: {rs}."
             )
-        hs = res.hindsight
+        hs, ref = res.hindsight, res.hindsight_plan
         if hs is not None:
             lines.append(
-                f"Hindsight optimum (the disturbances known; the loop's green phases and stop "
-                f"times kept): {hs.soc_drop * 100:.4f} %-pt. Not knowing cost "
-                f"{res.cost_of_not_knowing_percent:+.2f} %; the disturbances cost "
-                f"{res.cost_of_disturbances_percent:+.2f} % over the plan."
-                if hs.success
-                else f"Hindsight optimum: {hs.message}."
+                f"Hindsight optimum (the disturbances known; the loop's green phases, stop "
+                f"times and trip time kept): {hs.soc_drop * 100:.4f} %-pt, against "
+                f"{ref.soc_drop * 100:.4f} for the undisturbed plan solved the same way. Of "
+                f"that: not knowing cost {res.cost_of_not_knowing_percent:+.2f} %, the "
+                f"disturbances {res.cost_of_disturbances_percent:+.2f} %."
+                if res.cost_of_not_knowing_percent == res.cost_of_not_knowing_percent
+                else f"Hindsight optimum: {hs.message or ref.message}."
             )
         if s["lights_passed_on_green"] is not None:
             lines.append(
@@ -384,7 +391,8 @@ def replan_summary_page(res) -> Figure:
                 label="re-solve of the rest of the trip",
             )
     ax.axhline(100, color="k", ls="--", lw=0.8)
-    ax.annotate("100 ms goal", (0, 100), xytext=(3, 3), textcoords="offset points", fontsize=8)
+    ax.annotate("100 ms goal", (0, 100), xytext=(3, -10), textcoords="offset points", fontsize=8)
+    ax.set_ylim(0, max(ax.get_ylim()[1], 115))
     ax.set_xlabel("Time [s]")
     ax.set_ylabel("Solve time per replan [ms]")
     ax.grid(True, lw=0.3)
@@ -423,6 +431,15 @@ def replan_drive_page(res) -> Figure:
                 ax.axvspan(d.start_s, d.end_s, color="0.5", alpha=0.15, lw=0)
         else:
             ax1.axvline(d.start_s, color="0.4", ls=":", lw=0.8)
+            ax1.annotate(
+                f"light {d.light} {d.value:+g} s",
+                (d.start_s, 0.02),
+                xycoords=("data", "axes fraction"),
+                xytext=(2, 0),
+                textcoords="offset points",
+                fontsize=F.NOTE_PT,
+                color="0.3",
+            )
     ax1.set_xlim(0, t_max)
     ax1.set_xlabel("Time [s]")
     ax1.set_ylabel("Distance [m]")
@@ -433,6 +450,7 @@ def replan_drive_page(res) -> Figure:
     for ax in (ax1, ax2):
         ax.grid(True, lw=0.3)
     F.legend(ax2)
+    ax1.legend(fontsize=F.NOTE_PT, loc="upper left")
     return fig
 
 
