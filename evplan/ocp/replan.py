@@ -87,7 +87,8 @@ DEFAULT_RESOLVE_LAG_M = 20.0
 RESOLVE_SPACING_M = 25.0
 RESOLVE_MIN_INTERVALS = 8
 #: No re-solve within this far of the next stop sign, light or the end [m] (the leg left
-#: is too short to plan), nor this soon after the previous one [s].
+#: is too short to plan), nor this soon after the previous one [s] (twice as long after
+#: each failed one: a rest that no longer fits is not tried every few seconds).
 RESOLVE_MIN_LEG_M = 30.0
 RESOLVE_COOLDOWN_S = 5.0
 #: The figures recorded per re-solve.
@@ -1051,19 +1052,20 @@ def replan(
     stop_until = {x: math.inf for x, _ in route.stops}
     dwell = dict(route.stops)
     resolves: list[dict] = []
-    last_try = -math.inf
+    last_try, wait = -math.inf, RESOLVE_COOLDOWN_S  # the wait doubles after each failure
     while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
         windows = _light_windows(route, disturbances, plant, ref.passing, margin_s, v_top, comfort)
         resolved = None
         if (
             resolve_lag_m is not None
-            and plant.t - last_try >= RESOLVE_COOLDOWN_S
+            and plant.t - last_try >= wait
             and _resolve_pays(ref, plant, route, disturbances, stop_until, resolve_lag_m)
         ):
             last_try = plant.t
             new_ref, resolved = resolve_rest(
                 vehicle, route, trip_time_s, plant.state(), windows, comfort
             )
+            wait = RESOLVE_COOLDOWN_S if new_ref is not None else 2 * wait
             resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
             resolves.append(resolved)
             if new_ref is not None:
