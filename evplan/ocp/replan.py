@@ -90,6 +90,8 @@ RESOLVE_MIN_INTERVALS = 8
 #: is too short to plan), nor this soon after the previous one [s] (twice as long after
 #: each failed one: a rest that no longer fits is not tried every few seconds).
 RESOLVE_MIN_LEG_M = 30.0
+#: A re-solved rest ends this much before the limit per stop sign ahead [s].
+RESOLVE_STOP_RESERVE_S = 3.0
 RESOLVE_COOLDOWN_S = 5.0
 #: The figures recorded per re-solve.
 _RESOLVE_COLUMNS = ("time_at_s", "position_m", "lag_m", "success", "iterations", "time_s")
@@ -1238,11 +1240,16 @@ def resolve_rest(
     if v_now == 0.0:
         a_now = max(a_now, 0.0)
     figures = {"time_at_s": t_now, "position_m": s_now, "success": False, "iterations": 0}
-    if trip_time_s - t_now <= 0.0:  # the limit is already past: nothing fits
+    # a reserve per stop sign ahead: the loop's dwell starts when it stands within the
+    # audit's tolerance of the sign, a few seconds after the plan's, and a rest planned to
+    # end exactly at the limit leaves nothing to make that up with
+    stops_ahead = sum(1 for x, _ in route.stops if x > s_now)
+    rest_s = trip_time_s - t_now - RESOLVE_STOP_RESERVE_S * stops_ahead
+    if rest_s <= 0.0:  # the limit is already past: nothing fits
         return None, figures | {"time_s": time.perf_counter() - t0}
     trip, _ = trip_from_route(
         route,
-        trip_time_s - t_now,
+        rest_s,
         start_m=s_now,
         spacing_m=RESOLVE_SPACING_M,
         min_intervals=RESOLVE_MIN_INTERVALS,
