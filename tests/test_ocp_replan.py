@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -12,7 +13,8 @@ from conftest import pdf_pages
 import evplan
 from evplan.cli import main
 from evplan.driving.rules import on_road
-from evplan.errors import InputError
+from evplan.errors import EvplanWarning, InputError
+from evplan.ocp.inputs import as_route
 from evplan.ocp.problem import TripNLP
 from evplan.ocp.replan import Disturbance, parse_disturbance, replan
 from evplan.ocp.road import trip_from_route
@@ -248,3 +250,46 @@ def test_thermal_vehicle_resolves_from_its_measured_temperatures():
     assert hs.success, hs.message
     assert hs.simulation.summary["duration_s"] <= res.simulation.summary["duration_s"] + 1e-9
     assert hs.soc_drop <= res.simulation.summary["soc_drop"]
+
+
+def test_a_timing_shift_of_zero_and_a_missing_light_are_refused():
+    from evplan.ocp.replan import check_disturbances
+
+    with pytest.raises(InputError, match="changes nothing"):
+        check_disturbances(ROUTE, [parse_disturbance("light", "1,10,0")])
+    with pytest.raises(InputError, match="does not exist"):
+        check_disturbances(ROUTE, [parse_disturbance("light", "4,10,5")])
+
+
+@pytest.mark.slow
+def test_a_timing_shift_judges_crossings_from_its_time_on():
+    """Light 1 shifts by +10 s at 200 s, long after the loop passed it (at about 71 s in
+    its old green): the audit judges that crossing by the old timing, and the hindsight
+    knows nothing that mattered (no cost of the disturbance)."""
+    res = replan(LEAF, ROUTE, 300.0, disturbances=[Disturbance("light", 200, 200, 10.0, light=1)])
+    assert res.success, res.message
+    assert abs(res.cost_of_disturbances_percent) < 0.05
+
+
+@pytest.mark.slow
+def test_logged_trip_with_a_hold_up_arrives_on_time_when_resolved():
+    """The packaged logged commute (four stops) at its logged time with a slower vehicle
+    ahead: re-solving the rest keeps the trip time (each re-solved rest keeps a reserve per
+    stop sign) and spends less than only rejoining the first plan."""
+    path = Path(evplan.__file__).parent / "cycles/data/gps/sample_commute.gpx"
+    with pytest.warns(EvplanWarning):  # the log's elevation is cleaned (GPS drift)
+        route = as_route(str(path))
+    dist = [Disturbance("lead", 100, 150, 15 / 3.6)]
+    resolved = replan(LEAF, route, 505.0, disturbances=dist, hindsight=False)
+    assert resolved.success, resolved.message
+    never = replan(
+        LEAF,
+        route,
+        505.0,
+        disturbances=dist,
+        hindsight=False,
+        plan=resolved.plan,
+        resolve_lag_m=None,
+    )
+    assert never.success
+    assert resolved.simulation.summary["soc_drop"] < never.simulation.summary["soc_drop"]
