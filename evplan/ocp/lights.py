@@ -583,6 +583,9 @@ MAX_SEARCH_SOLVES = 120
 #: Attempts of :func:`evplan.ocp.strategy.solve_with_starts` per node of the search (the
 #: warm start from the parent node and the first cold start).
 NODE_ATTEMPTS = 2
+#: The warm start's iteration cap at a node (measured: the warm starts that converge take
+#: 8-62 iterations on three_lights and the red waves; one that does not is cut short).
+NODE_WARM_MAX_ITER = 80
 #: The window searches :func:`optimize_lights` offers.
 SEARCHES = ("bound", "nearest")
 
@@ -664,7 +667,12 @@ def best_first_windows(
             # warm from the parent, then one cold start: a node that neither solves is
             # left out (counted in the method's words), so one hard node costs seconds
             child, _ = solve_with_starts(
-                nlp, trip_time_s, warm=sol, windows=w, max_attempts=NODE_ATTEMPTS
+                nlp,
+                trip_time_s,
+                warm=sol,
+                windows=w,
+                max_attempts=NODE_ATTEMPTS,
+                warm_max_iter=NODE_WARM_MAX_ITER,
             )
             rows.append(_search_row(w, child, "relaxation"))
             if child.success:

@@ -385,6 +385,7 @@ def solve_with_starts(
     windows: list[tuple[float, float]] | None = None,
     soc_floor: float | None = None,
     max_attempts: int | None = None,
+    warm_max_iter: int | None = None,
 ) -> tuple[Solution, str]:
     """Solve ``nlp`` with the start strategy that converges, and say which start it was.
 
@@ -403,7 +404,8 @@ def solve_with_starts(
 
     Every attempt but the last is capped at :data:`FIRST_ATTEMPT_MAX_ITER` iterations, so
     a start that stalls costs seconds. ``max_attempts``: stop after that many of the
-    attempts above (the warm start counts as one; default all). The returned solution
+    attempts above (the warm start counts as one; default all); ``warm_max_iter``: the
+    warm start's cap (default :data:`FIRST_ATTEMPT_MAX_ITER`). The returned solution
     counts the iterations and the solve time of all attempts.
     """
     attempts: list[Solution] = []
@@ -429,7 +431,7 @@ def solve_with_starts(
 
     cap = FIRST_ATTEMPT_MAX_ITER
     if warm is not None:
-        sol = run(warm=warm, max_iter=cap)
+        sol = run(warm=warm, max_iter=warm_max_iter or cap)
         if sol.success:
             return done(sol, "the previous solution (warm start, primal and dual)")
     limit = trip_time_limit_s
