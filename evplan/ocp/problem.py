@@ -119,15 +119,18 @@ SOLVERS = ("ipopt",)
 def check_solver(solver: str) -> None:
     """Refuse a solver the planner does not offer, saying why.
 
-    FATROP was tried: its structure detection rejects this formulation (variables are
-    grouped by kind, not interleaved stage by stage, and the per-phase distance sums
-    couple stages), so it is not offered.
+    FATROP is not offered: its structure detection needs the variables interleaved stage
+    by stage with every stage's dynamics of the form ``x_{k+1} = F(x_k, u_k)``. Here the
+    variables are grouped by kind, the speed at the next sample enters the stage
+    nonlinearly (it is a sample, not a state), and the trip-time row and each phase's
+    equal step lengths couple all stages. It needs a second, stage-ordered statement
+    (speed, step length and elapsed time as states), not yet built.
     """
     if solver == "fatrop":
         raise InputError(
-            "FATROP is not offered: its structure detection rejects this formulation "
-            "(variables grouped by kind, not stage by stage; per-phase sums couple stages); "
-            "use 'ipopt'",
+            "FATROP is not offered: its structure detection needs stage-ordered dynamics "
+            "x[k+1] = F(x[k], u[k]), and this transcription groups variables by kind and "
+            "couples stages (the trip time, equal steps per phase); use 'ipopt'",
             source="solver",
         )
     if solver not in SOLVERS:
