@@ -623,7 +623,8 @@ def best_first_windows(
     A node fixes the window of some lights and leaves the others free: its NLP (the same
     trip NLP, only the fixed lights' passing-time rows bounded) is a *relaxation* of every
     window sequence below it, so its optimum is a lower bound on theirs. The root is the
-    lights-blind optimum ``root``. The open node with the lowest bound is taken next:
+    lights-blind NLP, solved first warm from ``root`` (the lights-blind optimum, or None).
+    The open node with the lowest bound is taken next:
 
     * if its optimum passes every free light inside one of that light's windows, it is
       feasible for that sequence and no open node can do better: it is yielded, as
@@ -646,11 +647,9 @@ def best_first_windows(
     say = progress or (lambda _m: None)
     tick = itertools.count()
     # (bound, tie, fixed window per light, solution (solved) or the parent's, solved?)
-    heap = [  # the root: the lights-blind optimum, or (without one) solved first
-        (root.objective, next(tick), (None,) * n, root, True)
-        if root is not None
-        else (-math.inf, next(tick), (None,) * n, None, False)
-    ]
+    # the root: solved first on this NLP (warm from the lights-blind optimum, which may
+    # have been polished on another smoothing: its value is no bound here)
+    heap = [(-math.inf, next(tick), (None,) * n, root, False)]
     solves = 0
     while heap:
         bound, _, fixed, sol, solved = heapq.heappop(heap)

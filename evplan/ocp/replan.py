@@ -905,11 +905,16 @@ class ReplanResult(PlanResult):
                 if self._hindsight_ok()
                 else f"  {hs.message or self.hindsight_plan.message}"
             )
-        if s["resolves"]:
+        if s["resolves_succeeded"]:
             lines.append(
-                f"  re-solved the rest of the trip {s['resolves']} time"
-                f"{'s' if s['resolves'] > 1 else ''} ({s['resolves_succeeded']} succeeded), "
+                f"  re-solved the rest of the trip {s['resolves_succeeded']} time"
+                f"{'s' if s['resolves_succeeded'] > 1 else ''} (of {s['resolves']} tries), "
                 f"median {s_to_ms(s['resolve_time_median_s']):.0f} ms"
+            )
+        elif s["resolves"]:
+            lines.append(
+                f"  tried to re-solve the rest of the trip {s['resolves']} times: it no longer "
+                "fit the trip-time limit"
             )
         if s["solve_time_median_s"] is not None:
             lines.append(

@@ -277,7 +277,8 @@ def _against(s: dict, name: str, what: str, stops: int) -> str:
     if s[f"saving_vs_{name}_percent"] is None:
         return f"none quoted against {what} ({when}): it breaks a rule"
     return (
-        f"{s[f'saving_vs_{name}_percent']:.1f} % against {what} ({when}, {stops} red-light stops)"
+        f"{round(s[f'saving_vs_{name}_percent'], 1) + 0.0:.1f} % against {what} ({when}, "
+        f"{stops} red-light stops)"
     )
 
 
