@@ -527,6 +527,8 @@ class Hindsight:
     solve_time_s: float
     step_s: float
     violations: tuple[str, ...] = ()
+    #: whose green phases, stop times and trip time it kept ("closed loop" or "plan")
+    choices: str = "closed loop"
 
 
 def hindsight_optimum(
@@ -539,6 +541,8 @@ def hindsight_optimum(
     comfort: Comfort = DEFAULT_COMFORT,
     margin_s: float = DEFAULT_MARGIN_S,
     step_s: float = 1.0,
+    choices_from: SimulationResult | None = None,
+    choices: str = "closed loop",
 ) -> Hindsight:
     """The whole trip solved once, knowing the disturbances a closed loop met.
 
@@ -553,12 +557,15 @@ def hindsight_optimum(
     passed it in, and the vehicle stands at each stop sign when the loop did. So it is an
     upper bound on the best drive with full knowledge (another window or stop time may
     do better) and the energy the loop spends above it is what not knowing cost it.
-    Started from the closed loop's own samples.
+    Started from the samples of the drive whose choices it keeps: ``closed_loop``, or
+    ``choices_from``, another drive of the route (the plan's simulation) whose green
+    phases, stop times and trip time are kept instead; ``choices`` names it.
     """
+    chosen = closed_loop if choices_from is None else choices_from
     t0 = time.perf_counter()
     # the loop's own trip time: the auxiliaries and the HVAC draw while the clock runs, so
     # a drive that lasts longer (standing at the end) is not comparable
-    duration = min(closed_loop.summary["duration_s"], trip_time_s)
+    duration = min(chosen.summary["duration_s"], trip_time_s)
     n = math.ceil(duration / step_s - 1e-9)
     h = step_s
     if n * h > trip_time_s + 1e-9:
@@ -576,7 +583,7 @@ def hindsight_optimum(
         wind_mps=0.5 * (wind[1:] + wind[:-1]),
         settings=HINDSIGHT_SETTINGS,
     )
-    cyc = closed_loop.cycle
+    cyc, loop = chosen.cycle, closed_loop.cycle
     final = lights_in_force(route, disturbances, cyc)
     windows = []
     if final.lights:
@@ -596,10 +603,10 @@ def hindsight_optimum(
     for d in disturbances:  # a slower vehicle ahead: at most its speed, from when the loop
         if d.kind != "lead":  # got down to it (the loop brakes to it at the comfort bound)
             continue
-        slow = (cyc.time_s > d.start_s) & (cyc.time_s <= d.end_s) & (cyc.speed_mps <= d.value)
-        if slow.any():
-            caps.append((float(cyc.time_s[slow].min()) - 0.5 * h, d.end_s, d.value))
-    ts = closed_loop.timeseries
+        slow = (loop.time_s > d.start_s) & (loop.time_s <= d.end_s) & (loop.speed_mps <= d.value)
+        since = float(loop.time_s[slow].min()) if slow.any() else d.start_s
+        caps.append((since - 0.5 * h, d.end_s, d.value))
+    ts = chosen.timeseries  # the start: the drive whose choices are kept
     tl = ts["time_s"].to_numpy()
 
     def loop_at(col, default):
@@ -607,7 +614,7 @@ def hindsight_optimum(
 
     v = np.interp(t_k, tl, cyc.speed_mps)
     start = start_state(vehicle)
-    further = [  # the loop's own states where its time series has them
+    further = [  # that drive's own states where its time series has them
         loop_at(st if st in ts or nlp.pairs > 1 else "polarization_voltage_v", start[st])
         for st in nlp.blocks_states
     ]
@@ -655,6 +662,7 @@ def hindsight_optimum(
             sol["iterations"],
             dt,
             h,
+            choices=choices,
         )
     speeds = np.maximum(sol["speed_mps"], 0.0)
     drive = DriveCycle(
@@ -686,6 +694,7 @@ def hindsight_optimum(
         dt,
         h,
         violations,
+        choices,
     )
 
 
@@ -854,7 +863,9 @@ class ReplanResult(PlanResult):
             "hindsight_success": hs.success if hs is not None else None,
             "hindsight_soc_drop": hs.soc_drop if hs is not None and hs.success else None,
             "hindsight_keeps": (
-                "the closed loop's green phases, its stop-sign arrival times and its trip time"
+                f"the {hs.choices}'s green phases, stop-sign arrival times and trip time"
+                if hs is not None
+                else None
             ),
             "hindsight_plan_soc_drop": (
                 self.hindsight_plan.soc_drop
@@ -897,9 +908,9 @@ class ReplanResult(PlanResult):
         hs = self.hindsight
         if self.success and hs is not None:
             lines.append(
-                f"  hindsight optimum (the disturbances known; the loop's green phases and "
-                f"stop times kept): {hs.soc_drop * 100:.4f} %-pt; of the undisturbed plan "
-                f"solved the same way ({self.hindsight_plan.soc_drop * 100:.4f}), not knowing "
+                f"  hindsight optimum (the disturbances known; the {hs.choices}'s green "
+                f"phases and stop times kept): {hs.soc_drop * 100:.4f} %-pt; of the undisturbed "
+                f"plan solved the same way ({self.hindsight_plan.soc_drop * 100:.4f}), not knowing "
                 f"cost {self.cost_of_not_knowing_percent:+.2f} %, the disturbances "
                 f"{self.cost_of_disturbances_percent:+.2f} %"
                 if self._hindsight_ok()
@@ -1148,7 +1159,23 @@ def replan(
     if hindsight and disturbances and sim is not None and not violations:
         say("hindsight optimum (the disturbances known)")
         kw = {"comfort": comfort, "margin_s": margin_s, "step_s": step_s}
-        hindsight_result = hindsight_optimum(vehicle, route, trip_time_s, disturbances, sim, **kw)
+        # with the loop's green phases and stop times, and with the plan's (when those
+        # still fit): the lower of the two, so the loop's own choices are not forced on it
+        tries = [
+            hindsight_optimum(
+                vehicle,
+                route,
+                trip_time_s,
+                disturbances,
+                sim,
+                choices_from=drive,
+                choices=who,
+                **kw,
+            )
+            for drive, who in ((sim, "closed loop"), (plan.simulation, "plan"))
+        ]
+        ok = [h for h in tries if h.success]
+        hindsight_result = min(ok, key=lambda h: h.soc_drop) if ok else tries[0]
         # the reference on the same footing: the undisturbed plan solved the same way
         hindsight_plan = hindsight_optimum(vehicle, route, trip_time_s, (), plan.simulation, **kw)
     return ReplanResult(

@@ -350,8 +350,9 @@ def replan_summary_page(res) -> Figure:
         hs, ref = res.hindsight, res.hindsight_plan
         if hs is not None:
             lines.append(
-                f"Hindsight optimum (the disturbances known; the loop's green phases, stop "
-                f"times and trip time kept): {hs.soc_drop * 100:.4f} %-pt, against "
+                f"Hindsight optimum (the disturbances known; the {hs.choices}'s green phases, "
+                f"stop times and trip time kept, the lower of the loop's and the plan's): "
+                f"{hs.soc_drop * 100:.4f} %-pt, against "
                 f"{ref.soc_drop * 100:.4f} for the undisturbed plan solved the same way. Of "
                 f"that: not knowing cost {res.cost_of_not_knowing_percent:+.2f} %, the "
                 f"disturbances {res.cost_of_disturbances_percent:+.2f} %."
@@ -450,8 +451,7 @@ def replan_drive_page(res) -> Figure:
     ax2.set_title("Speed", loc="left", fontsize=10)
     for ax in (ax1, ax2):
         ax.grid(True, lw=0.3)
-    F.legend(ax2)
-    ax1.legend(fontsize=F.NOTE_PT, loc="upper left")
+    F.legend(ax2)  # one legend for both panels (the same drives, the same colours)
     return fig
 
 
