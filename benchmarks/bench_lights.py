@@ -42,7 +42,7 @@ def red_wave(n_lights: int, spacing_m: float = 500.0):
 
 
 def _pct(x) -> str:
-    return "n/a (breaks a rule)" if x is None else f"{x:5.1f}"
+    return "n/a (breaks a rule)" if x is None else f"{round(x, 1) + 0.0:5.1f}"
 
 
 def lights() -> None:
