@@ -12,8 +12,8 @@ at the position) on a fixed time grid, with
 
 * the objective: the SOC drop over the horizon;
 * a **terminal constraint on the full-horizon plan**: the position at the horizon end is
-  at least the plan's position at that time and the speed is the plan's speed there,
-  both softened by L1 slacks with weights far above any energy figure (an exact penalty:
+  the plan's position at that time and the speed is the plan's speed there, both
+  softened by L1 slacks with weights far above any energy figure (an exact penalty:
   zero whenever the plan can be rejoined). The plan's tail from its state at the horizon
   end is a feasible continuation that meets the trip time and every green window, so the
   loop can always finish as planned when undisturbed (the base-policy argument of the
@@ -309,7 +309,7 @@ class HorizonNLP:
         tr.rows(k, "limit_excess", -np.inf, 0.0)
         # terminal, one row triple per sample, only one active per solve (the horizon end,
         # or the plan's arrival when that is earlier):
-        # s_k + e_s >= s_ref ; v_k - e_v <= v_ref ; v_k + e_v >= v_ref
+        # s_k + e_s >= s_ref ; v_k - e_v <= v_ref ; v_k + e_v >= v_ref (and below)
         r = tr.new_rows(3 * (N + 1), -np.inf, np.inf)
         kk = np.arange(N + 1)
         e_s, e_v = np.full(N + 1, E[0]), np.full(N + 1, E[1])
@@ -320,6 +320,14 @@ class HorizonNLP:
         )
         tr.add_x_terms(np.r_[r[2::3], r[2::3]], ((1.0, np.r_[V[kk + 1], e_v]),))
         self.terminal_row0 = int(r[0])
+        # and s_k - e_s <= s_ref: not ahead of the plan either (with "at least" alone the
+        # loop ran 336 m ahead on hilly_commute's descent, then crawled to meet the plan at
+        # the next stop: +1.5 % of the plan's SOC drop undisturbed, against +0.2 %)
+        r4 = tr.new_rows(N + 1, -np.inf, np.inf)
+        tr.add_x_terms(
+            np.r_[r4, r4], ((np.r_[np.ones(N + 1), -np.ones(N + 1)], np.r_[S[kk], e_s]),)
+        )
+        self.ahead_row0 = int(r4[0])
         tr.minimise(  # the SOC drop [%-pt] and the terminal slacks
             x={
                 int(Q[0]): 100.0,
@@ -434,6 +442,7 @@ class HorizonNLP:
         lbg, ubg = self.lbg.copy(), self.ubg.copy()
         r = self.terminal_row0 + 3 * k_end
         lbg[r], ubg[r + 1], lbg[r + 2] = s_ref, v_ref, v_ref
+        ubg[self.ahead_row0 + k_end] = s_ref
         if x0 is None:
             x0 = self._shifted_start(lbx, ubx, v0, position_m, soc, polarization_v)
         else:

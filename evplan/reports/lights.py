@@ -318,7 +318,7 @@ def replan_summary_page(res) -> Figure:
     lines = [
         f"Horizon {res.horizon_s:g} s at {res.step_s:g} s steps, re-solved every step from "
         "the measured state, warm-started from the previous plan shifted by one step.",
-        "Terminal condition: on the full-horizon plan (position at least, speed equal; "
+        "Terminal condition: on the full-horizon plan (position and speed equal; "
         "L1-softened), at the horizon end or the plan's arrival.",
         "Disturbances (unknown to the planner): " + "; ".join(dist),
         "",
