@@ -483,19 +483,34 @@ def optimize_lights(
         t_star = crossings(blind_plan.as_cycle(), route.lights)["passing_time_s"].to_numpy()
     rows, best, best_w, method, n_all = [], None, (), "", 0
     used_search = window_search
+
+    def solve_sequence(w, warm) -> tuple[OcpResult, bool]:
+        """One full window sequence solved (warm), re-simulated and checked at every
+        light: the plan and whether it passes every light on green."""
+        res, _, _ = solve_trip(
+            vehicle,
+            trip,
+            mode="route",
+            comfort=comfort,
+            nlp=nlp,
+            grade_fn=grade_fn,
+            warm=warm,
+            windows=w,
+            progress=progress,
+            baseline=rule,
+        )
+        return res, res.success and _passes_on_green(res, route.lights)
+
     if blind_plan.failure == "infeasible":  # no drive fits at all, lights or none
         method = "none solved: " + blind_plan.message
     elif window_search == "bound":
         best, best_w, method, n_all = _bound_search(
-            vehicle,
-            trip,
             nlp,
             route,
             trip_time_s,
             comfort,
             margin_s,
-            grade_fn,
-            rule,
+            solve_sequence,
             blind_sol if blind_plan.success else None,
             rows,
             progress,
@@ -512,19 +527,7 @@ def optimize_lights(
                 f"window sequence {j + 1}/{len(seqs)}: "
                 + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
             )
-            res, _, _ = solve_trip(
-                vehicle,
-                trip,
-                mode="route",
-                comfort=comfort,
-                nlp=nlp,
-                grade_fn=grade_fn,
-                warm=blind_sol if blind_plan.success else None,
-                windows=w,
-                progress=progress,
-                baseline=rule,
-            )
-            ok = res.success and _passes_on_green(res, route.lights)
+            res, ok = solve_sequence(w, blind_sol if blind_plan.success else None)
             rows.append(_sequence_row(w, res, ok) | {"role": "sequence"})
             if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
                 best, best_w = res, tuple(w)
@@ -723,23 +726,10 @@ def _search_row(windows, sol, role: str) -> dict:
     return row
 
 
-def _bound_search(
-    vehicle,
-    trip,
-    nlp,
-    route,
-    trip_time_s,
-    comfort,
-    margin_s,
-    grade_fn,
-    rule,
-    root,
-    rows,
-    progress,
-):
+def _bound_search(nlp, route, trip_time_s, comfort, margin_s, solve_sequence, root, rows, progress):
     """:func:`best_first_windows` from the lights-blind optimum ``root``; each optimum it
-    yields is solved with its windows (warm: no iterations to speak of), polished and
-    re-simulated, and the first that passes every light on green is the plan. Returns the
+    yields is solved with its windows by ``solve_sequence`` (warm: no iterations to speak
+    of), and the first that passes every light on green is the plan. Returns the
     plan (None when the search ended without one), its windows, the method in words and
     the number of feasible sequences."""
     windows, t_fast = candidate_windows(route, trip_time_s, comfort=comfort, margin_s=margin_s)
@@ -752,19 +742,7 @@ def _bound_search(
         nlp, trip_time_s, windows, t_fast, root, progress=progress, rows=rows
     ):
         w = [windows[i][k] for i, k in enumerate(full)]
-        res, _, _ = solve_trip(
-            vehicle,
-            trip,
-            mode="route",
-            comfort=comfort,
-            nlp=nlp,
-            grade_fn=grade_fn,
-            warm=sol,
-            windows=w,
-            progress=progress,
-            baseline=rule,
-        )
-        ok = res.success and _passes_on_green(res, route.lights)
+        res, ok = solve_sequence(w, sol)
         rows.append(
             _sequence_row(w, res, ok)
             | {"role": "optimum" if ok else "rejected", "search_soc_drop": sol.predicted_soc_drop}

@@ -281,7 +281,7 @@ class HorizonNLP:
         self.pairs = len(layout.states)
         self.blocks_states = layout.states  # the model's states after the SOC, in order
         tr = Transcription(layout, N)
-        v_max = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+        v_max = _top_speed(route)
         # layout: v_{-1..N} | s_0..N | soc_0..N | e_s, e_v | each further state _0..N
         V = tr.variables(N + 2, 0.0, v_max, 0.0)  # V[k + 1] is v_k
         S = tr.variables(N + 1, 0.0, route.length_m, 0.0)
@@ -681,17 +681,7 @@ def hindsight_optimum(
         provenance=f"evplan hindsight optimum on {route.name} (disturbances known)",
     )
     sim = simulate(vehicle, on_road(drive, nlp.grade_fn).replace(wind_speed_mps=wind))
-    led = _led(disturbances, h)
-    violations = tuple(
-        audit_route_drive(
-            sim,
-            final,
-            trip_time_limit_s=trip_time_s,
-            margin_s=margin_s,
-            comfort=comfort,
-            exempt=led,
-        )
-    )
+    violations = _audit(sim, route, disturbances, trip_time_s, margin_s, comfort, h)
     ok = not violations
     return Hindsight(
         ok,
@@ -704,6 +694,22 @@ def hindsight_optimum(
         h,
         violations,
         choices,
+    )
+
+
+def _audit(sim, route, disturbances, trip_time_s, margin_s, comfort, step_s) -> tuple[str, ...]:
+    """A drive of the route with the disturbances against every rule: the lights with
+    the timing in force when it passes them (:func:`lights_in_force`), the comfort bounds
+    except where a slower vehicle ahead sets the speed."""
+    return tuple(
+        audit_route_drive(
+            sim,
+            lights_in_force(route, disturbances, sim.cycle),
+            trip_time_limit_s=trip_time_s,
+            margin_s=margin_s,
+            comfort=comfort,
+            exempt=_led(disturbances, step_s),
+        )
     )
 
 
@@ -1071,7 +1077,7 @@ def replan(
     def reference(t):
         return ref.at(t, route.length_m)
 
-    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
+    v_top = _top_speed(route)
     plant = _Plant(vehicle, nlp.grade_fn, disturbances, step_s)
     rows, held, since = [], None, 0
     # every stop sign: until when the drive is held at or before it (infinite until the
@@ -1081,7 +1087,9 @@ def replan(
     resolves: list[dict] = []
     last_try, wait = -math.inf, RESOLVE_COOLDOWN_S  # the wait doubles after each failure
     while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
-        windows = _light_windows(route, disturbances, plant, ref.passing, margin_s, v_top, comfort)
+        windows = _light_windows(
+            route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
+        )
         resolved = None
         if (
             resolve_lag_m is not None
@@ -1098,7 +1106,7 @@ def replan(
             if new_ref is not None:
                 ref = dataclasses.replace(new_ref, passing=_merge(ref.passing, new_ref.passing))
                 windows = _light_windows(
-                    route, disturbances, plant, ref.passing, margin_s, v_top, comfort
+                    route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
                 )
         pt, pd_ = ref.time_s, ref.position_m
         for x in stop_until:
@@ -1152,18 +1160,7 @@ def replan(
     sim = simulate(vehicle, plant.cycle(route.name)) if arrived else None
     violations: tuple[str, ...] = ()
     if sim is not None:  # the closed loop against every rule of the route
-        final = lights_in_force(route, disturbances, sim.cycle)
-        led = _led(disturbances, step_s)
-        violations = tuple(
-            audit_route_drive(
-                sim,
-                final,
-                trip_time_limit_s=trip_time_s,
-                margin_s=margin_s,
-                comfort=comfort,
-                exempt=led,
-            )
-        )
+        violations = _audit(sim, route, disturbances, trip_time_s, margin_s, comfort, step_s)
     hindsight_result = hindsight_plan = None
     if hindsight and disturbances and sim is not None and not violations:
         say("hindsight optimum (the disturbances known)")
@@ -1341,12 +1338,9 @@ def resolve_from_plan(
         "model": {"soc": float(row["soc"])}
         | {n: float(row[n]) for n in names[1:] if n in ts.columns},
     }
-    plant = _Plant(vehicle, lambda _s: 0.0, (), 1.0)
-    plant.t, plant.s, plant.v = state["time_s"], state["position_m"], state["speed_mps"]
-    v_top = float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
-    windows = _light_windows(
-        route, (), plant, TrackedPlan.of_plan(plan, route).passing, margin_s, v_top, comfort
-    )
+    at = (state["time_s"], state["position_m"], state["speed_mps"])
+    passing = TrackedPlan.of_plan(plan, route).passing
+    windows = _light_windows(route, (), at, passing, margin_s, _top_speed(route), comfort)
     return resolve_rest(vehicle, route, trip_time_s, state, windows, comfort)
 
 
@@ -1411,25 +1405,32 @@ def check_disturbances(route: Route, disturbances) -> tuple[Disturbance, ...]:
     return disturbances
 
 
-def _light_windows(route, disturbances, plant, passing, margin_s, v_top, comfort):
+def _light_windows(route, disturbances, at, passing, margin_s, v_top, comfort):
     """``(light, earliest, latest)`` passing times of every light not yet passed: the plan's
     green phase ``margin_s`` inside each end, re-read from the signal plan known now, or
-    the next such window the vehicle can still reach."""
+    the next such window the vehicle can still reach; ``at``: the vehicle's time [s],
+    position [m] and speed [m/s]."""
+    t, s, v = at
     out = []
-    for lt, t_plan in zip(_known_lights(route, disturbances, plant.t), passing, strict=True):
-        if plant.s >= lt.position_m:
+    for lt, t_plan in zip(_known_lights(route, disturbances, t), passing, strict=True):
+        if s >= lt.position_m:
             continue
         lo, hi = lt.green_at(t_plan)
         if not lo + margin_s <= t_plan <= hi - margin_s:  # the timing moved: next green
             lo = lt.next_green_s(t_plan)
             hi = lo + lt.green_s
         # the plan's window out of reach (the vehicle was held up): the next reachable
-        t_e = plant.t + _earliest_arrival_s(lt.position_m - plant.s, plant.v, v_top, comfort)
+        t_e = t + _earliest_arrival_s(lt.position_m - s, v, v_top, comfort)
         while t_e > hi - margin_s:
             lo = lt.next_green_s(hi + 1e-6)
             hi = lo + lt.green_s
         out.append((lt, lo + margin_s, hi - margin_s))
     return out
+
+
+def _top_speed(route: Route) -> float:
+    """The route's highest posted limit [m/s]."""
+    return float(np.max(route.limit_at(np.linspace(0, route.length_m, 500))))
 
 
 class _Plant:
@@ -1452,6 +1453,11 @@ class _Plant:
 
     def arrived(self, length_m: float) -> bool:
         return self.s >= length_m - 0.05 and self.v < 0.05
+
+    @property
+    def at(self) -> tuple[float, float, float]:
+        """Time [s], position [m] and speed [m/s] now."""
+        return self.t, self.s, self.v
 
     def state(self) -> dict:
         """The measured state: time, position, speed, acceleration and the model state
