@@ -374,13 +374,14 @@ def replan_summary_page(res) -> Figure:
     ax = fig.add_subplot(gs[1, 0])
     ax.plot(tr["time_s"], s_to_ms(tr["solve_time_s"]), color=F.COLORS["speed"], lw=0.8)
     bad = tr[~tr["success"]]
-    ax.plot(
-        bad["time_s"],
-        s_to_ms(bad["solve_time_s"]),
-        "x",
-        color=F.COLORS["power"],
-        label="failed replan",
-    )
+    if len(bad):  # (no legend entry for failures that did not happen)
+        ax.plot(
+            bad["time_s"],
+            s_to_ms(bad["solve_time_s"]),
+            "x",
+            color=F.COLORS["power"],
+            label="failed replan",
+        )
     if "resolve_time_s" in tr:
         rs = tr[tr["resolve_time_s"] > 0]
         if len(rs):
