@@ -143,7 +143,7 @@ def test_top_level_entry_points_exist_and_load_lazily():
         ({"cycle": 3}, "cycle"),
         ({"route": ["a"], "trip_time_s": 300}, "route"),
         ({"cycle": "udds", "comfort": {"weight": 1}}, "comfort"),
-        ({"cycle": "udds", "solver": "fatrop"}, "solver"),
+        ({"cycle": "udds", "solver": "snopt"}, "solver"),
     ],
 )
 def test_optimize_refuses_bad_arguments_by_name(kwargs, source):

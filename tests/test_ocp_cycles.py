@@ -162,9 +162,11 @@ def test_smoothed_model_converges_to_the_exact_one():
     assert errs[2] < 1.0  # W
 
 
-def test_fatrop_is_refused_with_a_clear_reason():
+def test_fatrop_gives_ipopts_optimum_and_an_unknown_solver_is_refused():
     ece = _rezero(evplan.load_cycle("nedc").microtrips()[2])
-    with pytest.raises(InputError, match="FATROP is not offered: its structure detection"):
-        optimize(LEAF, cycle=ece, solver="fatrop")
-    with pytest.raises(InputError, match="must be one of ipopt"):
+    ref = optimize(LEAF, cycle=ece, mode="same-stops")
+    res = optimize(LEAF, cycle=ece, mode="same-stops", solver="fatrop")
+    assert res.success and res.solver.startswith(("fatrop", "ipopt ("))
+    assert res.predicted_soc_drop == pytest.approx(ref.predicted_soc_drop, rel=1e-6)
+    with pytest.raises(InputError, match="must be one of ipopt, fatrop"):
         optimize(LEAF, cycle=ece, solver="snopt")

@@ -135,5 +135,6 @@ def run(args) -> int:
         resolve_lag_m=lag,
         hindsight=not args.no_hindsight,
         progress=common.say(args),
+        solver=args.solver,
     )
     return common.deliver(out, res, ("replan.pdf", lambda p: write_replan_report(res, p)))

@@ -157,6 +157,7 @@ def optimize(
                 max_sequences=max_sequences,
                 window_search=window_search,
                 progress=progress,
+                solver=solver,
             )
         return optimize_route(
             vehicle, route, trip_time_s, comfort=comfort, solver=solver, progress=progress

@@ -96,9 +96,12 @@ class StageBlockNLP:
         The objective's linear parts.
     n_x, n_p : int
         Sizes of ``x`` and ``p``.
+    full : bool
+        The Hessian of the Lagrangian with both triangles, and its function returning the
+        Lagrangian's gradient first (FATROP's form); else the upper triangle (IPOPT's).
     """
 
-    def __init__(self, stage, index, const, a_y, a_x, b, c_y, c_x, f0, n_x, n_p):
+    def __init__(self, stage, index, const, a_y, a_x, b, c_y, c_x, f0, n_x, n_p, *, full=False):
         index = np.asarray(index, dtype=np.int64)
         N, nz = index.shape
         ny = stage.size1_out(0)
@@ -169,7 +172,7 @@ class StageBlockNLP:
         for j1 in range(nz):
             for j2 in range(nz):
                 c1, c2 = index[:, j1], index[:, j2]
-                ok = (c1 >= 0) & (c2 >= 0) & (c1 <= c2)
+                ok = (c1 >= 0) & (c2 >= 0) & ((c1 <= c2) | full)
                 ks = np.flatnonzero(ok)
                 hr.append(c1[ok])
                 hc.append(c2[ok])
@@ -181,18 +184,40 @@ class StageBlockNLP:
         self.x, self.p, self.f, self.g = x, p, f, g
         self.grad_f = ca.Function("grad_f", [x, p], [f, grad_f], ["x", "p"], ["f", "grad_f_x"])
         self.jac_g = ca.Function("jac_g", [x, p], [g, jac_g], ["x", "p"], ["g", "jac_g_x"])
-        self.hess_lag = ca.Function(
-            "hess_lag",
-            [x, p, lam_f, lam_g],
-            [hess_lag],
-            ["x", "p", "lam_f", "lam_g"],
-            ["hess_gamma_x_x"],
-        )
+        if full:  # FATROP asks for the Lagrangian's gradient with its Hessian
+            grad_lag = lam_f * grad_f + ca.mtimes(jac_g.T, lam_g)
+            self.hess_lag = ca.Function(
+                "hess_lag",
+                [x, p, lam_f, lam_g],
+                [grad_lag, hess_lag],
+                ["x", "p", "lam_f", "lam_g"],
+                ["grad_gamma_x", "hess_gamma_x_x"],
+            )
+        else:
+            self.hess_lag = ca.Function(
+                "hess_lag",
+                [x, p, lam_f, lam_g],
+                [hess_lag],
+                ["x", "p", "lam_f", "lam_g"],
+                ["hess_gamma_x_x"],
+            )
         self.outputs_y = ca.Function("stage_outputs", [x, p], [Y])
 
-    def solver(self, name: str, opts: dict) -> ca.Function:
-        """An IPOPT ``nlpsol`` that uses the assembled derivatives."""
+    def solver(self, name: str, opts: dict, plugin: str = "ipopt") -> ca.Function:
+        """An ``nlpsol`` (IPOPT, or FATROP for a stage-ordered NLP built ``full``) that
+        uses the assembled derivatives."""
         nlp = {"x": self.x, "p": self.p, "f": self.f, "g": self.g}
         derivatives = {"grad_f": self.grad_f, "jac_g": self.jac_g, "hess_lag": self.hess_lag}
+        if plugin != "ipopt":  # taken from the function cache by the names nlpsol asks for
+            x, p = self.x, self.p
+            lf, lg = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", self.n_g)
+            cache = {
+                "nlp_grad_f": ca.Function("nlp_grad_f", [x, p], [self.grad_f(x, p)[1]]),
+                "nlp_jac_g": ca.Function("nlp_jac_g", [x, p], self.jac_g(x, p)),
+                "nlp_hess_l": ca.Function(
+                    "nlp_hess_l", [x, p, lf, lg], self.hess_lag(x, p, lf, lg)
+                ),
+            }
+            derivatives = {"cache": cache}
         # the multipliers of p are not needed (and would differentiate the kernels again)
-        return ca.nlpsol(name, "ipopt", nlp, {**opts, **derivatives, "calc_lam_p": False})
+        return ca.nlpsol(name, plugin, nlp, {**opts, **derivatives, "calc_lam_p": False})

@@ -77,6 +77,7 @@ def lights_blind_drive(
     *,
     comfort: Comfort = DEFAULT_COMFORT,
     progress: Callable[[str], None] | None = None,
+    solver: str = "ipopt",
 ) -> tuple[OcpResult, int]:
     """The eco-optimum that ignores the lights, and so must stop where it meets red.
 
@@ -97,7 +98,8 @@ def lights_blind_drive(
         stops = tuple(sorted([*route.stops, *extra.items()]))
         lights = tuple(lt for lt in route.lights if lt.position_m not in extra)
         trial = dataclasses.replace(route, stops=stops, lights=())
-        res = _route_optimum(vehicle, trial, trip_time_s + sum(extra.values()), comfort, progress)
+        limit = trip_time_s + sum(extra.values())
+        res = _route_optimum(vehicle, trial, limit, comfort, progress, solver)
         if not res.success:
             return res, len(extra)
         cyc = res.as_cycle()
@@ -129,9 +131,15 @@ BLIND_WAIT_SLACK_S = 0.5
 BLIND_TRIES = 3
 
 
-def _route_optimum(vehicle, route, trip_time_s, comfort, progress) -> OcpResult:
+def _route_optimum(vehicle, route, trip_time_s, comfort, progress, solver) -> OcpResult:
     return optimize_route(
-        vehicle, route, trip_time_s, comfort=comfort, baseline=False, progress=progress
+        vehicle,
+        route,
+        trip_time_s,
+        comfort=comfort,
+        baseline=False,
+        progress=progress,
+        solver=solver,
     )
 
 
@@ -429,6 +437,7 @@ def optimize_lights(
     baselines: bool = True,
     progress: Callable[[str], None] | None = None,
     window_search: str = "bound",
+    solver: str = "ipopt",
 ) -> LightsResult:
     """The eco-optimal drive of a route that passes every traffic light on green.
 
@@ -455,6 +464,8 @@ def optimize_lights(
         ``max_sequences`` after :data:`MAX_SEARCH_SOLVES` solves without a proven
         optimum); ``"nearest"``, every feasible sequence up to ``max_sequences``, else the
         ``max_sequences`` nearest the lights-blind optimum's passing times.
+    solver : {"ipopt", "fatrop"}
+        The NLP solver of every solve (see :func:`evplan.ocp.problem.check_solver`).
     """
     if window_search not in SEARCHES:
         raise InputError(
@@ -465,13 +476,14 @@ def optimize_lights(
     number(max_sequences, "max_sequences", lo=1, hi=MAX_SEQUENCES, integer=True)
     say = progress or (lambda _m: None)
     trip, grade_fn = trip_from_route(route, trip_time_s)
-    nlp = TripNLP(vehicle, trip, comfort)
+    nlp = TripNLP(vehicle, trip, comfort, solver=solver)
     say(f"lights-blind optimum ({len(route.lights)} lights ignored)")
     blind_plan, _, blind_sol = solve_trip(
         vehicle,
         trip,
         mode="route",
         comfort=comfort,
+        solver=solver,
         nlp=nlp,
         grade_fn=grade_fn,
         progress=progress,
@@ -492,6 +504,7 @@ def optimize_lights(
             trip,
             mode="route",
             comfort=comfort,
+            solver=solver,
             nlp=nlp,
             grade_fn=grade_fn,
             warm=warm,
@@ -554,7 +567,9 @@ def optimize_lights(
     blind, blind_stops = None, 0
     if baselines:
         say("baseline: the lights-blind optimum, stopping where it meets red")
-        blind, blind_stops = lights_blind_drive(vehicle, route, trip_time_s, comfort=comfort)
+        blind, blind_stops = lights_blind_drive(
+            vehicle, route, trip_time_s, comfort=comfort, solver=solver
+        )
     best = dataclasses.replace(
         best, baseline=rule, initial_guess=best.initial_guess + "; " + method, name=route.name
     )

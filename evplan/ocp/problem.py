@@ -62,6 +62,8 @@ class Solution:
     comfort_term: float = 0.0
     #: the HVAC's cabin heat per interval [W] when the plan chooses it (else None)
     hvac_cabin_heat_w: np.ndarray | None = None
+    #: the solver that gave it (and why FATROP handed over to IPOPT, where it did)
+    solver: str = "ipopt"
 
 
 #: Weight of ``Σ (ΔQ_hvac)²`` [%-pt per kW²] in the objective when the plan chooses the
@@ -113,26 +115,16 @@ def _state_bounds(vehicle: Vehicle, name: str) -> tuple[float, float]:
 
 
 #: NLP solvers the planner offers.
-SOLVERS = ("ipopt",)
+SOLVERS = ("ipopt", "fatrop")
 
 
 def check_solver(solver: str) -> None:
-    """Refuse a solver the planner does not offer, saying why.
+    """Refuse a solver the planner does not offer.
 
-    FATROP is not offered: its structure detection needs the variables interleaved stage
-    by stage with every stage's dynamics of the form ``x_{k+1} = F(x_k, u_k)``. Here the
-    variables are grouped by kind, the speed at the next sample enters the stage
-    nonlinearly (it is a sample, not a state), and the trip-time row and each phase's
-    equal step lengths couple all stages. It needs a second, stage-ordered statement
-    (speed, step length and elapsed time as states), not yet built.
+    ``"fatrop"`` solves the transcription in stage order
+    (:mod:`evplan.ocp.stageorder`) with FATROP, and hands a solve it does not converge
+    on to IPOPT, saying so in the result's solver field.
     """
-    if solver == "fatrop":
-        raise InputError(
-            "FATROP is not offered: its structure detection needs stage-ordered dynamics "
-            "x[k+1] = F(x[k], u[k]), and this transcription groups variables by kind and "
-            "couples stages (the trip time, equal steps per phase); use 'ipopt'",
-            source="solver",
-        )
     if solver not in SOLVERS:
         raise InputError(f"must be one of {', '.join(SOLVERS)}, got {solver!r}", source="solver")
 
@@ -186,7 +178,7 @@ class TripNLP:
     comfort : Comfort, optional
     objective : {"soc", "time"}
         Minimise the SOC drop (default) or the trip time (minimum-time problem).
-    solver : {"ipopt"}
+    solver : {"ipopt", "fatrop"}
         See :func:`check_solver`.
     smoothing_scale : float
         Multiplies every smoothing width of the model's switches
@@ -243,7 +235,7 @@ class TripNLP:
             speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
         stage, _ = stage_function(vehicle, road, smoothing_scale, self.hvac_control)
-        self.nlp = tr.build(stage, self.p.size, TRIP_SETTINGS)
+        self.nlp = tr.build(stage, self.p.size, TRIP_SETTINGS, solver=solver)
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.x0 = self.nlp.lbx, self.nlp.ubx, self.nlp.x0
         self.lbg, self.ubg = self.nlp.lbg, self.nlp.ubg
@@ -635,6 +627,7 @@ class TripNLP:
             lam_x=raw.lam_x,
             comfort_term=float(self._comfort_weight * np.sum(acc**2 * hh)),
             hvac_cabin_heat_w=None if self._hvac_idx is None else kw_to_w(raw.x[self._hvac_idx]),
+            solver=raw.solver,
         )
 
 

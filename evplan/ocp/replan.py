@@ -54,7 +54,7 @@ from evplan.ocp.audit import AT_REST_MPS, TOLERANCES, audit_route_drive
 from evplan.ocp.bounds import fastest_kinematic_s
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
-from evplan.ocp.problem import TripNLP, start_state
+from evplan.ocp.problem import TripNLP, check_solver, start_state
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
 from evplan.ocp.stage import Road, layout_of, stage_function
@@ -263,6 +263,7 @@ class HorizonNLP:
         comfort: Comfort = DEFAULT_COMFORT,
         wind_mps: np.ndarray | None = None,
         settings: SolverSettings = HORIZON_SETTINGS,
+        solver: str = "ipopt",
     ):
         if not (isinstance(n_intervals, int) and 2 <= n_intervals <= MAX_HORIZON_INTERVALS):
             raise InputError(
@@ -343,7 +344,7 @@ class HorizonNLP:
             wind=wind_mps is not None,
         )
         stage, _ = stage_function(vehicle, road)
-        self.nlp = tr.build(stage, self.p.size, settings, progress=False)
+        self.nlp = tr.build(stage, self.p.size, settings, progress=False, solver=solver)
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.lbg, self.ubg = (
             self.nlp.lbx,
@@ -463,6 +464,7 @@ class HorizonNLP:
         out = {
             "success": raw.success,
             "status": raw.status,
+            "solver": raw.solver,
             "iterations": raw.iterations,
             "solve_time_s": raw.solve_time_s,
             "speed_mps": x[self.iv + 1 : self.iv + N + 2].copy(),
@@ -552,6 +554,7 @@ def hindsight_optimum(
     step_s: float = 1.0,
     choices_from: SimulationResult | None = None,
     choices: str = "closed loop",
+    solver: str = "ipopt",
 ) -> Hindsight:
     """The whole trip solved once, knowing the disturbances a closed loop met.
 
@@ -591,6 +594,7 @@ def hindsight_optimum(
         comfort=comfort,
         wind_mps=0.5 * (wind[1:] + wind[:-1]),
         settings=HINDSIGHT_SETTINGS,
+        solver=solver,
     )
     cyc, loop = chosen.cycle, closed_loop.cycle
     final = lights_in_force(route, disturbances, cyc)
@@ -869,6 +873,12 @@ class ReplanResult(PlanResult):
             "solve_time_max_s": float(np.max(t)) if t.size else None,
             "solve_time_p95_s": float(np.percentile(t, 95)) if t.size else None,
             "iterations_median": float(np.median(tr["iterations"])) if t.size else None,
+            # which solver gave the replans ("fatrop", and "ipopt (…why)" where it took over)
+            "replan_solvers": (
+                {str(k): int(v) for k, v in tr["solver"].value_counts().items()}
+                if t.size and "solver" in tr
+                else {}
+            ),
             "build_time_s": self.build_time_s,
             "resolve_lag_m": self.resolve_lag_m,
             "resolves": 0 if rs is None else len(rs),
@@ -963,6 +973,7 @@ def full_plan(
     comfort: Comfort = DEFAULT_COMFORT,
     margin_s: float = DEFAULT_MARGIN_S,
     progress: Callable[[str], None] | None = None,
+    solver: str = "ipopt",
 ) -> tuple[OcpResult, LightsResult | None]:
     """The full-horizon optimum of a route (through its lights, when it has any)."""
     if route.lights:
@@ -974,9 +985,13 @@ def full_plan(
             margin_s=margin_s,
             baselines=False,
             progress=progress,
+            solver=solver,
         )
         return lights.optimum, lights
-    return optimize_route(vehicle, route, trip_time_s, comfort=comfort, progress=progress), None
+    plan = optimize_route(
+        vehicle, route, trip_time_s, comfort=comfort, progress=progress, solver=solver
+    )
+    return plan, None
 
 
 def replan(
@@ -996,6 +1011,7 @@ def replan(
     pack_start_c: float | None = None,
     resolve_lag_m: float | None = DEFAULT_RESOLVE_LAG_M,
     hindsight: bool = True,
+    solver: str = "ipopt",
 ) -> ReplanResult:
     """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
 
@@ -1030,6 +1046,10 @@ def replan(
         With disturbances, also solve the whole trip knowing them
         (:func:`hindsight_optimum`), to tell what not knowing them cost from what they
         cost at all.
+    solver : {"ipopt", "fatrop"}
+        The NLP solver of every solve (plan, replans, re-solves, hindsight); see
+        :func:`evplan.ocp.problem.check_solver`. The trace's ``solver`` column says which
+        one gave each replan.
 
     Returns
     -------
@@ -1046,6 +1066,7 @@ def replan(
             source="cabin_band_k",
         )
     check_trip_time(trip_time_s)
+    check_solver(solver)
     n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
     say = progress or (lambda _m: None)
     if plan is None:
@@ -1053,7 +1074,9 @@ def replan(
         # the plan keeps half a step more inside every window than the loop must, so the
         # plan the loop tracks lies strictly inside the windows the horizon enforces
         plan_margin = margin_s + 0.5 * step_s if route.lights else margin_s
-        plan, _ = full_plan(vehicle, route, trip_time_s, comfort=comfort, margin_s=plan_margin)
+        plan, _ = full_plan(
+            vehicle, route, trip_time_s, comfort=comfort, margin_s=plan_margin, solver=solver
+        )
     if not plan.success:  # nothing to drive: the result says why (summary.json only)
         return ReplanResult(
             route=route,
@@ -1071,7 +1094,7 @@ def replan(
         )
     if resolve_lag_m is not None:
         number(resolve_lag_m, "resolve_lag_m", lo=0.0, lo_open=True, unit="m")
-    nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort)
+    nlp = HorizonNLP(vehicle, route, n_intervals=n, step_s=step_s, comfort=comfort, solver=solver)
     ref = TrackedPlan.of_plan(plan, route)
 
     def reference(t):
@@ -1098,7 +1121,7 @@ def replan(
         ):
             last_try = plant.t
             new_ref, resolved = resolve_rest(
-                vehicle, route, trip_time_s, plant.state(), windows, comfort
+                vehicle, route, trip_time_s, plant.state(), windows, comfort, solver=solver
             )
             wait = RESOLVE_COOLDOWN_S if new_ref is not None else 2 * wait
             resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
@@ -1164,7 +1187,7 @@ def replan(
     hindsight_result = hindsight_plan = None
     if hindsight and disturbances and sim is not None and not violations:
         say("hindsight optimum (the disturbances known)")
-        kw = {"comfort": comfort, "margin_s": margin_s, "step_s": step_s}
+        kw = {"comfort": comfort, "margin_s": margin_s, "step_s": step_s, "solver": solver}
         # with the loop's green phases and stop times, and with the plan's (when those
         # still fit): the lower of the two, so the loop's own choices are not forced on it
         tries = [
@@ -1209,7 +1232,14 @@ def replan(
 STOP_TOLERANCE_M = TOLERANCES["position_m"]
 
 #: The replan figures recorded per step of the closed loop.
-_SOLVE_COLUMNS = ("solve_time_s", "iterations", "success", "status", "terminal_slack_m")
+_SOLVE_COLUMNS = (
+    "solve_time_s",
+    "iterations",
+    "success",
+    "status",
+    "solver",
+    "terminal_slack_m",
+)
 
 
 @dataclass(frozen=True)
@@ -1260,6 +1290,8 @@ def resolve_rest(
     state: dict,
     windows: list[tuple[TrafficLight, float, float]],
     comfort: Comfort = DEFAULT_COMFORT,
+    *,
+    solver: str = "ipopt",
 ) -> tuple[TrackedPlan | None, dict]:
     """The least-SOC rest of a trip from a measured state, as the plan to track.
 
@@ -1297,7 +1329,7 @@ def resolve_rest(
     )
     if fastest_kinematic_s(trip, comfort) > trip.trip_time_limit_s:  # the rest cannot fit
         return None, figures | {"time_s": time.perf_counter() - t0}
-    nlp = TripNLP(vehicle, trip, comfort)
+    nlp = TripNLP(vehicle, trip, comfort, solver=solver)
     w = [(lo - t_now, hi - t_now) for _, lo, hi in windows] or None
     sol, _ = solve_with_starts(nlp, trip.trip_time_limit_s, windows=w, max_attempts=2)
     figures |= {
@@ -1323,6 +1355,7 @@ def resolve_from_plan(
     *,
     comfort: Comfort = DEFAULT_COMFORT,
     margin_s: float = DEFAULT_MARGIN_S,
+    solver: str = "ipopt",
 ) -> tuple[TrackedPlan | None, dict]:
     """:func:`resolve_rest` from a plan's own (re-simulated) state at ``at_s``, with the
     green windows the plan passes its lights in: the rest of the trip re-solved where
@@ -1341,7 +1374,7 @@ def resolve_from_plan(
     at = (state["time_s"], state["position_m"], state["speed_mps"])
     passing = TrackedPlan.of_plan(plan, route).passing
     windows = _light_windows(route, (), at, passing, margin_s, _top_speed(route), comfort)
-    return resolve_rest(vehicle, route, trip_time_s, state, windows, comfort)
+    return resolve_rest(vehicle, route, trip_time_s, state, windows, comfort, solver=solver)
 
 
 def _resolve_pays(ref: TrackedPlan, plant, route, disturbances, stop_until, lag_m) -> bool:

@@ -133,7 +133,7 @@ def solve_trip(
         iterations=sol.iterations,
         solve_time_s=sol.solve_time_s,
         build_time_s=nlp.build_time_s,
-        solver=solver,
+        solver=sol.solver if solver == "fatrop" else solver,
         comfort_weight=comfort.weight,
         comfort_term=sol.comfort_term,
         name=trip.name,

@@ -21,6 +21,7 @@ that declares its variables and rows; the assembly and the solver stay as they a
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import signal
 import threading
 import time
@@ -33,6 +34,7 @@ import numpy as np
 from evplan.model.params import Vehicle
 from evplan.ocp.blocks import Linear, StageBlockNLP
 from evplan.ocp.stage import StageLayout, residual_output
+from evplan.ocp.stageorder import Assembled, lift
 from evplan.ocp.trip import Comfort
 
 
@@ -159,35 +161,47 @@ class Transcription:
         self.c_y[:, self._out(output)] += weight
 
     # ----------------------------------------------------------------- build
-    def build(self, stage: ca.Function, n_p: int, settings: SolverSettings, *, progress=True):
-        """The assembled NLP (:class:`BuiltNLP`)."""
+    def assembled(self) -> Assembled:
+        """The NLP's arrays as declared."""
         c_x = np.zeros(self.n_x)
         for j, c in self._c_x:
             np.add.at(c_x, j, c)
-        blocks = StageBlockNLP(
-            stage,
-            self.index,
-            self.const,
-            Linear.cat(self._ay),
-            Linear.cat(self._ax),
-            np.concatenate(self._b) if self._b else np.zeros(0),
-            self.c_y,
-            c_x,
-            self.f0,
-            self.n_x,
-            n_p,
-        )
         cat = np.concatenate
-        return BuiltNLP(
-            blocks,
-            cat(self._lbx),
-            cat(self._ubx),
-            cat(self._x0),
-            cat(self._lbg),
-            cat(self._ubg),
-            settings,
-            progress=progress,
+        return Assembled(
+            index=self.index,
+            const=self.const,
+            a_y=Linear.cat(self._ay),
+            a_x=Linear.cat(self._ax),
+            b=cat(self._b) if self._b else np.zeros(0),
+            c_y=self.c_y,
+            c_x=c_x,
+            f0=self.f0,
+            lbx=cat(self._lbx),
+            ubx=cat(self._ubx),
+            x0=cat(self._x0),
+            lbg=cat(self._lbg),
+            ubg=cat(self._ubg),
         )
+
+    def build(
+        self,
+        stage: ca.Function,
+        n_p: int,
+        settings: SolverSettings,
+        *,
+        progress=True,
+        solver: str = "ipopt",
+    ):
+        """The assembled NLP: :class:`BuiltNLP` (IPOPT), or :class:`FatropNLP`."""
+        a = self.assembled()
+        if solver == "fatrop":
+            return FatropNLP(a, stage, n_p, settings)
+        blocks = StageBlockNLP(
+            stage, a.index, a.const, a.a_y, a.a_x, a.b, a.c_y, a.c_x, a.f0, a.n_x, n_p
+        )
+        built = BuiltNLP(blocks, a.lbx, a.ubx, a.x0, a.lbg, a.ubg, settings, progress=progress)
+        built.assembled, built.stage, built.n_p = a, stage, n_p
+        return built
 
 
 # ---------------------------------------------------------------- common rows
@@ -292,6 +306,8 @@ class RawSolve:
     status: str
     iterations: int
     solve_time_s: float
+    #: which solver gave this point (and why, when FATROP handed over to IPOPT)
+    solver: str = "ipopt"
 
 
 class BuiltNLP:
@@ -387,6 +403,238 @@ class BuiltNLP:
         )
 
 
+#: Intervals per FATROP stage: at most this many stages (CasADi's FATROP interface takes
+#: a time quadratic in the number of stages to set up: 0.7 s at 1200 stages here).
+FATROP_MAX_STAGES = 200
+#: FATROP's iteration cap: beyond it IPOPT takes over (with the caller's budget).
+FATROP_MAX_ITER = 80
+
+
+class FatropNLP:
+    """The NLP of a :class:`Transcription` in stage order (:func:`evplan.ocp.stageorder.lift`),
+    solved by FATROP; where FATROP does not converge, IPOPT solves the original NLP from
+    the same start and says why (:attr:`RawSolve.solver`).
+
+    The interface is :class:`BuiltNLP`'s: points, bounds and multipliers are those of
+    the original NLP; the map to the stage-ordered one stays inside.
+    """
+
+    def __init__(
+        self,
+        a: Assembled,
+        stage: ca.Function,
+        n_p: int,
+        settings: SolverSettings,
+        *,
+        group: int | None = None,
+    ):
+        t0 = time.perf_counter()
+        n_calls = a.index.shape[0]
+        # intervals per stage (default: at most FATROP_MAX_STAGES stages)
+        self.group = group or max(1, -(-n_calls // FATROP_MAX_STAGES))
+        self.lifted = lift(a, stage.size1_out(0), self.group)
+        lf = self.lifted.nlp
+        self.blocks = StageBlockNLP(
+            stage,
+            lf.index,
+            lf.const,
+            lf.a_y,
+            lf.a_x,
+            lf.b,
+            lf.c_y,
+            lf.c_x,
+            lf.f0,
+            lf.n_x,
+            n_p,
+            full=True,
+        )
+        self.blocks.n_intervals = n_calls
+        self.assembled, self.stage, self.n_p, self.settings = a, stage, n_p, settings
+        self.lbx, self.ubx, self.x0, self.lbg, self.ubg = a.lbx, a.ubx, a.x0, a.lbg, a.ubg
+        self._solvers: dict[bool, ca.Function] = {}
+        self._ipopt: BuiltNLP | None = None
+        self._failed: dict[bytes, str] = {}
+        self.build_time_s = time.perf_counter() - t0
+
+    def solver(self, *, warm: bool = False, **_):
+        """FATROP for this NLP, cold or warm (a small initial barrier parameter: the start
+        is near the optimum), each built once (its options are fixed when built)."""
+        # a small initial barrier only where the start is always the previous optimum
+        # shifted (the horizon): FATROP takes no multipliers, and from a trip's neighbour
+        # without them a small barrier stalls (measured on three_lights' window search)
+        warm = self.settings.always_warm
+        if warm not in self._solvers:
+            L, lf = self.lifted, self.lifted.nlp
+            s = self.settings
+            fatrop = {"print_level": 0, "tol": s.tol, "max_iter": min(s.max_iter, FATROP_MAX_ITER)}
+            if warm:
+                fatrop["mu_init"] = s.warm_mu_init
+            opts = {
+                "structure_detection": "manual",
+                "N": len(L.nx) - 1,
+                "nx": L.nx,
+                "nu": L.nu,
+                "ng": L.ng,
+                "equality": [bool(e) for e in lf.lbg == lf.ubg],
+                "fatrop": fatrop,
+                "print_time": False,
+                "error_on_fail": False,
+            }
+            self._solvers[warm] = self.blocks.solver("eco_fatrop", opts, "fatrop")
+        return self._solvers[warm]
+
+    def ipopt(self) -> BuiltNLP:
+        """IPOPT on the original NLP (built when first needed)."""
+        if self._ipopt is None:
+            a = self.assembled
+            blocks = StageBlockNLP(
+                self.stage,
+                a.index,
+                a.const,
+                a.a_y,
+                a.a_x,
+                a.b,
+                a.c_y,
+                a.c_x,
+                a.f0,
+                a.n_x,
+                self.n_p,
+            )
+            self._ipopt = BuiltNLP(
+                blocks,
+                self.lbx,
+                self.ubx,
+                self.x0,
+                self.lbg,
+                self.ubg,
+                self.settings,
+                progress=True,
+            )
+        return self._ipopt
+
+    def run(self, p: np.ndarray, **kw) -> RawSolve:
+        """Solve once (arguments of :meth:`BuiltNLP.run`): FATROP from ``x0``, then IPOPT
+        with the given settings if FATROP does not converge (or did not before from the
+        same start and bounds)."""
+        args = {k: kw.get(k) for k in ("x0", "lbx", "ubx", "lbg", "ubg")}
+        for k, v in args.items():
+            if v is None:
+                args[k] = getattr(self, k)
+        key = b"".join(np.ascontiguousarray(args[k], float).tobytes() for k in args)
+        why = self._failed.get(key)
+        if kw.get("duals") is not None and not self.settings.always_warm:
+            # CasADi's FATROP takes no multipliers: from a neighbour's optimum (a Pareto
+            # point, a window sequence) it needs 11-80 iterations where IPOPT, given the
+            # neighbour's multipliers too, needs a few (measured on UDDS and three_lights)
+            why, raw = WARM_REASON, None
+        elif why is None:
+            raw = self._fatrop(p, warm=kw.get("duals") is not None, **args)
+            if raw.success:
+                return raw
+            why = self._failed[key] = (
+                f"FATROP stopped after {raw.iterations} iterations ({raw.status})"
+            )
+        else:
+            raw = None
+            why = f"{why}, before, from this start"
+        out = self.ipopt().run(p, **kw)
+        spent = (raw.iterations, raw.solve_time_s) if raw is not None else (0, 0.0)
+        return dataclasses.replace(
+            out,
+            iterations=out.iterations + spent[0],
+            solve_time_s=out.solve_time_s + spent[1],
+            solver=f"ipopt ({why})",
+        )
+
+    def _fatrop(self, p, *, warm, x0, lbx, ubx, lbg, ubg) -> RawSolve:
+        L, lf = self.lifted, self.lifted.nlp
+        solver = self.solver(warm=warm)
+        t0 = time.perf_counter()
+        # the lifted start: the copies, then the running sums from the stage outputs
+        xl = L.x_to_lifted(x0, np.zeros(L.n_calls * L.n_y))
+        y = np.asarray(self.blocks.outputs_y(xl, p))
+        xl = L.x_to_lifted(x0, y.T.reshape(-1))
+        lbx_l, ubx_l = lf.lbx.copy(), lf.ubx.copy()
+        lbx_l[L.home], ubx_l[L.home] = lbx, ubx
+        lbg_l, ubg_l = lf.lbg.copy(), lf.ubg.copy()
+        lbg_l[L.row_of], ubg_l[L.row_of] = lbg, ubg
+        try:
+            sol = solver(x0=xl, lbx=lbx_l, ubx=ubx_l, lbg=lbg_l, ubg=ubg_l, p=p)
+        except RuntimeError as exc:  # FATROP raised (e.g. a singular step)
+            if "KeyboardInterrupt" in str(exc):
+                raise KeyboardInterrupt from None
+            return RawSolve(
+                x=np.asarray(x0, float),
+                lam_g=np.zeros(self.lbg.size),
+                lam_x=np.zeros(self.lbx.size),
+                objective=np.nan,
+                success=False,
+                status=f"raised {' '.join(str(exc).split())[-120:]}",
+                iterations=0,
+                solve_time_s=time.perf_counter() - t0,
+                solver="fatrop",
+            )
+        dt = time.perf_counter() - t0
+        st = solver.stats()
+        x = np.asarray(sol["x"]).ravel()
+        lam_g, lam_x = L.lam_from_lifted(
+            np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel()
+        )
+        ok = converged = bool(st.get("success", False))
+        if not ok:  # FATROP's stop short of its own tolerance, judged as IPOPT's acceptable
+            ok = self._acceptable(x, p, lbx_l, ubx_l, lbg_l, ubg_l, sol)
+        status = "Solve_Succeeded" if converged else f"return flag {st.get('return_status')}"
+        if ok and not converged:
+            status = "Solved_To_Acceptable_Level"
+        return RawSolve(
+            x=L.x_from_lifted(x),
+            lam_g=lam_g,
+            lam_x=lam_x,
+            objective=float(sol["f"]),
+            success=ok,
+            status=status,
+            iterations=int(st.get("iter_count", 0)),
+            solve_time_s=dt,
+            solver="fatrop",
+        )
+
+    def _acceptable(self, x, p, lbx, ubx, lbg, ubg, sol) -> bool:
+        """The point FATROP stopped at is an optimum to IPOPT's acceptable tolerance:
+        bounds and rows held to :data:`FATROP_FEASIBILITY_TOL` (relative), and the gradient of the
+        Lagrangian (with FATROP's multipliers) below ``acceptable_tol`` relative to the
+        multipliers' size, as IPOPT scales it."""
+        b = self.blocks
+        g = np.asarray(b.jac_g(x, p)[0]).ravel()
+
+        def excess(v, lo, hi):  # beyond a bound, relative to its size (as IPOPT relaxes)
+            with np.errstate(invalid="ignore"):
+                out = np.maximum(lo - v, 0.0) / np.maximum(1.0, np.abs(lo))
+                out = np.maximum(out, np.maximum(v - hi, 0.0) / np.maximum(1.0, np.abs(hi)))
+            return float(np.max(np.nan_to_num(out, nan=np.inf), initial=0.0))
+
+        viol = max(excess(x, lbx, ubx), excess(g, lbg, ubg))
+        if not np.isfinite(viol) or viol > FATROP_FEASIBILITY_TOL:
+            return False
+        lam_g = np.asarray(sol["lam_g"]).ravel()
+        lam_x = np.asarray(sol["lam_x"]).ravel()
+        jac = b.jac_g(x, p)[1]
+        grad = np.asarray(b.grad_f(x, p)[1]).ravel()
+        r = grad + np.asarray(ca.mtimes(jac.T, lam_g)).ravel() + lam_x
+        # IPOPT's scaling of the dual infeasibility: by the multipliers' mean size over 100
+        s_max = 100.0
+        n = lam_g.size + lam_x.size
+        s_d = max(s_max, (np.abs(lam_g).sum() + np.abs(lam_x).sum()) / max(n, 1)) / s_max
+        return bool(np.max(np.abs(r), initial=0.0) / s_d <= self.settings.acceptable_tol)
+
+
+#: Why a warm start with multipliers goes to IPOPT.
+WARM_REASON = "a warm start with multipliers, which FATROP does not take"
+
+#: Largest bound or row violation (relative to the bound, at least 1) of a FATROP point
+#: accepted short of its tolerance: IPOPT's own bound relaxation.
+FATROP_FEASIBILITY_TOL = 1e-8
+
+
 class _IterationCallback(ca.Callback):
     """Reports IPOPT's progress (iteration, objective) about once a second; stops IPOPT
     when interrupted."""
@@ -465,6 +713,7 @@ __all__ = [
     "HORIZON_SETTINGS",
     "TRIP_SETTINGS",
     "BuiltNLP",
+    "FatropNLP",
     "RawSolve",
     "SolverSettings",
     "Transcription",

@@ -1,0 +1,139 @@
+"""The transcription in stage order (evplan.ocp.stageorder) and FATROP on it.
+
+The lifted NLP must be the same problem: at the lifted image of any point its rows are
+the original rows (and its copy and running-sum rows hold exactly), its objective is the
+original one, and its full Hessian of the Lagrangian is block diagonal by stage; FATROP
+on it must reach IPOPT's optimum of the original NLP.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import evplan
+from evplan.ocp import Comfort, TripNLP, trip_from_cycle, trip_from_route
+from evplan.ocp import transcription as tx
+from evplan.ocp.replan import HorizonNLP
+from evplan.routes import load_route, read_route_text
+
+LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
+ROUTE = read_route_text(
+    """
+[route]
+name = "mini"
+length_m = 900.0
+default_speed_limit_kmh = 50.0
+[[speed_limit]]
+start_m = 300.0
+end_m = 600.0
+limit_kmh = 30.0
+[[stop]]
+position_m = 450.0
+dwell_s = 4.0
+[elevation]
+distance_m = [0.0, 400.0, 900.0]
+elevation_m = [10.0, 16.0, 12.0]
+"""
+)
+
+
+def _ece():
+    nedc = evplan.load_cycle("nedc")
+    sub = nedc.microtrips()[2]
+    return evplan.DriveCycle(name="ece", time_s=sub.time_s - sub.time_s[0], speed_mps=sub.speed_mps)
+
+
+def _trips():
+    c = _ece()
+    yield "same-schedule", trip_from_cycle(c, "same-schedule")[0], None
+    yield "same-stops", trip_from_cycle(c, "same-stops", trip_time_s=c.duration_s)[0], None
+    route_trip = trip_from_route(ROUTE, 120.0, spacing_m=40.0)[0]
+    yield "route", route_trip, 120.0
+
+
+TRIPS = list(_trips())
+
+
+@pytest.mark.parametrize("group", [1, 3])
+@pytest.mark.parametrize(("label", "trip", "limit"), TRIPS, ids=[t[0] for t in TRIPS])
+def test_the_lifted_nlp_is_the_same_problem_in_stage_order(label, trip, limit, group):
+    nlp = TripNLP(LEAF, trip, Comfort(max_jerk_mps3=1.5))
+    built = nlp.nlp
+    a = built.assembled
+    fat = tx.FatropNLP(a, built.stage, nlp.p.size, tx.TRIP_SETTINGS, group=group)
+    L, lf, blocks = fat.lifted, fat.lifted.nlp, fat.blocks
+    assert len(L.nx) == -(-built.blocks.n_intervals // group)
+    rng = np.random.default_rng(3)
+    p = nlp.p
+    for _ in range(2):
+        lo, hi = nlp.lbx, nlp.ubx
+        x = lo + (np.minimum(hi, lo + 30) - lo) * rng.uniform(0.05, 0.95, lo.size)
+        y = np.asarray(built.blocks.outputs_y(x, p))
+        xl = L.x_to_lifted(x, y.T.reshape(-1))
+        assert np.array_equal(L.x_from_lifted(xl), x)
+        g_orig = np.asarray(built.blocks.jac_g(x, p)[0]).ravel()
+        g_lift = np.asarray(blocks.jac_g(xl, p)[0]).ravel()
+        # the original rows, where the lifted NLP keeps their bounds
+        np.testing.assert_allclose(g_lift[L.row_of], g_orig, rtol=1e-12, atol=1e-9)
+        # every other row (copies, running sums) holds exactly at the lifted point
+        other = np.setdiff1d(np.arange(g_lift.size), L.row_of)
+        assert np.all(lf.lbg[other] == 0) and np.all(lf.ubg[other] == 0)
+        np.testing.assert_allclose(g_lift[other], 0.0, atol=1e-9)
+        f_orig = float(built.blocks.grad_f(x, p)[0])
+        f_lift = float(blocks.grad_f(xl, p)[0])
+        assert f_lift == pytest.approx(f_orig, rel=1e-12, abs=1e-12)
+    # the full Hessian and the Jacobian fit FATROP's stage blocks
+    lg = ca.DM(rng.normal(size=lf.n_g))
+    H = blocks.hess_lag(xl, p, 1.0, lg)[1]
+    rows, cols = H.sparsity().get_triplet()
+    stage_of_var = np.repeat(np.arange(len(L.nx)), np.add(L.nx, L.nu))
+    assert np.array_equal(stage_of_var[rows], stage_of_var[cols])
+    assert np.allclose(np.asarray(ca.densify(H)), np.asarray(ca.densify(H)).T)
+    fat.solver()  # CasADi's FATROP interface checks the structure when it is built
+
+
+def test_fatrop_reaches_ipopts_optimum_on_cycles_and_routes():
+    for label, trip, limit in TRIPS:
+        ref = TripNLP(LEAF, trip).solve(trip_time_limit_s=limit)
+        sol = TripNLP(LEAF, trip, solver="fatrop").solve(trip_time_limit_s=limit)
+        assert ref.success and sol.success, label
+        assert sol.solver == "fatrop", (label, sol.solver)
+        assert sol.predicted_soc_drop == pytest.approx(ref.predicted_soc_drop, rel=1e-6), label
+
+
+def test_fatrop_hands_over_to_ipopt_and_says_why(monkeypatch):
+    _, trip, limit = TRIPS[1]
+    monkeypatch.setattr(tx, "FATROP_MAX_ITER", 2)
+    nlp = TripNLP(LEAF, trip, solver="fatrop")
+    sol = nlp.solve(trip_time_limit_s=limit)
+    assert sol.success
+    assert sol.solver.startswith("ipopt (FATROP stopped after ")
+    # once failed from a start, the same start goes to IPOPT directly
+    again = nlp.solve(trip_time_limit_s=limit)
+    assert again.solver.startswith("ipopt (FATROP stopped") and "before" in again.solver
+    # a warm start with multipliers is IPOPT's (CasADi's FATROP takes none)
+    warm = nlp.solve(trip_time_limit_s=limit, warm=sol)
+    assert warm.success and warm.solver == f"ipopt ({tx.WARM_REASON})"
+
+
+def test_the_horizon_nlp_with_fatrop_gives_ipopts_plan():
+    route = load_route("three_lights")
+    plans = []
+    for solver in ("ipopt", "fatrop"):
+        h = HorizonNLP(LEAF, route, n_intervals=20, step_s=1.0, solver=solver)
+        plans.append(
+            h.solve(
+                t_s=0.0,
+                windows=[],
+                position_m=0.0,
+                speed_mps=0.0,
+                acceleration_mps2=0.0,
+                soc=1.0,
+                reference=lambda t: (8.0 * t, 10.0),
+            )
+        )
+    assert plans[0]["success"] and plans[1]["success"]
+    assert plans[1]["solver"] == "fatrop"
+    np.testing.assert_allclose(plans[1]["speed_mps"], plans[0]["speed_mps"], atol=1e-4)
