@@ -137,3 +137,18 @@ def test_the_horizon_nlp_with_fatrop_gives_ipopts_plan():
     assert plans[0]["success"] and plans[1]["success"]
     assert plans[1]["solver"] == "fatrop"
     np.testing.assert_allclose(plans[1]["speed_mps"], plans[0]["speed_mps"], atol=1e-4)
+
+
+@pytest.mark.slow
+def test_replan_with_fatrop_drives_hilly_commute_like_ipopt():
+    """The closed loop with stop signs, every replan by FATROP: the same drive as IPOPT's
+    (re-solves off, so that both loops take the same decisions)."""
+    route = load_route("hilly_commute")
+    loops = [
+        evplan.replan(LEAF, route, 700.0, solver=s, resolve_lag_m=None, hindsight=False)
+        for s in ("ipopt", "fatrop")
+    ]
+    assert all(loop.success for loop in loops)
+    assert loops[1].summary()["replan_solvers"] == {"fatrop": len(loops[1].trace)}
+    assert loops[1].plant_soc_drop == pytest.approx(loops[0].plant_soc_drop, rel=1e-5)
+    assert "replans solved by: fatrop" in loops[1].report()

@@ -958,6 +958,11 @@ class ReplanResult(PlanResult):
                 f"max {s_to_ms(s['solve_time_max_s']):.1f} ms; {s['replans_failed']} failed "
                 "replans"
             )
+            who = s.get("replan_solvers") or {}
+            if set(who) != {"ipopt"}:  # FATROP asked for: who gave the replans
+                lines.append(
+                    "  replans solved by: " + "; ".join(f"{k}: {n}" for k, n in who.items())
+                )
         return "\n".join(lines)
 
 
