@@ -151,16 +151,18 @@ def lift(nlp: Assembled, n_y: int, group: int = 1) -> Lifted:
     np.maximum.at(last, var, stage_of[k_of])
     y_rows, x_rows = _rows_of(nlp.a_y, m), _rows_of(nlp.a_x, m)
     y_stage = stage_of[nlp.a_y.cols // n_y]
-    # variables no stage uses: placed at the earliest stage of a row they are in
-    for _ in range(3):
+    # variables no stage uses (slacks): placed at the earliest stage of a row they are
+    # in (a row of such variables only: once the others are placed; else stage 0)
+    for attempt in range(3):
         for r in range(m):
             xs = nlp.a_x.cols[x_rows[r]]
             free = xs[first[xs] == N]
             if not free.size:
                 continue
             known = [*y_stage[y_rows[r]], *first[xs][first[xs] < N]]
-            if known or _ == 2:
+            if known or attempt == 2:
                 first[free] = min(known) if known else 0
+    first[first == N] = 0  # in no stage and no row: a control of the first stage
     last = np.maximum(last, first)
 
     # -- each row: a stage row, or a running sum
