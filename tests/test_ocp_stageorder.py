@@ -11,32 +11,13 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from test_ocp_blocks import LEAF, ROUTE  # the same graded mini route with a stop
 
 import evplan
 from evplan.ocp import Comfort, TripNLP, trip_from_cycle, trip_from_route
 from evplan.ocp import transcription as tx
 from evplan.ocp.replan import HorizonNLP
-from evplan.routes import load_route, read_route_text
-
-LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
-ROUTE = read_route_text(
-    """
-[route]
-name = "mini"
-length_m = 900.0
-default_speed_limit_kmh = 50.0
-[[speed_limit]]
-start_m = 300.0
-end_m = 600.0
-limit_kmh = 30.0
-[[stop]]
-position_m = 450.0
-dwell_s = 4.0
-[elevation]
-distance_m = [0.0, 400.0, 900.0]
-elevation_m = [10.0, 16.0, 12.0]
-"""
-)
+from evplan.routes import load_route
 
 
 def _ece():

@@ -196,12 +196,14 @@ class Transcription:
         a = self.assembled()
         if solver == "fatrop":
             return FatropNLP(a, stage, n_p, settings)
-        blocks = StageBlockNLP(
-            stage, a.index, a.const, a.a_y, a.a_x, a.b, a.c_y, a.c_x, a.f0, a.n_x, n_p
-        )
-        built = BuiltNLP(blocks, a.lbx, a.ubx, a.x0, a.lbg, a.ubg, settings, progress=progress)
-        built.assembled, built.stage, built.n_p = a, stage, n_p
-        return built
+        return BuiltNLP.of(a, stage, n_p, settings, progress=progress)
+
+
+def stage_blocks(a: Assembled, stage: ca.Function, n_p: int, *, full: bool = False):
+    """The :class:`~evplan.ocp.blocks.StageBlockNLP` of an NLP's arrays."""
+    return StageBlockNLP(
+        stage, a.index, a.const, a.a_y, a.a_x, a.b, a.c_y, a.c_x, a.f0, a.n_x, n_p, full=full
+    )
 
 
 # ---------------------------------------------------------------- common rows
@@ -323,10 +325,28 @@ class BuiltNLP:
 
     def __init__(self, blocks, lbx, ubx, x0, lbg, ubg, settings: SolverSettings, *, progress):
         self.blocks, self.settings = blocks, settings
+        self.assembled: Assembled | None = None  # the arrays it was built from (see of)
+        self.stage: ca.Function | None = None
         self.lbx, self.ubx, self.x0, self.lbg, self.ubg = lbx, ubx, x0, lbg, ubg
         self._solvers: dict = {}
         self._progress: Callable[[str], None] | None = None
         self._callback = _IterationCallback(self, blocks.n_x, blocks.n_g) if progress else None
+
+    @classmethod
+    def of(cls, a: Assembled, stage: ca.Function, n_p: int, settings, *, progress=True):
+        """The NLP of the arrays ``a`` with the stage Function ``stage``."""
+        built = cls(
+            stage_blocks(a, stage, n_p),
+            a.lbx,
+            a.ubx,
+            a.x0,
+            a.lbg,
+            a.ubg,
+            settings,
+            progress=progress,
+        )
+        built.assembled, built.stage = a, stage
+        return built
 
     def solver(
         self,
@@ -433,41 +453,26 @@ class FatropNLP:
         # intervals per stage (default: at most FATROP_MAX_STAGES stages)
         self.group = group or max(1, -(-n_calls // FATROP_MAX_STAGES))
         self.lifted = lift(a, stage.size1_out(0), self.group)
-        lf = self.lifted.nlp
-        self.blocks = StageBlockNLP(
-            stage,
-            lf.index,
-            lf.const,
-            lf.a_y,
-            lf.a_x,
-            lf.b,
-            lf.c_y,
-            lf.c_x,
-            lf.f0,
-            lf.n_x,
-            n_p,
-            full=True,
-        )
+        self.blocks = stage_blocks(self.lifted.nlp, stage, n_p, full=True)
         self.blocks.n_intervals = n_calls
         self.assembled, self.stage, self.n_p, self.settings = a, stage, n_p, settings
         self.lbx, self.ubx, self.x0, self.lbg, self.ubg = a.lbx, a.ubx, a.x0, a.lbg, a.ubg
-        self._solvers: dict[bool, ca.Function] = {}
+        self._solver: ca.Function | None = None
         self._ipopt: BuiltNLP | None = None
         self._failed: dict[bytes, str] = {}
         self.build_time_s = time.perf_counter() - t0
 
-    def solver(self, *, warm: bool = False, **_):
-        """FATROP for this NLP, cold or warm (a small initial barrier parameter: the start
-        is near the optimum), each built once (its options are fixed when built)."""
-        # a small initial barrier only where the start is always the previous optimum
-        # shifted (the horizon): FATROP takes no multipliers, and from a trip's neighbour
-        # without them a small barrier stalls (measured on three_lights' window search)
-        warm = self.settings.always_warm
-        if warm not in self._solvers:
+    def solver(self, **_) -> ca.Function:
+        """FATROP for this NLP, built once (its options are fixed when it is built; the
+        keywords of :meth:`BuiltNLP.solver` do not apply)."""
+        if self._solver is None:
             L, lf = self.lifted, self.lifted.nlp
             s = self.settings
             fatrop = {"print_level": 0, "tol": s.tol, "max_iter": min(s.max_iter, FATROP_MAX_ITER)}
-            if warm:
+            # a small initial barrier only where the start is always the previous optimum
+            # shifted (the horizon): FATROP takes no multipliers, and from a trip's
+            # neighbour without them a small barrier stalls (three_lights' window search)
+            if s.always_warm:
                 fatrop["mu_init"] = s.warm_mu_init
             opts = {
                 "structure_detection": "manual",
@@ -480,36 +485,13 @@ class FatropNLP:
                 "print_time": False,
                 "error_on_fail": False,
             }
-            self._solvers[warm] = self.blocks.solver("eco_fatrop", opts, "fatrop")
-        return self._solvers[warm]
+            self._solver = self.blocks.solver("eco_fatrop", opts, "fatrop")
+        return self._solver
 
     def ipopt(self) -> BuiltNLP:
         """IPOPT on the original NLP (built when first needed)."""
         if self._ipopt is None:
-            a = self.assembled
-            blocks = StageBlockNLP(
-                self.stage,
-                a.index,
-                a.const,
-                a.a_y,
-                a.a_x,
-                a.b,
-                a.c_y,
-                a.c_x,
-                a.f0,
-                a.n_x,
-                self.n_p,
-            )
-            self._ipopt = BuiltNLP(
-                blocks,
-                self.lbx,
-                self.ubx,
-                self.x0,
-                self.lbg,
-                self.ubg,
-                self.settings,
-                progress=True,
-            )
+            self._ipopt = BuiltNLP.of(self.assembled, self.stage, self.n_p, self.settings)
         return self._ipopt
 
     def run(self, p: np.ndarray, **kw) -> RawSolve:
@@ -528,7 +510,7 @@ class FatropNLP:
             # neighbour's multipliers too, needs a few (measured on UDDS and three_lights)
             why, raw = WARM_REASON, None
         elif why is None:
-            raw = self._fatrop(p, warm=kw.get("duals") is not None, **args)
+            raw = self._fatrop(p, **args)
             if raw.success:
                 return raw
             why = self._failed[key] = (
@@ -537,7 +519,7 @@ class FatropNLP:
         else:
             raw = None
             why = f"{why}, before, from this start"
-        out = self.ipopt().run(p, **kw)
+        out = self.ipopt().run(p, **{**kw, **args})  # this NLP's guess and bounds
         spent = (raw.iterations, raw.solve_time_s) if raw is not None else (0, 0.0)
         return dataclasses.replace(
             out,
@@ -546,9 +528,9 @@ class FatropNLP:
             solver=f"ipopt ({why})",
         )
 
-    def _fatrop(self, p, *, warm, x0, lbx, ubx, lbg, ubg) -> RawSolve:
+    def _fatrop(self, p, *, x0, lbx, ubx, lbg, ubg) -> RawSolve:
         L, lf = self.lifted, self.lifted.nlp
-        solver = self.solver(warm=warm)
+        solver = self.solver()
         t0 = time.perf_counter()
         # the lifted start: the copies, then the running sums from the stage outputs
         xl = L.x_to_lifted(x0, np.zeros(L.n_calls * L.n_y))
@@ -604,7 +586,8 @@ class FatropNLP:
         Lagrangian (with FATROP's multipliers) below ``acceptable_tol`` relative to the
         multipliers' size, as IPOPT scales it."""
         b = self.blocks
-        g = np.asarray(b.jac_g(x, p)[0]).ravel()
+        g, jac = b.jac_g(x, p)
+        g = np.asarray(g).ravel()
 
         def excess(v, lo, hi):  # beyond a bound, relative to its size (as IPOPT relaxes)
             with np.errstate(invalid="ignore"):
@@ -617,7 +600,6 @@ class FatropNLP:
             return False
         lam_g = np.asarray(sol["lam_g"]).ravel()
         lam_x = np.asarray(sol["lam_x"]).ravel()
-        jac = b.jac_g(x, p)[1]
         grad = np.asarray(b.grad_f(x, p)[1]).ravel()
         r = grad + np.asarray(ca.mtimes(jac.T, lam_g)).ravel() + lam_x
         # IPOPT's scaling of the dual infeasibility: by the multipliers' mean size over 100
