@@ -168,5 +168,5 @@ def test_fatrop_gives_ipopts_optimum_and_an_unknown_solver_is_refused():
     res = optimize(LEAF, cycle=ece, mode="same-stops", solver="fatrop")
     assert res.success and res.solver.startswith(("fatrop", "ipopt ("))
     assert res.predicted_soc_drop == pytest.approx(ref.predicted_soc_drop, rel=1e-6)
-    with pytest.raises(InputError, match="must be one of ipopt, fatrop"):
+    with pytest.raises(InputError, match="must be one of auto, ipopt, fatrop"):
         optimize(LEAF, cycle=ece, solver="snopt")

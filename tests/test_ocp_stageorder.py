@@ -133,3 +133,14 @@ def test_replan_with_fatrop_drives_hilly_commute_like_ipopt():
     assert loops[1].summary()["replan_solvers"] == {"fatrop": len(loops[1].trace)}
     assert loops[1].plant_soc_drop == pytest.approx(loops[0].plant_soc_drop, rel=1e-5)
     assert "replans solved by: fatrop" in loops[1].report()
+
+
+def test_auto_picks_fatrop_for_the_horizon_and_ipopt_for_trips():
+    """The default: the solver measured faster for each kind of NLP (docs)."""
+    route = load_route("three_lights")
+    horizon = HorizonNLP(LEAF, route, n_intervals=10, step_s=1.0, solver="auto")
+    assert isinstance(horizon.nlp, tx.FatropNLP)
+    trip = TripNLP(LEAF, TRIPS[1][1], solver="auto")
+    assert isinstance(trip.nlp, tx.BuiltNLP) and trip.solver_name == "ipopt"
+    res = evplan.optimize(LEAF, cycle=_ece())  # the library's default
+    assert res.success and res.solver == "ipopt"

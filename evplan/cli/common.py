@@ -249,7 +249,8 @@ def add_ocp_options(p) -> None:
         "--solver",
         choices=SOLVERS,
         default=defaults(optimize)["solver"],
-        help="NLP solver (default: %(default)s)",
+        help="NLP solver; auto: FATROP for the replan horizon, IPOPT for whole trips "
+        "(default: %(default)s)",
     )
     p.add_argument(
         "--max-acceleration-mps2",

@@ -46,7 +46,7 @@ def optimize(
     mode: str | None = None,
     trip_time_s: float | None = None,
     comfort: Comfort = DEFAULT_COMFORT,
-    solver: str = "ipopt",
+    solver: str = "auto",
     speed_limit_mps: float | None = None,
     speed_limits: str | Path | None = None,
     margin_s: float = DEFAULT_MARGIN_S,
@@ -79,8 +79,9 @@ def optimize(
         trip's time).
     comfort : Comfort
         Acceleration and jerk bounds, comfort weight.
-    solver : {"ipopt"}
-        See :func:`evplan.ocp.problem.check_solver`.
+    solver : {"auto", "ipopt", "fatrop"}
+        See :func:`evplan.ocp.problem.check_solver` (``"auto"``, the default: IPOPT for
+        these whole-trip NLPs).
     speed_limit_mps : float, optional
         Speed cap for cycle modes (default: the cycle's maximum speed) [m/s].
     speed_limits : str or Path, optional

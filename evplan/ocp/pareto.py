@@ -210,7 +210,7 @@ def pareto(
     *,
     points: int = 10,
     comfort: Comfort = DEFAULT_COMFORT,
-    solver: str = "ipopt",
+    solver: str = "auto",
     same_schedule: bool = True,
     progress: Callable[[str], None] | None = None,
     ambient_temp_c: float | None = None,

@@ -115,7 +115,12 @@ def _state_bounds(vehicle: Vehicle, name: str) -> tuple[float, float]:
 
 
 #: NLP solvers the planner offers.
-SOLVERS = ("ipopt", "fatrop")
+SOLVERS = ("auto", "ipopt", "fatrop")
+#: What ``"auto"`` picks for each kind of NLP: the faster one measured here
+#: (``benchmarks/bench_goals.py``): FATROP for the receding horizon (a replan 3.5 ms
+#: median against IPOPT's 7.8 ms, the same plans), IPOPT for whole trips (FATROP's set-up
+#: and its lack of a warm start with multipliers cost more than its faster step saves).
+AUTO = {"trip": "ipopt", "horizon": "fatrop"}
 
 
 def check_solver(solver: str) -> None:
@@ -123,10 +128,18 @@ def check_solver(solver: str) -> None:
 
     ``"fatrop"`` solves the transcription in stage order
     (:mod:`evplan.ocp.stageorder`) with FATROP, and hands a solve it does not converge
-    on to IPOPT, saying so in the result's solver field.
+    on to IPOPT, saying so in the result's solver field; ``"auto"`` picks per kind of NLP
+    (:data:`AUTO`).
     """
     if solver not in SOLVERS:
         raise InputError(f"must be one of {', '.join(SOLVERS)}, got {solver!r}", source="solver")
+
+
+def solver_for(solver: str, kind: str) -> str:
+    """The solver that solves an NLP of ``kind`` (``"trip"``, ``"horizon"``) when
+    ``solver`` is asked for."""
+    check_solver(solver)
+    return AUTO[kind] if solver == "auto" else solver
 
 
 #: The longest free step [s], unless the phase's distance per interval needs more at
@@ -178,8 +191,8 @@ class TripNLP:
     comfort : Comfort, optional
     objective : {"soc", "time"}
         Minimise the SOC drop (default) or the trip time (minimum-time problem).
-    solver : {"ipopt", "fatrop"}
-        See :func:`check_solver`.
+    solver : {"auto", "ipopt", "fatrop"}
+        See :func:`check_solver` (``"auto"``: IPOPT).
     smoothing_scale : float
         Multiplies every smoothing width of the model's switches
         (:class:`evplan.model.equations.Switches`); below 1 the NLP is closer to the
@@ -200,7 +213,7 @@ class TripNLP:
         comfort = comfort or Comfort()
         if objective not in ("soc", "time"):
             raise InputError(f"objective must be 'soc' or 'time', got {objective!r}")
-        check_solver(solver)
+        solver = solver_for(solver, "trip")
         self.vehicle, self.trip, self.comfort, self.kind = vehicle, trip, comfort, objective
         self.solver_name = solver
         self.p = vehicle.parameter_vector()
@@ -666,4 +679,4 @@ def _trapezoid_guess(
     return shape * distance_m / max(area, 1e-9)
 
 
-__all__ = ["MAX_ITERATIONS", "SOLVERS", "Solution", "TripNLP", "check_solver"]
+__all__ = ["AUTO", "MAX_ITERATIONS", "SOLVERS", "Solution", "TripNLP", "check_solver", "solver_for"]

@@ -54,7 +54,7 @@ from evplan.ocp.audit import AT_REST_MPS, TOLERANCES, audit_route_drive
 from evplan.ocp.bounds import fastest_kinematic_s
 from evplan.ocp.inputs import as_route, as_vehicle, check_comfort
 from evplan.ocp.lights import DEFAULT_MARGIN_S, LightsResult, optimize_lights
-from evplan.ocp.problem import TripNLP, check_solver, start_state
+from evplan.ocp.problem import TripNLP, check_solver, solver_for, start_state
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
 from evplan.ocp.road import optimize_route, trip_from_route
 from evplan.ocp.stage import Road, layout_of, stage_function
@@ -344,7 +344,9 @@ class HorizonNLP:
             wind=wind_mps is not None,
         )
         stage, _ = stage_function(vehicle, road)
-        self.nlp = tr.build(stage, self.p.size, settings, progress=False, solver=solver)
+        self.nlp = tr.build(
+            stage, self.p.size, settings, progress=False, solver=solver_for(solver, "horizon")
+        )
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.lbg, self.ubg = (
             self.nlp.lbx,
@@ -594,7 +596,7 @@ def hindsight_optimum(
         comfort=comfort,
         wind_mps=0.5 * (wind[1:] + wind[:-1]),
         settings=HINDSIGHT_SETTINGS,
-        solver=solver,
+        solver=solver_for(solver, "trip"),  # a whole trip solved cold, like a plan
     )
     cyc, loop = chosen.cycle, closed_loop.cycle
     final = lights_in_force(route, disturbances, cyc)
@@ -1016,7 +1018,7 @@ def replan(
     pack_start_c: float | None = None,
     resolve_lag_m: float | None = DEFAULT_RESOLVE_LAG_M,
     hindsight: bool = True,
-    solver: str = "ipopt",
+    solver: str = "auto",
 ) -> ReplanResult:
     """Drive a route in closed loop, replanning a moving horizon every ``step_s``.
 
@@ -1051,10 +1053,12 @@ def replan(
         With disturbances, also solve the whole trip knowing them
         (:func:`hindsight_optimum`), to tell what not knowing them cost from what they
         cost at all.
-    solver : {"ipopt", "fatrop"}
+    solver : {"auto", "ipopt", "fatrop"}
         The NLP solver of every solve (plan, replans, re-solves, hindsight); see
-        :func:`evplan.ocp.problem.check_solver`. The trace's ``solver`` column says which
-        one gave each replan.
+        :func:`evplan.ocp.problem.check_solver`. ``"auto"`` (default): FATROP for the
+        replans (the horizon NLP), IPOPT for the plan, the re-solves and the hindsight
+        (:data:`evplan.ocp.problem.AUTO`). The trace's ``solver`` column says which one
+        gave each replan.
 
     Returns
     -------

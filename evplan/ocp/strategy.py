@@ -133,7 +133,7 @@ def solve_trip(
         iterations=sol.iterations,
         solve_time_s=sol.solve_time_s,
         build_time_s=nlp.build_time_s,
-        solver=sol.solver if solver == "fatrop" else solver,
+        solver=sol.solver,  # the one that gave it (and why, where IPOPT took over)
         comfort_weight=comfort.weight,
         comfort_term=sol.comfort_term,
         name=trip.name,
@@ -240,7 +240,7 @@ def _failed(vehicle, trip, nlp, mode, message, comfort, baseline, solver, limit)
         iterations=0,
         solve_time_s=0.0,
         build_time_s=nlp.build_time_s,
-        solver=solver,
+        solver=nlp.solver_name,
         comfort=comfort,
         name=trip.name,
     )
