@@ -144,3 +144,34 @@ def test_auto_picks_fatrop_for_the_horizon_and_ipopt_for_trips():
     assert isinstance(trip.nlp, tx.BuiltNLP) and trip.solver_name == "ipopt"
     res = evplan.optimize(LEAF, cycle=_ece())  # the library's default
     assert res.success and res.solver == "ipopt"
+
+
+def test_a_horizon_fatrop_that_needed_long_is_replaced_by_a_fresh_one(monkeypatch):
+    """CasADi's FATROP keeps its solver's state from call to call (docs): after a solve
+    over FATROP_FRESH_AFTER_ITER iterations the next one starts from a fresh solver, which
+    gives what a solver never used before gives."""
+    route = load_route("three_lights")
+    kw = dict(
+        t_s=0.0,
+        windows=[],
+        position_m=0.0,
+        speed_mps=0.0,
+        acceleration_mps2=0.0,
+        soc=1.0,
+        reference=lambda t: (8.0 * t, 10.0),
+    )
+    h = HorizonNLP(LEAF, route, n_intervals=20, step_s=1.0, solver="fatrop")
+    monkeypatch.setattr(tx, "FATROP_FRESH_AFTER_ITER", 10**6)
+    first = h.solve(**kw)
+    kept = h.nlp._solver
+    assert first["success"] and kept is not None
+    h.solve(**kw, x0=first["x"])
+    assert h.nlp._solver is kept  # a short solve: the same solver goes on
+    monkeypatch.setattr(tx, "FATROP_FRESH_AFTER_ITER", 0)
+    h.solve(**kw, x0=first["x"])
+    assert h.nlp._solver is None  # replaced before the next solve
+    again = h.solve(**kw, x0=first["x"])
+    new = HorizonNLP(LEAF, route, n_intervals=20, step_s=1.0, solver="fatrop")
+    ref = new.solve(**kw, x0=first["x"])
+    assert again["iterations"] == ref["iterations"]
+    np.testing.assert_allclose(again["x"], ref["x"], rtol=0, atol=1e-12)

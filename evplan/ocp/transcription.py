@@ -428,6 +428,16 @@ class BuiltNLP:
 FATROP_MAX_STAGES = 200
 #: FATROP's iteration cap: beyond it IPOPT takes over (with the caller's budget).
 FATROP_MAX_ITER = 80
+#: A receding-horizon FATROP that needed more iterations than this (or stopped) is
+#: replaced by a fresh one before the next solve. CasADi's FATROP keeps its solver's state
+#: from call to call: on three_lights' closed loop a reused solver and a fresh one give the
+#: same iterates for 270 replans, then the reused one needs 25 iterations where a fresh
+#: one needs 16, ends 2e-4 (relative) elsewhere, and no longer keeps its iteration cap
+#: (1001 iterations on flat_town). A fresh solver costs 3.7 ms to build; after every
+#: solve over 20 iterations the replans take 3.0 instead of 5.3 ms median on
+#: hilly_commute and 3.3 instead of 5.3 on flat_town (median iterations 16 -> 8, 18 -> 10),
+#: build included; after every solve over 12, more in total (docs/ocp_formulation.md).
+FATROP_FRESH_AFTER_ITER = 20
 
 
 class FatropNLP:
@@ -530,8 +540,8 @@ class FatropNLP:
 
     def _fatrop(self, p, *, x0, lbx, ubx, lbg, ubg) -> RawSolve:
         L, lf = self.lifted, self.lifted.nlp
-        solver = self.solver()
         t0 = time.perf_counter()
+        solver = self.solver()
         # the lifted start: the copies, then the running sums from the stage outputs
         xl = L.x_to_lifted(x0, np.zeros(L.n_calls * L.n_y))
         y = np.asarray(self.blocks.outputs_y(xl, p))
@@ -543,6 +553,7 @@ class FatropNLP:
         try:
             sol = solver(x0=xl, lbx=lbx_l, ubx=ubx_l, lbg=lbg_l, ubg=ubg_l, p=p)
         except RuntimeError as exc:  # FATROP raised (e.g. a singular step)
+            self._solver = None  # not reused after that (see FATROP_FRESH_AFTER_ITER)
             if "KeyboardInterrupt" in str(exc):
                 raise KeyboardInterrupt from None
             return RawSolve(
@@ -563,6 +574,9 @@ class FatropNLP:
             np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel()
         )
         ok = converged = bool(st.get("success", False))
+        iterations = int(st.get("iter_count", 0))
+        if not converged or (self.settings.always_warm and iterations > FATROP_FRESH_AFTER_ITER):
+            self._solver = None  # the next solve starts from a fresh FATROP (see there)
         if not ok:  # FATROP's stop short of its own tolerance, judged as IPOPT's acceptable
             ok = self._acceptable(x, p, lbx_l, ubx_l, lbg_l, ubg_l, sol)
         status = "Solve_Succeeded" if converged else f"return flag {st.get('return_status')}"
@@ -575,7 +589,7 @@ class FatropNLP:
             objective=float(sol["f"]),
             success=ok,
             status=status,
-            iterations=int(st.get("iter_count", 0)),
+            iterations=iterations,
             solve_time_s=dt,
             solver="fatrop",
         )
