@@ -293,3 +293,43 @@ def test_logged_trip_with_a_hold_up_arrives_on_time_when_resolved():
     )
     assert never.success
     assert resolved.simulation.summary["soc_drop"] < never.simulation.summary["soc_drop"]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("solver", ["ipopt", "auto"])
+@pytest.mark.parametrize("sig, code", [("SIGINT", 130), ("SIGTERM", 143)])
+def test_a_signal_stops_the_closed_loop_at_once(tmp_path, sig, code, solver):
+    """Ctrl-C (or SIGTERM) during the closed loop: the exit code of the signal within
+    seconds, nothing written (CasADi would turn a signal inside a solve into a failed
+    replan and drive on: a loop once ran 11 minutes past SIGTERM)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "evplan", "replan", "--route", "three_lights"]
+    cmd += ["--trip-time-s", "330", "--step-s", "0.1", "--solver", solver, "--out", str(out)]
+    # as a job started in the background by a shell, which ignores Ctrl-C: SIGTERM
+    # (e.g. from ``timeout``) must stop it still (it once drove on for 11 minutes)
+    background = sig == "SIGTERM"
+    proc = subprocess.Popen(
+        cmd,
+        stderr=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+        preexec_fn=(lambda: signal.signal(signal.SIGINT, signal.SIG_IGN)) if background else None,
+    )
+    t0 = time.time()
+    for line in proc.stderr:  # wait until the loop has run a while (about 10 s)
+        if line.strip().startswith("t = 30 s") or time.time() - t0 > 120:
+            break
+    assert proc.poll() is None, "the loop ended before the signal"
+    os.kill(proc.pid, getattr(signal, sig))
+    t_sig = time.time()
+    rest = proc.communicate(timeout=120)[1]
+    assert proc.returncode == code, rest
+    assert time.time() - t_sig < 10
+    assert "nothing was written" in rest and "Traceback" not in rest
+    assert not out.exists()

@@ -151,15 +151,15 @@ def test_a_horizon_fatrop_that_needed_long_is_replaced_by_a_fresh_one(monkeypatc
     over FATROP_FRESH_AFTER_ITER iterations the next one starts from a fresh solver, which
     gives what a solver never used before gives."""
     route = load_route("three_lights")
-    kw = dict(
-        t_s=0.0,
-        windows=[],
-        position_m=0.0,
-        speed_mps=0.0,
-        acceleration_mps2=0.0,
-        soc=1.0,
-        reference=lambda t: (8.0 * t, 10.0),
-    )
+    kw = {
+        "t_s": 0.0,
+        "windows": [],
+        "position_m": 0.0,
+        "speed_mps": 0.0,
+        "acceleration_mps2": 0.0,
+        "soc": 1.0,
+        "reference": lambda t: (8.0 * t, 10.0),
+    }
     h = HorizonNLP(LEAF, route, n_intervals=20, step_s=1.0, solver="fatrop")
     monkeypatch.setattr(tx, "FATROP_FRESH_AFTER_ITER", 10**6)
     first = h.solve(**kw)

@@ -64,6 +64,7 @@ from evplan.ocp.transcription import (
     SolverSettings,
     Transcription,
     dynamics_rows,
+    interruptible,
     vehicle_rows,
 )
 from evplan.ocp.trip import Comfort, check_trip_time
@@ -1118,76 +1119,80 @@ def replan(
     dwell = dict(route.stops)
     resolves: list[dict] = []
     last_try, wait = -math.inf, RESOLVE_COOLDOWN_S  # the wait doubles after each failure
-    while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
-        windows = _light_windows(
-            route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
-        )
-        resolved = None
-        if (
-            resolve_lag_m is not None
-            and plant.t - last_try >= wait
-            and _resolve_pays(ref, plant, route, disturbances, stop_until, resolve_lag_m)
-        ):
-            last_try = plant.t
-            new_ref, resolved = resolve_rest(
-                vehicle, route, trip_time_s, plant.state(), windows, comfort, solver=solver
+    # a signal is held through each step (CasADi would drop it) and stops the loop after it
+    with interruptible() as caught:
+        while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
+            if caught:
+                raise KeyboardInterrupt
+            windows = _light_windows(
+                route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
             )
-            wait = RESOLVE_COOLDOWN_S if new_ref is not None else 2 * wait
-            resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
-            resolves.append(resolved)
-            if new_ref is not None:
-                ref = dataclasses.replace(new_ref, passing=_merge(ref.passing, new_ref.passing))
-                windows = _light_windows(
-                    route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
+            resolved = None
+            if (
+                resolve_lag_m is not None
+                and plant.t - last_try >= wait
+                and _resolve_pays(ref, plant, route, disturbances, stop_until, resolve_lag_m)
+            ):
+                last_try = plant.t
+                new_ref, resolved = resolve_rest(
+                    vehicle, route, trip_time_s, plant.state(), windows, comfort, solver=solver
                 )
-        pt, pd_ = ref.time_s, ref.position_m
-        for x in stop_until:
-            at_rest = plant.v < AT_REST_MPS and abs(plant.s - x) < STOP_TOLERANCE_M
-            if at_rest and math.isinf(stop_until[x]):
-                stop_until[x] = plant.t + dwell[x]  # the dwell starts now
-        holds = [(x, u) for x, u in stop_until.items() if plant.t < u and plant.s < x + 1.0]
-        # the route's end: at rest there when the plan is, or as soon as the vehicle can when
-        # it is behind the plan (a terminal condition in the past would hold it still)
-        soonest = plant.t + _earliest_stop_s(route.length_m - plant.s, plant.v, v_top, comfort)
-        target, arrive = reference, (pt[-1] if soonest < pt[-1] else soonest + step_s)
-        waiting = [x for x, u in stop_until.items() if math.isinf(u) and plant.s < x + 1.0]
-        if waiting:  # the next stop sign, not yet served: be at rest there when the plan
-            # is (or as soon as the vehicle can, when it is behind the plan)
-            x_stop = min(waiting)
-            t_plan = float(np.interp(x_stop - STOP_TOLERANCE_M, pd_, pt))
-            soonest = plant.t + _earliest_stop_s(x_stop - plant.s, plant.v, v_top, comfort)
-            arrive = t_plan if soonest < t_plan else soonest + step_s
+                wait = RESOLVE_COOLDOWN_S if new_ref is not None else 2 * wait
+                resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
+                resolves.append(resolved)
+                if new_ref is not None:
+                    ref = dataclasses.replace(new_ref, passing=_merge(ref.passing, new_ref.passing))
+                    windows = _light_windows(
+                        route, disturbances, plant.at, ref.passing, margin_s, v_top, comfort
+                    )
+            pt, pd_ = ref.time_s, ref.position_m
+            for x in stop_until:
+                at_rest = plant.v < AT_REST_MPS and abs(plant.s - x) < STOP_TOLERANCE_M
+                if at_rest and math.isinf(stop_until[x]):
+                    stop_until[x] = plant.t + dwell[x]  # the dwell starts now
+            holds = [(x, u) for x, u in stop_until.items() if plant.t < u and plant.s < x + 1.0]
+            # the route's end: at rest there when the plan is, or as soon as the vehicle can when
+            # it is behind the plan (a terminal condition in the past would hold it still)
+            soonest = plant.t + _earliest_stop_s(route.length_m - plant.s, plant.v, v_top, comfort)
+            target, arrive = reference, (pt[-1] if soonest < pt[-1] else soonest + step_s)
+            waiting = [x for x, u in stop_until.items() if math.isinf(u) and plant.s < x + 1.0]
+            if waiting:  # the next stop sign, not yet served: be at rest there when the plan
+                # is (or as soon as the vehicle can, when it is behind the plan)
+                x_stop = min(waiting)
+                t_plan = float(np.interp(x_stop - STOP_TOLERANCE_M, pd_, pt))
+                soonest = plant.t + _earliest_stop_s(x_stop - plant.s, plant.v, v_top, comfort)
+                arrive = t_plan if soonest < t_plan else soonest + step_s
 
-            def target(t, x_stop=x_stop):
-                s_ref, v_ref = reference(t)
-                return (x_stop, 0.0) if s_ref >= x_stop - STOP_TOLERANCE_M else (s_ref, v_ref)
+                def target(t, x_stop=x_stop):
+                    s_ref, v_ref = reference(t)
+                    return (x_stop, 0.0) if s_ref >= x_stop - STOP_TOLERANCE_M else (s_ref, v_ref)
 
-        sol = nlp.solve(
-            t_s=plant.t,
-            position_m=plant.s,
-            speed_mps=plant.v,
-            acceleration_mps2=plant.a,
-            soc=plant.soc,
-            reference=target,
-            windows=windows,
-            arrival_s=arrive,
-            polarization_v=tuple(plant.pol),
-            holds=holds,
-        )
-        if sol["success"]:
-            held, since = sol["speed_mps"], 1
-        else:  # fall back on the last successful plan, one step further on
-            since += 1
-        plan_v = float(held[since]) if held is not None and since < held.size else None
-        rows.append({**plant.row(), "plan_position_m": reference(plant.t)[0]})
-        rows[-1]["command_mps"] = plant.advance(plan_v, comfort, route.length_m)
-        rows[-1].update({k: sol[k] for k in _SOLVE_COLUMNS})
-        rows[-1]["resolve_time_s"] = resolved["time_s"] if resolved else 0.0
-        rows[-1]["resolved"] = bool(resolved and resolved["success"])
-        if len(rows) % 30 == 0:
-            ms = s_to_ms(sol["solve_time_s"])
-            where = f"{plant.s:.0f} of {route.length_m:.0f} m"
-            say(f"t = {plant.t:.0f} s, {where}, last replan {ms:.0f} ms")
+            sol = nlp.solve(
+                t_s=plant.t,
+                position_m=plant.s,
+                speed_mps=plant.v,
+                acceleration_mps2=plant.a,
+                soc=plant.soc,
+                reference=target,
+                windows=windows,
+                arrival_s=arrive,
+                polarization_v=tuple(plant.pol),
+                holds=holds,
+            )
+            if sol["success"]:
+                held, since = sol["speed_mps"], 1
+            else:  # fall back on the last successful plan, one step further on
+                since += 1
+            plan_v = float(held[since]) if held is not None and since < held.size else None
+            rows.append({**plant.row(), "plan_position_m": reference(plant.t)[0]})
+            rows[-1]["command_mps"] = plant.advance(plan_v, comfort, route.length_m)
+            rows[-1].update({k: sol[k] for k in _SOLVE_COLUMNS})
+            rows[-1]["resolve_time_s"] = resolved["time_s"] if resolved else 0.0
+            rows[-1]["resolved"] = bool(resolved and resolved["success"])
+            if len(rows) % 30 == 0:
+                ms = s_to_ms(sol["solve_time_s"])
+                where = f"{plant.s:.0f} of {route.length_m:.0f} m"
+                say(f"t = {plant.t:.0f} s, {where}, last replan {ms:.0f} ms")
     arrived = plant.arrived(route.length_m)
     sim = simulate(vehicle, plant.cycle(route.name)) if arrived else None
     violations: tuple[str, ...] = ()

@@ -402,12 +402,10 @@ class BuiltNLP:
         solver = self.solver(warm=warm, max_iter=max_iter, mu=mu, line_search=line_search)
         self._progress = progress
         t0 = time.perf_counter()
-        if self._callback is None:
-            sol = solver(**args)
-        else:
+        if self._callback is not None:
             self._callback.reset()
-            with _interruptible(self._callback):
-                sol = solver(**args)
+        with interruptible(self._callback):
+            sol = solver(**args)
         dt = time.perf_counter() - t0
         self._progress = None
         st = solver.stats()
@@ -551,7 +549,8 @@ class FatropNLP:
         lbg_l, ubg_l = lf.lbg.copy(), lf.ubg.copy()
         lbg_l[L.row_of], ubg_l[L.row_of] = lbg, ubg
         try:
-            sol = solver(x0=xl, lbx=lbx_l, ubx=ubx_l, lbg=lbg_l, ubg=ubg_l, p=p)
+            with interruptible(None):
+                sol = solver(x0=xl, lbx=lbx_l, ubx=ubx_l, lbg=lbg_l, ubg=ubg_l, p=p)
         except RuntimeError as exc:  # FATROP raised (e.g. a singular step)
             self._solver = None  # not reused after that (see FATROP_FRESH_AFTER_ITER)
             if "KeyboardInterrupt" in str(exc):
@@ -680,29 +679,42 @@ class _IterationCallback(ca.Callback):
 
 
 @contextlib.contextmanager
-def _interruptible(callback: _IterationCallback):
-    """Ctrl-C (or SIGTERM) during a solve stops IPOPT at its next iteration, then the
-    signal's own handler runs (``KeyboardInterrupt`` for Ctrl-C; IPOPT never sees it)."""
+def interruptible(callback: _IterationCallback | None = None):
+    """Ctrl-C (or SIGTERM) inside the block is held until the block ends, then the signal's
+    own handler runs (``KeyboardInterrupt`` for Ctrl-C, the CLI's for SIGTERM). CasADi
+    never sees the signal: raised inside one of its calls, it is printed and dropped (a
+    solve fails and the caller goes on; a closed loop once drove 11 minutes past SIGTERM).
+
+    During an IPOPT solve, ``callback`` stops IPOPT at its next iteration; without one, a
+    solve runs to its end (a horizon's few milliseconds). Yields the list of signals
+    caught so far, so that a long loop can stop between its steps (``if caught: raise
+    KeyboardInterrupt``). Nested blocks pass a signal on to the enclosing one.
+    """
     if threading.current_thread() is not threading.main_thread():
-        yield
+        yield []
         return
     caught: list[int] = []
 
     def stop(signum, _frame):
-        callback.interrupted = True
+        if callback is not None:
+            callback.interrupted = True
         caught.append(signum)
 
-    previous = {sig: signal.signal(sig, stop) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous = {  # a signal the process ignores (e.g. SIGINT in a background job) stays so
+        sig: signal.signal(sig, stop)
+        for sig in (signal.SIGINT, signal.SIGTERM)
+        if signal.getsignal(sig) is not signal.SIG_IGN
+    }
     try:
-        yield
+        yield caught
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-    if caught:
-        handler = previous[caught[0]]
-        if callable(handler):
-            handler(caught[0], None)
-        raise KeyboardInterrupt
+        if caught:
+            handler = previous[caught[0]]
+            if callable(handler):
+                handler(caught[0], None)  # raises (Ctrl-C, the CLI's SIGTERM) or records
+            raise KeyboardInterrupt
 
 
 __all__ = [
@@ -714,6 +726,7 @@ __all__ = [
     "SolverSettings",
     "Transcription",
     "dynamics_rows",
+    "interruptible",
     "ipopt_options",
     "vehicle_rows",
 ]
