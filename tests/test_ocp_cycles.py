@@ -170,3 +170,24 @@ def test_fatrop_gives_ipopts_optimum_and_an_unknown_solver_is_refused():
     assert res.predicted_soc_drop == pytest.approx(ref.predicted_soc_drop, rel=1e-6)
     with pytest.raises(InputError, match="must be one of auto, ipopt, fatrop"):
         optimize(LEAF, cycle=ece, solver="snopt")
+
+
+def test_no_saving_is_quoted_against_a_baseline_that_runs_the_battery_down():
+    """A baseline that stops short of the trip's end (its SOC reached the minimum) is a
+    shorter drive: no saving against it, and the result says why (long_highway's
+    reference drive at the limit runs a Leaf empty after 131 of 500 km)."""
+    import dataclasses
+    import math
+
+    from evplan.model.simulate import simulate
+
+    res = optimize(LEAF, cycle="hwfet")
+    assert res.success and math.isfinite(res.saving_percent)
+    low = LEAF.battery.min_soc + 0.002  # empty a few km into the cycle
+    short = simulate(LEAF, evplan.load_cycle("hwfet"), initial_soc=low)
+    assert short.summary["depleted"]
+    cut = dataclasses.replace(res, baseline=short)
+    assert math.isnan(cut.saving_percent)
+    line = cut.baseline_lines()[0]
+    assert "runs the battery down" in line and "no saving is quoted" in line
+    assert f"of {res.distance_m / 1000:.1f} km" in line

@@ -174,8 +174,10 @@ class OcpResult(PlanResult):
 
     @property
     def saving_percent(self) -> float:
-        """Saving in SOC drop against the baseline cycle [%] (NaN without a baseline)."""
-        if not (self.baseline and self.simulation):
+        """Saving in SOC drop against the baseline cycle [%] (NaN without a baseline, or
+        when the baseline or the optimum runs the battery down before the end: two drives
+        of different distances are not compared)."""
+        if not (self.baseline and self.simulation) or _depleted(self.baseline, self.simulation):
             return math.nan
         b = self.baseline.summary["soc_drop"]
         return 100 * (b - self.resimulated_soc_drop) / b
@@ -191,8 +193,11 @@ class OcpResult(PlanResult):
 
     @property
     def same_time_saving_percent(self) -> float:
-        """Saving in SOC drop against :attr:`same_time_baseline` [%] (NaN without one)."""
-        if not (self.same_time_baseline and self.simulation):
+        """Saving in SOC drop against :attr:`same_time_baseline` [%] (NaN without one, or
+        when either drive runs the battery down before the end)."""
+        if not (self.same_time_baseline and self.simulation) or _depleted(
+            self.same_time_baseline, self.simulation
+        ):
             return math.nan
         b = self.same_time_baseline.summary["soc_drop"]
         return 100 * (b - self.resimulated_soc_drop) / b
@@ -440,7 +445,11 @@ class OcpResult(PlanResult):
             return []
         head = (
             f"{s['baseline']}: SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt in "
-            f"{s['baseline_duration_s']:.0f} s; the optimum {_saves(s['saving_percent'])}"
+            f"{s['baseline_duration_s']:.0f} s; "
+            + (
+                _short(self.baseline, self.distance_m)
+                or f"the optimum {_saves(s['saving_percent'])}"
+            )
         )
         if s["baseline_same_time"]:
             return [head + " (the same trip time)"]
@@ -450,12 +459,34 @@ class OcpResult(PlanResult):
         if s["same_time_baseline_soc_drop"] is not None:
             lines.append(
                 "at the same trip time (the reference driver slowed to it): SOC drop "
-                f"{s['same_time_baseline_soc_drop'] * 100:.4f} %-pt; the optimum "
-                f"{_saves(s['same_time_saving_percent'])}"
+                f"{s['same_time_baseline_soc_drop'] * 100:.4f} %-pt; "
+                + (
+                    _short(self.same_time_baseline, self.distance_m)
+                    or f"the optimum {_saves(s['same_time_saving_percent'])}"
+                )
             )
         else:
             lines.append("no baseline at the optimum's trip time exists to quote a saving against")
         return lines
+
+
+def _depleted(*sims) -> bool:
+    """Whether one of the simulations ran the battery down to its minimum SOC (and so
+    stopped short of the trip's end)."""
+    return any(bool(sim.summary.get("depleted")) for sim in sims)
+
+
+def _short(sim, distance_m: float) -> str:
+    """Why no saving is quoted against ``sim`` when it ran the battery down ("" when it
+    did not)."""
+    if not _depleted(sim):
+        return ""
+    s = sim.summary
+    return (
+        f"it runs the battery down to {s['min_soc_limit'] * 100:.1f} % after "
+        f"{m_to_km(s['range_m']):.1f} of {m_to_km(distance_m):.1f} km, so no saving is "
+        "quoted against it"
+    )
 
 
 def _saves(saving_percent: float) -> str:
