@@ -333,3 +333,13 @@ def test_a_signal_stops_the_closed_loop_at_once(tmp_path, sig, code, solver):
     assert time.time() - t_sig < 10
     assert "nothing was written" in rest and "Traceback" not in rest
     assert not out.exists()
+
+
+def test_a_disturbance_after_the_trip_is_refused_by_name():
+    """A gust from 5000 s on a 330-s trip would never act (seconds taken for something
+    else, perhaps): a located error before any solve, not a silent "+0.00 %"."""
+    route = load_route("three_lights")
+    gust = Disturbance("gust", 5000.0, 6000.0, 8.0)
+    with pytest.raises(InputError, match="never act") as err:
+        replan(LEAF, route, 330.0, disturbances=[gust])
+    assert "disturbance 1 (gust)" in str(err.value.source)

@@ -80,6 +80,11 @@ TERMINAL_WEIGHT_PER_MPS = 0.05
 #: The most intervals of a horizon NLP (the hindsight optimum's grid is coarsened to it).
 MAX_HORIZON_INTERVALS = 2000
 
+#: Two hindsight optima closer than this (relative) are a tie, kept as the closed loop's
+#: choices: the same green phases solved twice differ by round-off only, and the label
+#: flipped between solvers (1.4e-7 apart on three_lights with a gust and a lead vehicle).
+HINDSIGHT_TIE = 1e-6
+
 #: The lag behind (or lead on) the tracked plan beyond which the rest of the trip is
 #: re-solved [m] (measured: docs/ocp_formulation.md, "Re-solving the rest of the trip").
 DEFAULT_RESOLVE_LAG_M = 20.0
@@ -866,7 +871,7 @@ class ReplanResult(PlanResult):
             "disturbances": [d.describe() for d in self.disturbances],
             "duration_s": self.simulation.summary["duration_s"] if self.success else None,
             "plan_soc_drop": self.plan.resimulated_soc_drop,
-            "plan_duration_s": self.plan.duration_s,
+            "plan_duration_s": self.plan.duration_s if self.plan.success else None,
             "soc_drop": self.simulation.summary["soc_drop"] if self.success else None,
             "plant_soc_drop": self.plant_soc_drop,
             "energy_gap_percent": self.energy_gap_percent,
@@ -962,7 +967,7 @@ class ReplanResult(PlanResult):
                 "replans"
             )
             who = s.get("replan_solvers") or {}
-            if set(who) != {"ipopt"}:  # FATROP asked for: who gave the replans
+            if who:  # who gave the replans (auto: FATROP, with IPOPT where it stopped)
                 lines.append(
                     "  replans solved by: " + "; ".join(f"{k}: {n}" for k, n in who.items())
                 )
@@ -1078,6 +1083,14 @@ def replan(
     check_trip_time(trip_time_s)
     check_solver(solver)
     n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
+    for i, d in enumerate(disturbances, 1):  # one that starts after the trip never acts
+        if d.start_s >= trip_time_s:
+            raise InputError(
+                f"starts at {d.start_s:g} s, not before the trip-time limit "
+                f"({trip_time_s:g} s): it would never act; give its start in seconds "
+                "from the trip's start",
+                source=f"disturbance {i} ({d.kind})",
+            )
     say = progress or (lambda _m: None)
     if plan is None:
         say("full-horizon plan")
@@ -1218,7 +1231,11 @@ def replan(
             for drive, who in ((sim, "closed loop"), (plan.simulation, "plan"))
         ]
         ok = [h for h in tries if h.success]
-        hindsight_result = min(ok, key=lambda h: h.soc_drop) if ok else tries[0]
+        hindsight_result = tries[0]
+        if ok:  # the lower of the two; within HINDSIGHT_TIE the first (the closed loop's)
+            best = min(ok, key=lambda h: h.soc_drop)
+            tie = ok[0].soc_drop <= best.soc_drop * (1 + HINDSIGHT_TIE)
+            hindsight_result = ok[0] if tie else best
         # the reference on the same footing: the undisturbed plan solved the same way
         hindsight_plan = hindsight_optimum(vehicle, route, trip_time_s, (), plan.simulation, **kw)
     return ReplanResult(
