@@ -120,7 +120,9 @@ def run(args) -> int:
     out = common.plan_outputs(args, ReplanResult, "replan.pdf")
     common.say(args)(
         f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "
-        f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s"
+        f"{args.step_s:g} s, trip-time limit {args.trip_time_s:g} s (up to "
+        f"{args.trip_time_s / args.step_s:.0f} replans of "
+        f"{args.horizon_s / args.step_s:.0f} intervals each)"
     )
     res = replan(
         vehicle,
