@@ -335,11 +335,30 @@ def test_a_signal_stops_the_closed_loop_at_once(tmp_path, sig, code, solver):
     assert not out.exists()
 
 
-def test_a_disturbance_after_the_trip_is_refused_by_name():
+def test_a_disturbance_after_the_trip_is_refused_by_name(tmp_path, capsys):
     """A gust from 5000 s on a 330-s trip would never act (seconds taken for something
     else, perhaps): a located error before any solve, not a silent "+0.00 %"."""
     route = load_route("three_lights")
+    out = tmp_path / "out"
     gust = Disturbance("gust", 5000.0, 6000.0, 8.0)
     with pytest.raises(InputError, match="never act") as err:
         replan(LEAF, route, 330.0, disturbances=[gust])
-    assert "disturbance 1 (gust)" in str(err.value.source)
+    assert err.value.source == "gust"
+    assert (
+        main(
+            [
+                "replan",
+                "--route",
+                "three_lights",
+                "--trip-time-s",
+                "330",
+                "--gust",
+                "5000,6000,8",
+                "--out",
+                str(out),
+            ]
+        )
+        == 2
+    )
+    assert not out.exists()
+    assert "--gust: starts at 5000 s" in capsys.readouterr().err

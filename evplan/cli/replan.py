@@ -116,7 +116,8 @@ def run(args) -> int:
         else args.resolve_lag_m
     )
     lag = None if args.no_resolve else lag
-    check_disturbances(route, disturbances)  # before any output: a light that does not exist
+    # before any output: a light that does not exist, a disturbance after the trip
+    check_disturbances(route, disturbances, args.trip_time_s)
     out = common.plan_outputs(args, ReplanResult, "replan.pdf")
     common.say(args)(
         f"replanning {route.name} for {vehicle.name}: {args.horizon_s:g} s horizon every "

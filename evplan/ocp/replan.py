@@ -1082,15 +1082,9 @@ def replan(
         )
     check_trip_time(trip_time_s)
     check_solver(solver)
-    n, disturbances = _check_replan(route, horizon_s, step_s, disturbances, check_comfort(comfort))
-    for i, d in enumerate(disturbances, 1):  # one that starts after the trip never acts
-        if d.start_s >= trip_time_s:
-            raise InputError(
-                f"starts at {d.start_s:g} s, not before the trip-time limit "
-                f"({trip_time_s:g} s): it would never act; give its start in seconds "
-                "from the trip's start",
-                source=f"disturbance {i} ({d.kind})",
-            )
+    n, disturbances = _check_replan(
+        route, horizon_s, step_s, disturbances, check_comfort(comfort), trip_time_s
+    )
     say = progress or (lambda _m: None)
     if plan is None:
         say("full-horizon plan")
@@ -1431,7 +1425,7 @@ def _resolve_pays(ref: TrackedPlan, plant, route, disturbances, stop_until, lag_
     return off or shifted
 
 
-def _check_replan(route, horizon_s, step_s, disturbances, comfort):
+def _check_replan(route, horizon_s, step_s, disturbances, comfort, trip_time_s):
     """The horizon's interval count and the disturbances, or a located error."""
     number(step_s, "step_s", lo=0.05, hi=10.0, unit="s")
     number(horizon_s, "horizon_s", lo=0.0, lo_open=True, unit="s")
@@ -1446,16 +1440,26 @@ def _check_replan(route, horizon_s, step_s, disturbances, comfort):
             "the horizon NLP minimises the SOC drop only; use a comfort weight of 0",
             source="comfort_weight",
         )
-    return n, check_disturbances(route, disturbances)
+    return n, check_disturbances(route, disturbances, trip_time_s)
 
 
-def check_disturbances(route: Route, disturbances) -> tuple[Disturbance, ...]:
+def check_disturbances(
+    route: Route, disturbances, trip_time_s: float | None = None
+) -> tuple[Disturbance, ...]:
     """The disturbances as a tuple, or a located error: a light that does not exist, a
-    timing shift of zero (it changes nothing)."""
+    timing shift of zero (it changes nothing), one that starts only at or after
+    ``trip_time_s`` [s] (it would never act)."""
     disturbances = tuple(disturbances)
     for d in disturbances:
         if not isinstance(d, Disturbance):
             raise InputError(f"expected a Disturbance, got {d!r}", source="disturbances")
+        if trip_time_s is not None and d.start_s >= trip_time_s:
+            raise InputError(
+                f"starts at {d.start_s:g} s, not before the trip-time limit "
+                f"({trip_time_s:g} s): it would never act; give its start in seconds "
+                "from the trip's start",
+                source=d.kind,
+            )
         if d.kind == "light" and not 1 <= d.light <= len(route.lights):
             raise InputError(
                 f"light #{d.light} does not exist: route {route.name} has "

@@ -445,17 +445,18 @@ class OcpResult(PlanResult):
             return []
         head = (
             f"{s['baseline']}: SOC drop {s['baseline_soc_drop'] * 100:.4f} %-pt in "
-            f"{s['baseline_duration_s']:.0f} s; "
-            + (
-                _short(self.baseline, self.distance_m)
-                or f"the optimum {_saves(s['saving_percent'])}"
-            )
+            f"{s['baseline_duration_s']:.0f} s"
         )
+        short = _short(self.baseline, self.distance_m)
         if s["baseline_same_time"]:
-            return [head + " (the same trip time)"]
-        lines = [
-            head + f", but NOT at the same trip time (the optimum takes {s['duration_s']:.0f} s)"
-        ]
+            verdict = short or f"the optimum {_saves(s['saving_percent'])} (the same trip time)"
+            return [f"{head}; {verdict}"]
+        if short:
+            head += f" (the optimum takes {s['duration_s']:.0f} s); {short}"
+        else:
+            head += f"; the optimum {_saves(s['saving_percent'])}"
+            head += f", but NOT at the same trip time (the optimum takes {s['duration_s']:.0f} s)"
+        lines = [head]
         if s["same_time_baseline_soc_drop"] is not None:
             lines.append(
                 "at the same trip time (the reference driver slowed to it): SOC drop "

@@ -432,7 +432,7 @@ FATROP_MAX_ITER = 80
 #: same iterates for 270 replans, then the reused one needs 25 iterations where a fresh
 #: one needs 16, ends 2e-4 (relative) elsewhere, and no longer keeps its iteration cap
 #: (1001 iterations on flat_town). A fresh solver costs 3.7 ms to build; after every
-#: solve over 20 iterations the replans take 3.0 instead of 5.3 ms median on
+#: solve over 20 iterations the replans take 2.8 instead of 5.3 ms median on
 #: hilly_commute and 3.3 instead of 5.3 on flat_town (median iterations 16 -> 8, 18 -> 10),
 #: build included; after every solve over 12, more in total (docs/ocp_formulation.md).
 FATROP_FRESH_AFTER_ITER = 20

@@ -86,11 +86,14 @@ def summary_page(res: OcpResult, title: str, route: Route | None = None) -> Figu
         ref = _ref_label(res)
         if not res.same_time_as_baseline:
             ref += f" ({comp.loc['baseline', 'trip_time_s']:.0f} s: another trip time)"
-        header = ["", ref, "optimal", "change [%]"]
+        short = " - battery run down: a shorter drive"  # no saving quoted (the text says)
+        header = ["", ref + (short if res.baseline.summary["depleted"] else ""), "optimal"]
+        header += ["change [%]"]
         if same:
             header += [
                 f"reference at the optimum's trip time "
-                f"({comp.loc['same_time_baseline', 'trip_time_s']:.0f} s)",
+                f"({comp.loc['same_time_baseline', 'trip_time_s']:.0f} s)"
+                + (short if res.same_time_baseline.summary["depleted"] else ""),
                 "change [%]",
             ]
         rows = []
