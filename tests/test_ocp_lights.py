@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import json
 
 import numpy as np
@@ -276,6 +277,37 @@ def red_wave(n_lights: int, spacing_m: float = 500.0) -> Route:
             f"offset_s = {t_arrive - 32.0:.1f}",
         ]
     return read_route_text("\n".join(text), "red_wave")
+
+
+def test_a_lights_blind_replan_of_the_dwells_only_is_warm_started_to_the_same_drive(
+    monkeypatch,
+):
+    """Two computations agree: the lights-blind drive re-plans with the same stops and
+    new dwells warm-started from the last plan (the drive's time budget is the same), and
+    its last plan equals a cold solve of the same stops and dwells."""
+    import evplan.ocp.lights as lights_mod
+    from evplan.ocp.road import optimize_route
+
+    calls = []
+    real = lights_mod._route_optimum
+
+    def spy(vehicle, route, trip_time_s, *args):
+        res, sol = real(vehicle, route, trip_time_s, *args)
+        calls.append((route, trip_time_s, args[-1] is not None, res))
+        return res, sol
+
+    monkeypatch.setattr(lights_mod, "_route_optimum", spy)
+    res, n_stops = lights_mod.lights_blind_drive(LEAF, red_wave(3), 330.0)
+    assert res.success and n_stops >= 1
+    assert any(warm for _, _, warm, _ in calls)  # a dwell-only re-plan was warm-started
+    for (r0, _, _, _), (r1, _, warm, _) in itertools.pairwise(calls):
+        same_stops = [x for x, _ in r0.stops] == [x for x, _ in r1.stops]
+        assert warm == same_stops
+    route, limit, _, last = calls[-1]
+    cold = optimize_route(LEAF, route, limit, baseline=False)
+    assert last is res
+    assert res.resimulated_soc_drop == pytest.approx(cold.resimulated_soc_drop, rel=1e-6)
+    assert res.duration_s == pytest.approx(cold.duration_s, rel=1e-6)
 
 
 def test_reachability_of_fixed_windows_is_exact():

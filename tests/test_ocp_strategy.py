@@ -96,3 +96,17 @@ def test_route_reference_drive_is_a_typical_legal_drive():
         assert ref.time_s[at[-1]] - ref.time_s[at[0]] >= dwell - 1e-6
     res = optimize(LEAF, route=route, trip_time_s=1.2 * ref.duration_s)
     assert res.baseline is not None and res.saving_percent > 0
+
+
+def test_the_shortest_trip_of_a_trip_the_battery_cannot_cover_is_refused_before_solving():
+    """The paper's vehicle on a 500-km leg: the minimum-time problem used to run 40 s into
+    an infeasible NLP and say only its IPOPT status; the SOC lower bound (the same one
+    the eco-driving plan checks) answers first, with the numbers."""
+    from evplan.errors import InfeasibleError
+    from evplan.ocp.road import trip_from_route
+
+    vehicle = evplan.load_vehicle("urazel_keskin_calibrated")
+    trip, _ = trip_from_route(evplan.load_route("long_highway"), 1e5)
+    with pytest.raises(InfeasibleError, match=r"no shortest trip time: the battery holds"):
+        minimum_time(vehicle, trip)
+    assert minimum_time(LEAF, trip) > 0  # a Leaf covers it (slowly): no refusal

@@ -184,3 +184,25 @@ def test_a_band_that_cannot_be_kept_is_infeasible_before_any_solve():
         r = evplan.optimize(BOLT, cycle="hwfet", mode="same-stops", comfort=comfort, **weather)
         assert not r.success and r.failure == "infeasible" and r.iterations == 0
         assert text in r.message
+
+
+def test_a_thermal_vehicle_plans_a_cycle_with_short_micro_trips_in_same_stops_mode():
+    """NEDC's micro-trips are short under the cycle's top speed: the free phases' first
+    guess was a trapezoid at tens of m/s², and a thermal vehicle's temperature guess (the
+    thermostat driving it) refused it as a trace, a crash before any solve. Every free
+    phase's guess now keeps the comfort bounds' acceleration, and the plan converges."""
+    from evplan.ocp import trip_from_cycle
+    from evplan.ocp.problem import TripNLP
+
+    vehicle = evplan.load_vehicle(BOLT)
+    cycle = evplan.load_cycle("nedc")
+    trip, _ = trip_from_cycle(cycle, "same-stops", trip_time_s=cycle.duration_s)
+    nlp = TripNLP(vehicle, trip)  # the guess before the cycle's speeds replace it
+    v, h, _ = nlp.samples(nlp.x0)
+    a = np.diff(v) / h
+    comfort = nlp.comfort
+    assert a.max() <= comfort.max_acceleration_mps2 * (1 + 1e-9)
+    assert a.min() >= -comfort.max_deceleration_mps2 * (1 + 1e-9)
+    res = evplan.optimize(BOLT, cycle="nedc", mode="same-stops", trip_time_s=cycle.duration_s)
+    assert res.success, res.message
+    assert abs(res.mismatch_percent) < 0.5

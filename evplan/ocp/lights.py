@@ -50,7 +50,7 @@ from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.problem import TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
-from evplan.ocp.road import optimize_route, trip_from_route
+from evplan.ocp.road import trip_from_route
 from evplan.ocp.strategy import solve_trip, solve_with_starts
 from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes.route import Route
@@ -94,12 +94,19 @@ def lights_blind_drive(
     # accepts waiting beyond the green onset (the driver leaves a little late)
     tried: dict[float, list[float]] = {}
     res = None
+    # the last solution and its stop positions: a re-plan that only changes dwells keeps
+    # the drive's time budget (the limit grows by the dwells), so its optimum is the same
+    # drive to round-off (measured: 5e-7 m/s) and is warm-started from the last one
+    last: tuple[tuple[float, ...], object] | None = None
     for _ in range(3 * len(route.lights) + 2):
         stops = tuple(sorted([*route.stops, *extra.items()]))
         lights = tuple(lt for lt in route.lights if lt.position_m not in extra)
         trial = dataclasses.replace(route, stops=stops, lights=())
         limit = trip_time_s + sum(extra.values())
-        res = _route_optimum(vehicle, trial, limit, comfort, progress, solver)
+        at = tuple(x for x, _ in stops)
+        warm = last[1] if last is not None and last[0] == at else None
+        res, sol = _route_optimum(vehicle, trial, limit, comfort, progress, solver, warm)
+        last = (at, sol) if sol is not None else None
         if not res.success:
             return res, len(extra)
         cyc = res.as_cycle()
@@ -131,16 +138,24 @@ BLIND_WAIT_SLACK_S = 0.5
 BLIND_TRIES = 3
 
 
-def _route_optimum(vehicle, route, trip_time_s, comfort, progress, solver) -> OcpResult:
-    return optimize_route(
+def _route_optimum(vehicle, route, trip_time_s, comfort, progress, solver, warm=None):
+    """The route's optimum without a baseline (as :func:`optimize_route` with
+    ``baseline=False``), warm-started from ``warm`` (a solution of an NLP with the same
+    variables) when given; returns it and its solution (None when it failed)."""
+    trip, grade_fn = trip_from_route(route, trip_time_s)
+    res, _, sol = solve_trip(
         vehicle,
-        route,
-        trip_time_s,
+        trip,
+        mode="route",
         comfort=comfort,
-        baseline=False,
-        progress=progress,
         solver=solver,
+        grade_fn=grade_fn,
+        progress=progress,
+        warm=warm,
     )
+    if route.logged is not None:
+        res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
+    return res, (sol if res.success else None)
 
 
 # ---------------------------------------------------------------- the window choice

@@ -272,7 +272,7 @@ class TripNLP:
         for ph in trip.phases:
             m = ph.n_intervals
             first = len(smp.H_i)
-            t_guess = ph.duration_s or ph.distance_m / max(4.0, 0.5 * _mean_limit(ph))
+            t_guess = ph.duration_s or _free_phase_guess_s(ph, self.comfort)
             guess = _trapezoid_guess(m, ph.distance_m, t_guess, at_rest, ph.end_at_rest)
             n_v = m - 1 if ph.end_at_rest else m  # a passing phase: its end speed is free
             v_idx = tr.variables(n_v, 0.0, _max_limit(ph), guess[1 : 1 + n_v])
@@ -474,9 +474,14 @@ class TripNLP:
         """The temperatures (and the HVAC heat, when the plan chooses it) of the guess:
         the thermostat driving the guessed speeds (level road), within the bounds."""
         from evplan.cycles import DriveCycle
+        from evplan.cycles.cycle import MAX_ABS_ACCELERATION_MPS2
         from evplan.model.simulate import simulate
 
         v, h, _ = self.samples(x0)
+        if np.any(np.abs(np.diff(v)) > MAX_ABS_ACCELERATION_MPS2 * h):
+            # not a drivable trace (a trapezoid squeezed into a short fixed phase): the
+            # temperatures keep their start values, a guess all the same
+            return np.clip(x0, self.lbx, self.ubx)
         cyc = DriveCycle(
             name="guess", time_s=np.r_[0.0, np.cumsum(h)], speed_mps=np.maximum(v, 0.0)
         )
@@ -664,6 +669,18 @@ def _mean_limit(ph: Phase) -> float:
 
 def _max_limit(ph: Phase) -> float:
     return float(np.max(_limit_samples(ph)))
+
+
+def _free_phase_guess_s(ph: Phase, comfort: Comfort) -> float:
+    """The duration of a free phase's guess [s]: at half its mean speed limit (at least
+    4 m/s), and no shorter than a trapezoid whose ramps (a fifth of the phase each) keep
+    the comfort bounds' acceleration: a short phase under a high limit (a cycle's
+    micro-trip in same-stops mode) would otherwise be guessed at tens of m/s²."""
+    t = ph.distance_m / max(4.0, 0.5 * _mean_limit(ph))
+    # (a tenth to spare: on the intervals the trapezoid's corners cut its area a little)
+    a = 0.9 * min(comfort.max_acceleration_mps2, comfort.max_deceleration_mps2)
+    # the trapezoid covers 0.8 V T with ramps V / (0.2 T): a = d / (0.16 T²)
+    return max(t, math.sqrt(ph.distance_m / (0.16 * a)))
 
 
 def _trapezoid_guess(

@@ -257,7 +257,7 @@ def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
         polished = nlp.refined(POLISH_SCALE).solve(
             limit if nlp.free_timing else None,
             warm=sol,
-            max_iter=FIRST_ATTEMPT_MAX_ITER,
+            max_iter=POLISH_MAX_ITER,
             progress=progress,
             windows=windows,
         )
@@ -365,6 +365,14 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
 POLISH_MISMATCH_PERCENT = 0.25
 #: The smoothing widths of the polishing solve, relative to the model's (see Switches).
 POLISH_SCALE = 0.3
+#: Iteration cap of the polishing solve. A vehicle with a lossy transmission needs long
+#: polishes: the traction/regeneration blend of two torque lines always lies below
+#: their maximum, by more the more their slopes differ (1/η against η), so the smoothed
+#: model is optimistic; a Renault Zoe (η = 0.92) or the paper's vehicle (0.90) re-simulate
+#: 1-2.3 % above the prediction at full widths and 0.14-0.37 % after polishes of 106-463
+#: iterations (the Leaf, η = 0.98: at most 0.35 % unpolished). With the first attempts'
+#: cap of 150 those polishes were dropped and the plan kept a 1-2 % mismatch.
+POLISH_MAX_ITER = 600
 
 
 def _mismatch(sol: Solution, sim: SimulationResult) -> float:
@@ -496,7 +504,13 @@ def minimum_time(
     """The shortest trip time (dwell included) the vehicle can achieve [s].
 
     ``guesses``: speed samples per phase to start from (e.g. the reference cycle's).
+    Raises :class:`~evplan.errors.InfeasibleError` when no drive of the trip fits the
+    battery's SOC window at any pace (known from a lower bound, before any solve) or the
+    minimum-time problem fails.
     """
+    short = _battery_too_small(vehicle, trip)
+    if short:  # the minimum-time NLP would spend its budget on an infeasible problem
+        raise InfeasibleError("no shortest trip time: " + short.removeprefix("infeasible: "))
     free = dataclasses.replace(
         trip,
         phases=[dataclasses.replace(ph, duration_s=None) for ph in trip.phases],
