@@ -110,3 +110,19 @@ def test_the_shortest_trip_of_a_trip_the_battery_cannot_cover_is_refused_before_
     with pytest.raises(InfeasibleError, match=r"no shortest trip time: the battery holds"):
         minimum_time(vehicle, trip)
     assert minimum_time(LEAF, trip) > 0  # a Leaf covers it (slowly): no refusal
+
+
+@pytest.mark.parametrize(
+    ("vehicle", "cycle", "factor"),
+    [("fastsim_renault_zoe_ze50_2022", "udds", 1.2), ("urazel_keskin_calibrated", "nedc", 1.0)],
+)
+def test_a_lossy_transmissions_plan_re_simulates_to_its_prediction(vehicle, cycle, factor):
+    """η = 0.92 (Zoe) and 0.90 (the paper's vehicle): the smoothed traction/regeneration
+    blend lies below the exact motor torque, so the unpolished plans re-simulated 1.6 %
+    and 1.4 % above their predictions; the polish needs more than the first attempts'
+    150 iterations and used to be dropped. Within 0.5 % now, polished."""
+    c = evplan.load_cycle(cycle)
+    res = optimize(vehicle, cycle=cycle, mode="same-stops", trip_time_s=factor * c.duration_s)
+    assert res.success, res.message
+    assert res.smoothing_scale < 1
+    assert abs(res.mismatch_percent) < 0.5
