@@ -249,29 +249,45 @@ def _failed(vehicle, trip, nlp, mode, message, comfort, baseline, solver, limit)
 def _polish(nlp, sol, start, limit, trip, vehicle, grade_fn, progress, windows):
     """Re-simulate the optimum; when the exact model disagrees with the smoothed one by more
     than :data:`POLISH_MISMATCH_PERCENT`, solve again with :data:`POLISH_SCALE` x the
-    smoothing widths (warm-started) and keep that when it agrees better."""
+    smoothing widths (warm-started, with the penalty line search: the filter's two-cycle
+    took US06 0.9 x to 600 iterations where the penalty needs 18) and keep that when it
+    agrees better. A polish gets :data:`FIRST_ATTEMPT_MAX_ITER` iterations, or
+    :data:`POLISH_MAX_ITER` when the mismatch is beyond :data:`STATED_MISMATCH_PERCENT`."""
     profile = profile_cycle(sol, trip, vehicle.name, grade_fn)
     sim = simulate(vehicle, profile, hvac_cabin_heat_w=sol.hvac_cabin_heat_w)
     scale = 1.0
-    if abs(_mismatch(sol, sim)) > POLISH_MISMATCH_PERCENT:  # closer to the exact model
-        polished = nlp.refined(POLISH_SCALE).solve(
-            limit if nlp.free_timing else None,
-            warm=sol,
-            max_iter=POLISH_MAX_ITER,
-            progress=progress,
-            windows=windows,
-        )
+    off = abs(_mismatch(sol, sim))
+    if off > POLISH_MISMATCH_PERCENT:  # closer to the exact model
+        fine = nlp.refined(POLISH_SCALE)
+        cap = POLISH_MAX_ITER if off > STATED_MISMATCH_PERCENT else FIRST_ATTEMPT_MAX_ITER
+        kw = {"progress": progress, "windows": windows}
+        limit_s = limit if nlp.free_timing else None
+        polished = fine.solve(limit_s, warm=sol, max_iter=cap, line_search="penalty", **kw)
+        if not polished.success and polished.status == "Invalid_Option":
+            # the penalty line search has no restoration phase: the filter goes on from
+            # where it stopped (as in solve_with_starts)
+            rest = fine.solve(limit_s, x0=polished.x, max_iter=cap, **kw)
+            polished = dataclasses.replace(
+                rest,
+                iterations=polished.iterations + rest.iterations,
+                solve_time_s=polished.solve_time_s + rest.solve_time_s,
+            )
+        kept = False
         if polished.success:
             p_profile = profile_cycle(polished, trip, vehicle.name, grade_fn)
             p_sim = simulate(vehicle, p_profile, hvac_cabin_heat_w=polished.hvac_cabin_heat_w)
-            if abs(_mismatch(polished, p_sim)) < abs(_mismatch(sol, sim)):
-                profile, sim, scale = p_profile, p_sim, POLISH_SCALE
-                start += f"; polished with {POLISH_SCALE:g} x the smoothing widths"
-                sol = dataclasses.replace(
-                    polished,
-                    iterations=sol.iterations + polished.iterations,
-                    solve_time_s=sol.solve_time_s + polished.solve_time_s,
-                )
+            kept = abs(_mismatch(polished, p_sim)) < abs(_mismatch(sol, sim))
+        if kept:
+            profile, sim, scale = p_profile, p_sim, POLISH_SCALE
+            start += f"; polished with {POLISH_SCALE:g} x the smoothing widths"
+        else:
+            start += "; a polish was tried and dropped"
+        # the polish's iterations and time count whether it was kept or not
+        sol = dataclasses.replace(
+            polished if kept else sol,
+            iterations=sol.iterations + polished.iterations,
+            solve_time_s=sol.solve_time_s + polished.solve_time_s,
+        )
     return sol, start, profile, sim, scale
 
 
@@ -365,13 +381,17 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
 POLISH_MISMATCH_PERCENT = 0.25
 #: The smoothing widths of the polishing solve, relative to the model's (see Switches).
 POLISH_SCALE = 0.3
-#: Iteration cap of the polishing solve. A vehicle with a lossy transmission needs long
-#: polishes: the traction/regeneration blend of two torque lines always lies below
-#: their maximum, by more the more their slopes differ (1/η against η), so the smoothed
-#: model is optimistic; a Renault Zoe (η = 0.92) or the paper's vehicle (0.90) re-simulate
-#: 1-2.3 % above the prediction at full widths and 0.14-0.37 % after polishes of 106-463
-#: iterations (the Leaf, η = 0.98: at most 0.35 % unpolished). With the first attempts'
-#: cap of 150 those polishes were dropped and the plan kept a 1-2 % mismatch.
+#: The accuracy of a plan's prediction evplan states (and its tests check): the
+#: re-simulated SOC drop within this [% of the drop].
+STATED_MISMATCH_PERCENT = 0.5
+#: Iteration cap of a polish when the mismatch is beyond :data:`STATED_MISMATCH_PERCENT`.
+#: A vehicle with a lossy transmission needs long polishes: the traction/regeneration
+#: blend of two torque lines always lies below their maximum, by more the more their
+#: slopes differ (1/η against η), so the smoothed model is optimistic; a Renault Zoe
+#: (η = 0.92) or the paper's vehicle (0.90) re-simulate 1-2.3 % above the prediction at
+#: full widths and 0.14-0.37 % after polishes of 106-463 iterations (the Leaf, η = 0.98:
+#: at most 0.37 % unpolished). With the first attempts' cap of 150 those polishes were
+#: dropped and the plan kept a 1-2 % mismatch.
 POLISH_MAX_ITER = 600
 
 
