@@ -61,6 +61,12 @@ class PlanResult:
 Failure = Literal["infeasible", "stalled", "violated"]
 
 
+#: The accuracy of a plan's prediction evplan states (and its tests check): the
+#: re-simulated SOC drop within this of the predicted one [% of the drop]; a plan beyond
+#: it is polished longer (:mod:`evplan.ocp.strategy`) and says so when it stays beyond.
+STATED_MISMATCH_PERCENT = 0.5
+
+
 @dataclass(frozen=True, eq=False)
 class OcpResult(PlanResult):
     """An eco-driving solution, checked by re-simulation (frozen).
@@ -382,6 +388,12 @@ class OcpResult(PlanResult):
             f"SOC drop: optimal {s['predicted_soc_drop'] * 100:.4f} %-pt (re-simulated "
             f"{s['soc_drop'] * 100:.4f}, mismatch {s['mismatch_percent']:+.3f} %)",
         ]
+        if abs(s["mismatch_percent"]) > STATED_MISMATCH_PERCENT:
+            lines.append(
+                f"  the prediction is off by more than the {STATED_MISMATCH_PERCENT:g} % evplan "
+                "states (the smoothed model the optimiser uses disagrees with the exact one "
+                "here, and a polish did not close the gap): trust the re-simulated drop"
+            )
         lines += self.baseline_lines()
         if s.get("precondition_grid_energy_wh") is not None:
             lines.append(

@@ -24,7 +24,7 @@ from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
 from evplan.ocp.bounds import best_pace_s, fastest_kinematic_s, least_soc_drop, lower_bounds
 from evplan.ocp.problem import BAND_MARGIN_K, Solution, TripNLP
-from evplan.ocp.result import DEFAULT_COMFORT, OcpResult
+from evplan.ocp.result import DEFAULT_COMFORT, STATED_MISMATCH_PERCENT, OcpResult
 from evplan.ocp.trip import Comfort, Trip
 
 
@@ -381,9 +381,6 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
 POLISH_MISMATCH_PERCENT = 0.25
 #: The smoothing widths of the polishing solve, relative to the model's (see Switches).
 POLISH_SCALE = 0.3
-#: The accuracy of a plan's prediction evplan states (and its tests check): the
-#: re-simulated SOC drop within this [% of the drop].
-STATED_MISMATCH_PERCENT = 0.5
 #: Iteration cap of a polish when the mismatch is beyond :data:`STATED_MISMATCH_PERCENT`.
 #: A vehicle with a lossy transmission needs long polishes: the traction/regeneration
 #: blend of two torque lines always lies below their maximum, by more the more their
