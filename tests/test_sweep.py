@@ -265,3 +265,26 @@ def test_ctrl_c_in_a_sweep_is_one_line(tmp_path):
     assert p.returncode == 130
     assert "Traceback" not in err and err.strip().splitlines()[-1].startswith("evplan: interrupted")
     assert not any(ln.startswith("20") for ln in err.splitlines())  # no worker log lines
+
+
+def test_a_local_cluster_starts_quietly_while_another_holds_the_dashboard_port():
+    """Two sweeps on one machine: the first one's dask dashboard holds port 8787, and the
+    second's cluster used to warn about it on the console (a test's sweep failed on the
+    warning while another sweep ran). The local cluster takes any free port."""
+    import warnings
+
+    from dask.distributed import Client, LocalCluster
+
+    from evplan.studies.sweep import _local_cluster
+
+    with contextlib.ExitStack() as stack:
+        holder = stack.enter_context(socket.socket())
+        with contextlib.suppress(OSError):  # already held by someone else: as good
+            holder.bind(("0.0.0.0", 8787))
+            holder.listen(1)
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            cluster, client = _local_cluster(LocalCluster, Client)
+        stack.callback(cluster.close)
+        stack.callback(client.close)
+        assert client.submit(sum, [1, 2]).result() == 3

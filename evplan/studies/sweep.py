@@ -517,7 +517,9 @@ def _local_cluster(local_cluster, client_type):
             n_workers=os.cpu_count() or 1,
             threads_per_worker=1,
             processes=True,
-            dashboard_address=None,
+            # any free port: the default 8787 is taken by another sweep running on the
+            # machine, and dask then warns on the console (the dashboard is not shown)
+            dashboard_address=":0",
         )
         return cluster, client_type(cluster)
     finally:
