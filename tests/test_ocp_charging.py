@@ -257,3 +257,30 @@ def test_the_least_energy_plan_arrives_in_time_and_uses_less_than_the_fastest():
         plan_trip(LEAF, route, latest_arrival_s=0.5 * fast.plan.total_time_s)
     with pytest.raises(InputError, match="latest arrival"):
         plan_trip(LEAF, route, objective="energy")
+
+
+def test_a_latest_arrival_the_least_time_plan_keeps_is_accepted():
+    """The feasibility of a latest arrival is judged on the least-time plan (the DP's,
+    refined continuously), not on the DP's grid: the Zoe's least-time plan of long_highway
+    arrives about 40 s before the grid's, and a limit between the two was refused as "the
+    fastest takes 6 h 01 min" for a limit of 6 h 01 min."""
+    zoe = "fastsim_renault_zoe_ze50_2022"
+    fast = plan_trip(zoe, "long_highway")
+    assert fast.plan.total_time_s < fast.dp.total_time_s  # the refinement gains here
+    latest = 0.5 * (fast.plan.total_time_s + fast.dp.total_time_s)
+    slow = plan_trip(zoe, "long_highway", objective="energy", latest_arrival_s=latest)
+    assert slow.success, slow.message
+    assert slow.plan.total_time_s <= latest + 1e-6
+    with pytest.raises(InfeasibleError, match=r"the fastest takes .* h\)"):
+        plan_trip(zoe, "long_highway", latest_arrival_s=fast.plan.total_time_s - 120.0)
+
+
+def test_the_fixed_cruise_baseline_is_labelled_with_its_speed():
+    """Below 100 km/h of --max-speed-kmh the fixed cruise runs at the cap: its label
+    and the summary say so (it said "fixed 100 km/h" while driving 80)."""
+    res = plan_trip("fastsim_renault_zoe_ze50_2022", "long_highway", max_speed_kmh=80.0)
+    assert res.fixed_cruise_kmh == pytest.approx(80.0)
+    assert res.summary()["fixed_cruise_kmh"] == pytest.approx(80.0)
+    assert "fixed 80 km/h" in res.report() and "100 km/h" not in res.report()
+    driving = res.fixed.leg_time_s.sum()
+    assert driving == pytest.approx(500e3 / kmh_to_mps(80.0), rel=0.02)

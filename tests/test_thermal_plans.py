@@ -206,3 +206,16 @@ def test_a_thermal_vehicle_plans_a_cycle_with_short_micro_trips_in_same_stops_mo
     res = evplan.optimize(BOLT, cycle="nedc", mode="same-stops", trip_time_s=cycle.duration_s)
     assert res.success, res.message
     assert abs(res.mismatch_percent) < 0.5
+
+
+def test_a_plan_from_a_pack_outside_its_bounds_is_refused_before_any_solve():
+    """The plan keeps the pack within battery_thermal's min and max at every sample: from
+    -35 °C (the Tesla's floor is -30 °C) no plan exists. It used to take 48 s of solves to
+    say "Infeasible_Problem_Detected; the shortest trip time could not be found either"."""
+    tesla = "fastsim_tesla_model_3_rwd_2022_thermal"
+    floor = evplan.load_vehicle(tesla).battery_thermal.min_temp_c
+    with pytest.raises(InputError, match=r"the pack starts at -35 °C, outside the") as err:
+        evplan.optimize(tesla, cycle="udds", ambient_temp_c=-20.0, pack_start_c=floor - 5)
+    assert err.value.source == "pack_start_c"
+    res = evplan.optimize(tesla, cycle="hwfet", ambient_temp_c=-20.0, pack_start_c=floor + 1)
+    assert res.success, res.message

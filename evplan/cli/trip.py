@@ -24,8 +24,9 @@ def add_parsers(sub) -> None:
         "charging, the overhead of each stop), or the least driving energy that arrives in "
         "time (--objective energy). With --out it writes plan.csv, timeseries.csv, "
         "summary.json and trip.pdf (without it, nothing is written); it compares the plan "
-        "with a rule planner and a fixed 100 km/h cruise. The packaged production vehicles "
-        "have a charging curve (evplan vehicles show NAME lists its [charging] table).",
+        "with a rule planner and a fixed 100 km/h cruise (or --max-speed-kmh, if lower). "
+        "The packaged production vehicles have a charging curve (evplan vehicles show "
+        "NAME lists its [charging] table).",
     )
     tp.add_argument("--vehicle", required=True, help="packaged vehicle name or TOML path")
     tp.add_argument("--route", required=True, help="packaged route name or route TOML path")

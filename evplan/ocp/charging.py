@@ -596,6 +596,9 @@ class TripPlanResult(PlanResult):
     rule: Itinerary | None
     fixed: Itinerary | None
     simulations: list[SimulationResult] = field(default_factory=list)
+    #: the fixed-cruise baseline's speed [km/h]: :data:`FIXED_CRUISE_KMH`, or the cruise
+    #: speed nearest it where the speeds are capped below it (``max_speed_kmh``)
+    fixed_cruise_kmh: float = FIXED_CRUISE_KMH
     #: the baselines re-simulated the same way (empty where a baseline cannot finish)
     rule_simulations: list[SimulationResult] = field(default_factory=list)
     fixed_simulations: list[SimulationResult] = field(default_factory=list)
@@ -719,6 +722,7 @@ class TripPlanResult(PlanResult):
             "time_energy_front": self.front,
             "rule_planner": brief(self.rule),
             "fixed_cruise_100kmh": brief(self.fixed),
+            "fixed_cruise_kmh": self.fixed_cruise_kmh,
             "saving_vs_rule_s": (
                 self.rule.total_time_s - self.plan.total_time_s
                 if self.rule is not None and self.plan is not None
@@ -778,7 +782,8 @@ class TripPlanResult(PlanResult):
             f"dynamic-program plan (the bound): {hm(d.total_time_s)}, "
             f"{wh_to_kwh(d.energy_wh):.1f} kWh"
         )
-        for name, it in (("rule planner", self.rule), ("fixed 100 km/h", self.fixed)):
+        fixed = f"fixed {self.fixed_cruise_kmh:.0f} km/h"
+        for name, it in (("rule planner", self.rule), (fixed, self.fixed)):
             if it is None:
                 lines.append(f"{name}: cannot finish the trip")
                 continue
@@ -1050,9 +1055,15 @@ def plan_trip(
         raise InfeasibleError(_unreachable(*args))
     fastest = _evaluate(stops, legs, charges, soc0, stopped, deps, cruise)
     if t_max is not None and fastest.total_time_s > t_max:
+        # the grid's fastest is late; its continuous refinement (the least-time plan) may
+        # still arrive in time (Zoe on long_highway: 6.0045 h refined, 6.0156 h on the grid)
+        d2, c2 = _refine(args, stopped, deps, cruise, float(speeds.min()), margins)
+        fastest = _evaluate(stops, legs, charges, soc0, stopped, d2, c2)
+    if t_max is not None and fastest.total_time_s > t_max:
         raise InfeasibleError(
-            f"no plan arrives by the latest arrival ({_hm(t_max)}): the fastest takes "
-            f"{_hm(fastest.total_time_s)}"
+            f"no plan arrives by the latest arrival ({_hm(t_max)}, {t_max / 3600:.4f} h): "
+            f"the fastest takes {_hm(fastest.total_time_s)} "
+            f"({fastest.total_time_s / 3600:.4f} h)"
         )
     lam = 0.0
     if objective == "energy":
@@ -1102,6 +1113,12 @@ def plan_trip(
             f"the re-simulated plan falls {max(short) * 100:.2f} %-pt below the reserve "
             f"between {stops[first].name} and {stops[last].name} after {tightened} tightenings"
         )
+    elif t_max is not None and plan.total_time_s > t_max + 1e-6:  # never a late success
+        success = False
+        msg = (
+            f"the plan arrives at {_hm(plan.total_time_s)} ({plan.total_time_s / 3600:.4f} h), "
+            f"after the latest arrival ({t_max / 3600:.4f} h)"
+        )
     return TripPlanResult(
         success=success,
         message=msg,
@@ -1118,6 +1135,9 @@ def plan_trip(
         dp_total_s=dp_plan.total_time_s,
         rule=rule,
         fixed=fixed,
+        fixed_cruise_kmh=float(
+            mps_to_kmh(speeds[np.argmin(np.abs(speeds - kmh_to_mps(FIXED_CRUISE_KMH)))])
+        ),
         simulations=sims,
         rule_simulations=_resimulate(vehicle, route, stops, rule),
         fixed_simulations=_resimulate(vehicle, route, stops, fixed),

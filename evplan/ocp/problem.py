@@ -93,6 +93,17 @@ def start_state(vehicle: Vehicle, given: dict[str, float] | None = None) -> dict
     out["soc"] = vehicle.battery.initial_soc
     if vehicle.thermal:
         out["cabin_temp_c"], out["pack_temp_c"] = thermal_start(vehicle)
+        lo, hi = _state_bounds(vehicle, "pack_temp_c")
+        if not lo <= out["pack_temp_c"] <= hi and "pack_temp_c" not in (given or {}):
+            # every sample of a plan keeps the pack within its bounds: from outside them
+            # no plan exists, which the solver would take many iterations to find
+            raise InputError(
+                f"the pack starts at {out['pack_temp_c']:g} °C, outside the {lo:g} to "
+                f"{hi:g} °C a plan keeps it within ({vehicle.name}'s battery_thermal."
+                "min_temp_c and max_temp_c): give a pack start temperature within them, "
+                "or simulate the drive (the simulation has no such bound)",
+                source="pack_start_c",
+            )
     for name, value in (given or {}).items():
         if name not in out:
             raise InputError(

@@ -212,11 +212,17 @@ def _battery_too_small(vehicle: Vehicle, trip: Trip) -> str:
     need = least_soc_drop(vehicle, trip)
     if need <= b.initial_soc - b.min_soc:
         return ""
+    full = b.initial_soc >= b.max_soc and b.min_soc <= 0.0
+    fix = (
+        "the trip is beyond this battery: plan it with charging stops (evplan trip)"
+        if full
+        else "start fuller or lower min_soc"
+    )
     return (
         f"infeasible: the battery holds {100 * (b.initial_soc - b.min_soc):.3f} %-pt of SOC "
         f"above min_soc ({b.initial_soc:g} to {b.min_soc:g}), and any drive of this "
         f"{trip.distance_m / 1000:.2f} km trip needs at least {100 * need:.3f} %-pt (rolling, "
-        "drag at the best pace, climb and auxiliaries): start fuller or lower min_soc"
+        f"drag at the best pace, climb and auxiliaries): {fix}"
     )
 
 
@@ -307,7 +313,8 @@ def _band_check(vehicle: Vehicle, trip: Trip, comfort: Comfort, limit: float | N
     band, t_w = comfort.cabin_band_k, comfort.cabin_warmup_s
     if t_trip is not None and math.isfinite(t_trip) and t_w >= t_trip:
         return (
-            f"the cabin band never holds: its warm-up ({t_w:g} s, cabin_warmup_s) is not "
+            f"the cabin band never holds: its warm-up ({t_w:g} s, cabin_warmup_s or "
+            f"--cabin-warmup-s) is not "
             f"before the trip's end ({t_trip:.0f} s); give a shorter warm-up"
         )
     # over the trip (its limit or schedule), else an hour past the warm-up
@@ -348,12 +355,13 @@ def _band_check(vehicle: Vehicle, trip: Trip, comfort: Comfort, limit: float | N
             f"infeasible: the HVAC at its limits cannot keep the cabin in its band ({where}) at "
             f"{amb:g} °C to the trip's end (it ends {-closest:.1f} K outside it even at the "
             f"speed where the cabin loses least, {v_best * 3.6:.0f} km/h); give a wider band "
-            "(cabin_band_k)"
+            "(cabin_band_k or --cabin-band-k)"
         )
     if best > t_w:
         return (
             f"infeasible: the HVAC at its limits brings the cabin into its band ({where}) at "
-            f"about {best:.0f} s, after the warm-up ({t_w:g} s); give cabin_warmup_s of at "
+            f"about {best:.0f} s, after the warm-up ({t_w:g} s); give cabin_warmup_s "
+            "(--cabin-warmup-s) of at "
             "least that, a start nearer the set point (cabin_start_c) or preconditioning"
         )
     return ""

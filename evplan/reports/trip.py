@@ -21,8 +21,15 @@ PLANS = {
     "plan": ("evplan plan", F.COLORS["optimal"]),
     "dp": ("dynamic program (bound)", "#9467bd"),
     "rule": ("rule planner (limits, charge to 80 % when needed)", F.COLORS["baseline"]),
-    "fixed": ("fixed 100 km/h, minimal charging", "#ff7f0e"),
+    "fixed": ("fixed {kmh:.0f} km/h, minimal charging", "#ff7f0e"),
 }
+
+
+def _plan_label(res: TripPlanResult, key: str) -> str:
+    """The legend label of one of :data:`PLANS` (the fixed cruise's speed filled in)."""
+    return PLANS[key][0].format(kmh=res.fixed_cruise_kmh)
+
+
 _PARTS = (("driving", "#4c72b0"), ("charging", "#55a868"), ("overhead", "#c44e52"))
 
 
@@ -67,7 +74,8 @@ def summary_page(res: TripPlanResult) -> Figure:
         "an upper bound on the plan); the plan refines it continuously and is never worse "
         + ("in time." if res.objective == "time" else "in time + λ·energy, arriving in time."),
     ]
-    for name, key in (("rule planner", "rule"), ("fixed 100 km/h cruise", "fixed")):
+    fixed = f"fixed {res.fixed_cruise_kmh:.0f} km/h cruise"
+    for name, key in (("rule planner", "rule"), (fixed, "fixed")):
         it = getattr(res, key)
         if it is None:
             lines.append(f"Against the {name}: it cannot finish the trip.")
@@ -100,7 +108,7 @@ def summary_page(res: TripPlanResult) -> Figure:
             ax.barh(y, hours, left=left, color=color, label=part if y == 0 else None)
             left += hours
         ax.text(left + 0.05, y, _h(it.total_time_s), va="center", fontsize=F.NOTE_PT)
-    ax.set_yticks(range(len(names)), [PLANS[k][0] for k in names])
+    ax.set_yticks(range(len(names)), [_plan_label(res, k) for k in names])
     ax.invert_yaxis()
     ax.set_xlabel("Time [h]")
     ax.margins(x=0.22)
@@ -165,7 +173,7 @@ def route_page(res: TripPlanResult) -> Figure:
     for key, it, sims in runs:
         if not sims:
             continue
-        label, color = PLANS[key]
+        label, color = _plan_label(res, key), PLANS[key][1]
         for i, ((first, _), sim) in enumerate(zip(it.stretches(), sims, strict=True)):
             ts = sim.timeseries
             x = m_to_km(res.stops[first].position_m + ts["distance_m"].to_numpy())
@@ -231,7 +239,7 @@ def front_page(res: TripPlanResult) -> Figure:
     for key, marker in (("plan", "*"), ("rule", "s"), ("fixed", "D")):
         it = getattr(res, key)
         if it is not None:
-            label, color = PLANS[key]
+            label, color = _plan_label(res, key), PLANS[key][1]
             ax.plot(
                 [it.total_time_s / 3600],
                 [it.energy_wh / 1000],
