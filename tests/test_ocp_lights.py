@@ -342,3 +342,21 @@ def test_branch_and_bound_finds_the_best_of_all_window_sequences(route, trip_tim
     best_of_all = every.candidates["soc_drop"].min()
     assert bound.optimum.resimulated_soc_drop <= best_of_all * (1 + 1e-6)
     assert all(crossings(bound.as_cycle(), r.lights)["green"])
+
+
+@pytest.mark.parametrize("route", ["three_lights", "red_wave"])
+def test_the_fastest_drive_on_green_bounds_the_limits_with_a_window_sequence(route):
+    """The bound an infeasible limit is told (it said only "no green window sequence
+    fits"): just below it no window sequence is reachable, just above it one is, by the
+    same reachability the window search uses (two computations agreeing)."""
+    from evplan.ocp.lights import fastest_on_green_s
+
+    r = red_wave(4) if route == "red_wave" else load_route(route)
+    t = fastest_on_green_s(r)
+    assert np.isfinite(t)
+    for limit, fits in ((t - 0.5, False), (t + 0.5, True)):
+        windows, t_fast = candidate_windows(r, limit)
+        seqs, _ = window_sequences([list(w) for w in windows], t_fast)
+        assert bool(seqs) == fits, (limit, len(seqs))
+    res = optimize_lights(LEAF, r, t - 1.0, baselines=False)
+    assert not res.success and f"at least {np.ceil(t):.0f} s" in res.optimum.message

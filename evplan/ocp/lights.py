@@ -186,6 +186,37 @@ def candidate_windows(
     return out, t_fast
 
 
+def fastest_on_green_s(
+    route: Route, *, comfort: Comfort = DEFAULT_COMFORT, margin_s: float = DEFAULT_MARGIN_S
+) -> float:
+    """A lower bound on the trip time of a drive that passes every light on green [s].
+
+    The drive of :func:`candidate_windows` (the limits, the comfort bounds' acceleration,
+    stopping only at stop signs) passes each light at the earliest moment it can: when it
+    arrives, or when the light's next green window (less the margins) opens; it cannot
+    get from one light to the next faster than that drive, and an earlier passing never
+    closes a later window. So no limit below the returned time has a green-window
+    sequence (the vehicle's power may make it need more).
+    """
+    fast = reference_drive(
+        dataclasses.replace(route, lights=()),
+        acceleration_mps2=comfort.max_acceleration_mps2,
+        deceleration_mps2=comfort.max_deceleration_mps2,
+    )
+    if not route.lights:
+        return float(fast.duration_s)
+    t_fast = times_at(fast, [lt.position_m for lt in route.lights])
+    t_pass = -math.inf
+    for i, lt in enumerate(route.lights):
+        arrive = t_fast[0] if i == 0 else t_pass + (t_fast[i] - t_fast[i - 1])
+        # the windows from the arrival on: at most two cycles ahead hold the next one
+        ahead = lt.green_windows(arrive, arrive + 2 * lt.cycle_s + 2 * margin_s, margin_s)
+        if not ahead:
+            return math.inf  # a light whose margins leave no green
+        t_pass = max(arrive, ahead[0][0])
+    return float(t_pass + (fast.duration_s - t_fast[-1]))
+
+
 def window_sequences(
     windows: list[list[tuple[float, float]]],
     t_fast: np.ndarray,
@@ -566,11 +597,16 @@ def optimize_lights(
         best = blind_plan
     if best is None:
         kind = "infeasible" if not n_all else "stalled"
-        why = (
-            "no green window sequence fits the trip-time limit"
-            if not n_all
-            else f"none of the {seqs_tried} window sequences tried could be solved"
-        )
+        why = f"none of the {seqs_tried} window sequences tried could be solved"
+        if not n_all:
+            t_green = fastest_on_green_s(route, comfort=comfort, margin_s=margin_s)
+            why = (
+                "no green window sequence fits the trip-time limit: passing every light on "
+                f"green takes at least {math.ceil(t_green):.0f} s (at the comfort bounds' "
+                "acceleration and the speed limits, waiting for green where needed; the "
+                f"vehicle may need more); give a limit of at least that (asked for "
+                f"{trip_time_s:g} s)"
+            )
         best = dataclasses.replace(
             blind_plan,
             success=False,
@@ -881,6 +917,7 @@ __all__ = [
     "LightsResult",
     "candidate_windows",
     "crossings",
+    "fastest_on_green_s",
     "lights_blind_drive",
     "optimize_lights",
     "stop_at_red_drive",
