@@ -191,3 +191,18 @@ def test_no_saving_is_quoted_against_a_baseline_that_runs_the_battery_down():
     line = cut.baseline_lines()[0]
     assert "runs the battery down" in line and "no saving is quoted" in line
     assert f"of {res.distance_m / 1000:.1f} km" in line
+
+
+def test_a_prediction_beyond_the_stated_accuracy_is_flagged_on_the_console():
+    """A plan whose re-simulation is more than 0.5 % off its prediction (the Zoe's WLTC
+    same-stops at 0.95 x keeps 1.44 %) says so, and says which figure to trust; one
+    within it does not."""
+    import dataclasses
+
+    res = optimize("nissan_leaf_30kwh", cycle="hwfet")
+    assert res.success and abs(res.mismatch_percent) < 0.5
+    assert "trust the re-simulated drop" not in res.report()
+    off = dataclasses.replace(res, predicted_soc_drop=0.98 * res.predicted_soc_drop)
+    assert off.mismatch_percent == pytest.approx(100 * (1 / 0.98 - 1) + res.mismatch_percent / 0.98)
+    assert "more than the 0.5 % evplan states" in off.report()
+    assert "trust the re-simulated drop" in off.report()
