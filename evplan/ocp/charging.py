@@ -1044,7 +1044,9 @@ def plan_trip(
     legs = leg_tables(vehicle, route, [s.position_m for s in stops], speeds)
     charges = [charge_time_table(vehicle, s.charger) if s.charger else None for s in stops[:-1]]
     k_limit = lambda leg: int(np.argmax(np.where(leg.feasible, leg.speeds_mps, -1)))  # noqa: E731
-    k_fixed = lambda leg: int(np.argmin(np.abs(leg.speeds_mps - kmh_to_mps(FIXED_CRUISE_KMH))))  # noqa: E731
+    # the fixed cruise: the tabulated speed nearest FIXED_CRUISE_KMH (the cap, below it)
+    v_fixed = float(speeds[np.argmin(np.abs(speeds - kmh_to_mps(FIXED_CRUISE_KMH)))])
+    k_fixed = lambda leg: int(np.argmin(np.abs(leg.speeds_mps - v_fixed)))  # noqa: E731
     rule = _rule_plan(stops, legs, charges, soc0, reserve, max_charge, RULE_CHARGE_SOC, k_limit)
     fixed = _rule_plan(stops, legs, charges, soc0, reserve, max_charge, None, k_fixed)
     say("dynamic program over chargers, SOC and cruise speeds")
@@ -1135,9 +1137,7 @@ def plan_trip(
         dp_total_s=dp_plan.total_time_s,
         rule=rule,
         fixed=fixed,
-        fixed_cruise_kmh=float(
-            mps_to_kmh(speeds[np.argmin(np.abs(speeds - kmh_to_mps(FIXED_CRUISE_KMH)))])
-        ),
+        fixed_cruise_kmh=float(mps_to_kmh(v_fixed)),
         simulations=sims,
         rule_simulations=_resimulate(vehicle, route, stops, rule),
         fixed_simulations=_resimulate(vehicle, route, stops, fixed),

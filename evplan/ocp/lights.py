@@ -50,7 +50,7 @@ from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_route_drive
 from evplan.ocp.problem import TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, OcpResult, PlanResult, clean
-from evplan.ocp.road import trip_from_route
+from evplan.ocp.road import solve_route, trip_from_route
 from evplan.ocp.strategy import solve_trip, solve_with_starts
 from evplan.ocp.trip import Comfort, check_trip_time
 from evplan.routes.route import Route
@@ -139,23 +139,18 @@ BLIND_TRIES = 3
 
 
 def _route_optimum(vehicle, route, trip_time_s, comfort, progress, solver, warm=None):
-    """The route's optimum without a baseline (as :func:`optimize_route` with
-    ``baseline=False``), warm-started from ``warm`` (a solution of an NLP with the same
-    variables) when given; returns it and its solution (None when it failed)."""
+    """The route's optimum without a baseline, and its solution (see :func:`solve_route`)."""
     trip, grade_fn = trip_from_route(route, trip_time_s)
-    res, _, sol = solve_trip(
+    return solve_route(
         vehicle,
+        route,
         trip,
-        mode="route",
+        grade_fn,
         comfort=comfort,
         solver=solver,
-        grade_fn=grade_fn,
         progress=progress,
         warm=warm,
     )
-    if route.logged is not None:
-        res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
-    return res, (sol if res.success else None)
 
 
 # ---------------------------------------------------------------- the window choice
@@ -173,17 +168,23 @@ def candidate_windows(
     so no reachable window is left out). Latest: ``trip_time_s`` minus the fastest rest
     of the trip from that light.
     """
-    fast = reference_drive(
-        dataclasses.replace(route, lights=()),
-        acceleration_mps2=comfort.max_acceleration_mps2,
-        deceleration_mps2=comfort.max_deceleration_mps2,
-    )
+    fast = _fastest_drive(route, comfort)
     t_fast = times_at(fast, [lt.position_m for lt in route.lights])
     out = []
     for lt, t_early in zip(route.lights, t_fast, strict=True):
         t_late = trip_time_s - (fast.duration_s - t_early)
         out.append(lt.green_windows(t_early, t_late, margin_s))
     return out, t_fast
+
+
+def _fastest_drive(route: Route, comfort: Comfort):
+    """The drive at the limits with the comfort bounds' acceleration and deceleration,
+    stopping only at stop signs (the lights ignored): no drive is faster."""
+    return reference_drive(
+        dataclasses.replace(route, lights=()),
+        acceleration_mps2=comfort.max_acceleration_mps2,
+        deceleration_mps2=comfort.max_deceleration_mps2,
+    )
 
 
 def fastest_on_green_s(
@@ -198,11 +199,7 @@ def fastest_on_green_s(
     closes a later window. So no limit below the returned time has a green-window
     sequence (the vehicle's power may make it need more).
     """
-    fast = reference_drive(
-        dataclasses.replace(route, lights=()),
-        acceleration_mps2=comfort.max_acceleration_mps2,
-        deceleration_mps2=comfort.max_deceleration_mps2,
-    )
+    fast = _fastest_drive(route, comfort)
     if not route.lights:
         return float(fast.duration_s)
     t_fast = times_at(fast, [lt.position_m for lt in route.lights])

@@ -485,17 +485,16 @@ class TripNLP:
         """The temperatures (and the HVAC heat, when the plan chooses it) of the guess:
         the thermostat driving the guessed speeds (level road), within the bounds."""
         from evplan.cycles import DriveCycle
-        from evplan.cycles.cycle import MAX_ABS_ACCELERATION_MPS2
         from evplan.model.simulate import simulate
 
         v, h, _ = self.samples(x0)
-        if np.any(np.abs(np.diff(v)) > MAX_ABS_ACCELERATION_MPS2 * h):
-            # not a drivable trace (a trapezoid squeezed into a short fixed phase): the
-            # temperatures keep their start values, a guess all the same
+        try:
+            cyc = DriveCycle(
+                name="guess", time_s=np.r_[0.0, np.cumsum(h)], speed_mps=np.maximum(v, 0.0)
+            )
+        except InputError:  # not a drivable trace (a trapezoid squeezed into a short fixed
+            # phase): the temperatures keep their start values, a guess all the same
             return np.clip(x0, self.lbx, self.ubx)
-        cyc = DriveCycle(
-            name="guess", time_s=np.r_[0.0, np.cumsum(h)], speed_mps=np.maximum(v, 0.0)
-        )
         ts = simulate(self.vehicle, cyc).timeseries
         x0 = x0.copy()
         for s in ("cabin_temp_c", "pack_temp_c"):

@@ -132,6 +132,37 @@ def _rise_m(route: Route, start_m: float) -> float:
     return float(e[-1] - np.interp(start_m, d, e))
 
 
+def solve_route(
+    vehicle: Vehicle,
+    route: Route,
+    trip,
+    grade_fn,
+    *,
+    comfort: Comfort = DEFAULT_COMFORT,
+    solver: str = "ipopt",
+    progress: Callable[[str], None] | None = None,
+    baseline=None,
+    warm=None,
+):
+    """The optimum of a route's trip (:func:`trip_from_route`), warm-started from
+    ``warm`` (a solution of an NLP with the same variables) when given: the result, and its
+    solution (None when it failed)."""
+    res, _, sol = solve_trip(
+        vehicle,
+        trip,
+        mode="route",
+        comfort=comfort,
+        solver=solver,
+        grade_fn=grade_fn,
+        progress=progress,
+        baseline=baseline,
+        warm=warm,
+    )
+    if route.logged is not None:
+        res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
+    return res, (sol if res.success else None)
+
+
 def optimize_route(
     vehicle: Vehicle,
     route: Route,
@@ -152,18 +183,16 @@ def optimize_route(
         reference = simulate(vehicle, on_road(route.logged, grade_fn))
     elif baseline:
         reference = simulate(vehicle, reference_drive(route, grade_fn=grade_fn))
-    res, _, _ = solve_trip(
+    res, _ = solve_route(
         vehicle,
+        route,
         trip,
-        mode="route",
+        grade_fn,
         comfort=comfort,
         solver=solver,
-        grade_fn=grade_fn,
         progress=progress,
         baseline=reference,
     )
-    if route.logged is not None:
-        res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)
     if res.success and reference is not None and not res.same_time_as_baseline:
         same = reference_drive_lasting(route, res.duration_s, grade_fn=grade_fn)
         if same is not None:  # the saving at the optimum's own trip time

@@ -87,8 +87,12 @@ def summary_page(res: OcpResult, title: str, route: Route | None = None) -> Figu
         if not res.same_time_as_baseline:
             ref += f" ({comp.loc['baseline', 'trip_time_s']:.0f} s: another trip time)"
         short = " - battery run down: a shorter drive"  # no saving quoted (the text says)
-        header = ["", ref + (short if res.baseline.summary["depleted"] else ""), "optimal"]
-        header += ["change [%]"]
+        header = [
+            "",
+            ref + (short if res.baseline.summary["depleted"] else ""),
+            "optimal",
+            "change [%]",
+        ]
         if same:
             header += [
                 f"reference at the optimum's trip time "
