@@ -16,7 +16,7 @@ from evplan.driving.rules import on_road
 from evplan.errors import EvplanWarning, InputError
 from evplan.ocp.inputs import as_route
 from evplan.ocp.problem import TripNLP
-from evplan.ocp.replan import Disturbance, parse_disturbance, replan
+from evplan.ocp.replan import Disturbance, grid_reserve_s, parse_disturbance, replan
 from evplan.ocp.road import trip_from_route
 from evplan.routes import crossings, load_route
 
@@ -148,6 +148,37 @@ def test_closed_loop_stands_at_every_stop_sign_for_its_dwell(route, limit, distu
     assert res.simulation.cycle.duration_s <= limit + 1e-6
     if not disturbances:
         assert abs(res.summary()["energy_gap_percent"]) < 5.0
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize(("step_s", "horizon_s"), [(2.0, 60.0), (5.0, 100.0), (10.0, 100.0)])
+def test_a_coarse_grid_keeps_dwells_and_a_tight_limit(step_s, horizon_s):
+    """On a coarse grid the loop's arrival at a stop waits for a sample and its dwell ends
+    on one: the dwell is rounded up to whole steps (a 15-s dwell on a 2-s grid stood 14 s)
+    and the plan ends what the grid can cost inside the limit (a 5-s grid ran 25 s over
+    hilly_commute's 500 s with no disturbance)."""
+    r = load_route("hilly_commute")
+    res = replan(LEAF, r, 500.0, step_s=step_s, horizon_s=horizon_s, hindsight=False)
+    assert res.success, res.message
+    assert res.simulation.cycle.duration_s <= 500.0 + 1e-6
+    assert res.grid_reserve_s == res.grid_reserve_needed_s > 0
+    assert res.plan.duration_s <= 500.0 - res.grid_reserve_s + 1e-6
+
+
+def test_grid_reserve_counts_each_stop_its_dwell_rounding_and_the_end():
+    r = load_route("hilly_commute")  # stops with dwells of 15 s and 10 s
+    dwells = [d for _, d in r.stops]
+    assert sorted(dwells) == [10.0, 15.0]
+    # 1-s grid: a sample's wait per stop; a limit on the grid costs nothing at the end
+    assert grid_reserve_s(r, 1.0, 500.0) == pytest.approx(2.0)
+    # 2-s grid: 2 + 1 (15 s rounded up to 16) at one stop, 2 at the other
+    assert grid_reserve_s(r, 2.0, 500.0) == pytest.approx(5.0)
+    # a limit 0.5 s past a sample: the arrival may wait for the next one
+    assert grid_reserve_s(r, 2.0, 501.5) == pytest.approx(6.5)
+    # past both stops: only the end; a minimum per stop (the re-solve's) where larger
+    x_last = max(x for x, _ in r.stops)
+    assert grid_reserve_s(r, 2.0, 501.5, from_m=x_last + 1) == pytest.approx(1.5)
+    assert grid_reserve_s(r, 1.0, 500.0, per_stop_s=3.0) == pytest.approx(6.0)
 
 
 # ------------------------------------------------------------ re-solving the rest

@@ -778,6 +778,10 @@ class ReplanResult(PlanResult):
     #: the undisturbed plan solved the same way (on the hindsight's time grid, with the
     #: plan's green phases and stop times): the reference of both costs below
     hindsight_plan: Hindsight | None = None
+    #: what the loop's time grid can cost at the stop signs and the end
+    #: (:func:`grid_reserve_s`) [s], and how much of it the plan kept inside the limit
+    grid_reserve_needed_s: float = 0.0
+    grid_reserve_s: float = 0.0
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
@@ -806,9 +810,16 @@ class ReplanResult(PlanResult):
                 "plan's trip time plus five minutes"
             )
         if self.violations:
-            return f"the closed loop breaks {len(self.violations)} rule(s): " + "; ".join(
+            text = f"the closed loop breaks {len(self.violations)} rule(s): " + "; ".join(
                 self.violations
             )
+            if self.grid_reserve_s < self.grid_reserve_needed_s - 1e-9:
+                text += (
+                    f" (its {self.step_s:g}-s grid can cost up to "
+                    f"{self.grid_reserve_needed_s:g} s at the stop signs and the end, and no "
+                    "plan ends that early: a shorter step or a longer trip-time limit)"
+                )
+            return text
         return ""
 
     @property
@@ -889,6 +900,8 @@ class ReplanResult(PlanResult):
             ),
             "build_time_s": self.build_time_s,
             "resolve_lag_m": self.resolve_lag_m,
+            "grid_reserve_needed_s": self.grid_reserve_needed_s,
+            "grid_reserve_s": self.grid_reserve_s,
             "resolves": 0 if rs is None else len(rs),
             "resolves_succeeded": 0 if rs is None else int(rs["success"].sum()),
             "resolve_time_median_s": float(rs["time_s"].median()) if has_rs else None,
@@ -938,6 +951,11 @@ class ReplanResult(PlanResult):
                 f"{s['plan_soc_drop'] * 100:.4f} %-pt in {s['plan_duration_s']:.0f} s; energy "
                 f"gap {s['energy_gap_percent']:+.2f} %"
             )
+            if self.grid_reserve_s > 0:
+                lines.append(
+                    f"  the plan ends {self.grid_reserve_s:g} s inside the limit: what the "
+                    f"{self.step_s:g}-s grid can cost at the stop signs and the end"
+                )
         hs = self.hindsight
         if self.success and hs is not None:
             lines.append(
@@ -1086,14 +1104,22 @@ def replan(
         route, horizon_s, step_s, disturbances, check_comfort(comfort), trip_time_s
     )
     say = progress or (lambda _m: None)
+    needed = grid_reserve_s(route, step_s, trip_time_s)
+    kept = max(trip_time_s - plan.duration_s, 0.0) if plan is not None else 0.0
     if plan is None:
         say("full-horizon plan")
         # the plan keeps half a step more inside every window than the loop must, so the
         # plan the loop tracks lies strictly inside the windows the horizon enforces
         plan_margin = margin_s + 0.5 * step_s if route.lights else margin_s
-        plan, _ = full_plan(
-            vehicle, route, trip_time_s, comfort=comfort, margin_s=plan_margin, solver=solver
-        )
+        # and ends early by what the loop's grid can cost it (see grid_reserve_s); where
+        # that no longer fits, the plan takes the whole limit (the audit tells the outcome)
+        kw = {"comfort": comfort, "margin_s": plan_margin, "solver": solver}
+        kept = needed
+        plan, _ = full_plan(vehicle, route, trip_time_s - needed, **kw)
+        if not plan.success and needed > 0:
+            say(f"no plan {needed:g} s inside the limit: planning to the limit itself")
+            plan, _ = full_plan(vehicle, route, trip_time_s, **kw)
+            kept = 0.0
     if not plan.success:  # nothing to drive: the result says why (summary.json only)
         return ReplanResult(
             route=route,
@@ -1142,7 +1168,14 @@ def replan(
             ):
                 last_try = plant.t
                 new_ref, resolved = resolve_rest(
-                    vehicle, route, trip_time_s, plant.state(), windows, comfort, solver=solver
+                    vehicle,
+                    route,
+                    trip_time_s,
+                    plant.state(),
+                    windows,
+                    comfort,
+                    solver=solver,
+                    step_s=step_s,
                 )
                 wait = RESOLVE_COOLDOWN_S if new_ref is not None else 2 * wait
                 resolved["lag_m"] = ref.at(plant.t, route.length_m)[0] - plant.s
@@ -1156,19 +1189,21 @@ def replan(
             for x in stop_until:
                 at_rest = plant.v < AT_REST_MPS and abs(plant.s - x) < STOP_TOLERANCE_M
                 if at_rest and math.isinf(stop_until[x]):
-                    stop_until[x] = plant.t + dwell[x]  # the dwell starts now
+                    # the dwell starts now; it ends on a sample (the drive leaves a
+                    # sample after the hold, so a dwell off the grid would be cut short)
+                    stop_until[x] = plant.t + step_s * math.ceil(dwell[x] / step_s - 1e-9)
             holds = [(x, u) for x, u in stop_until.items() if plant.t < u and plant.s < x + 1.0]
             # the route's end: at rest there when the plan is, or as soon as the vehicle can when
             # it is behind the plan (a terminal condition in the past would hold it still)
             soonest = plant.t + _earliest_stop_s(route.length_m - plant.s, plant.v, v_top, comfort)
-            target, arrive = reference, (pt[-1] if soonest < pt[-1] else soonest + step_s)
+            target, arrive = reference, max(pt[-1], soonest)
             waiting = [x for x, u in stop_until.items() if math.isinf(u) and plant.s < x + 1.0]
             if waiting:  # the next stop sign, not yet served: be at rest there when the plan
                 # is (or as soon as the vehicle can, when it is behind the plan)
                 x_stop = min(waiting)
                 t_plan = float(np.interp(x_stop - STOP_TOLERANCE_M, pd_, pt))
                 soonest = plant.t + _earliest_stop_s(x_stop - plant.s, plant.v, v_top, comfort)
-                arrive = t_plan if soonest < t_plan else soonest + step_s
+                arrive = max(t_plan, soonest)
 
                 def target(t, x_stop=x_stop):
                     s_ref, v_ref = reference(t)
@@ -1250,6 +1285,8 @@ def replan(
         build_time_s=nlp.build_time_s,
         resolves=pd.DataFrame(resolves, columns=list(_RESOLVE_COLUMNS)),
         resolve_lag_m=resolve_lag_m,
+        grid_reserve_needed_s=needed,
+        grid_reserve_s=min(kept, needed),
     )
 
 
@@ -1308,6 +1345,21 @@ def _merge(old: np.ndarray, new: np.ndarray) -> np.ndarray:
     return out
 
 
+def grid_reserve_s(
+    route: Route, step_s: float, limit_s: float, from_m: float = 0.0, per_stop_s: float = 0.0
+) -> float:
+    """What the closed loop's time grid (samples every ``step_s`` from 0) can cost a plan of
+    the route from ``from_m`` on that ends at ``limit_s`` [s]: at each stop sign ahead, the
+    arrival waits for a sample (up to ``step_s``) and the dwell ends on one (rounded up to
+    whole steps), at least ``per_stop_s``; at the end, the arrival waits for a sample (the
+    limit's part past the last sample before it). A plan ending this much before the limit
+    can be tracked within it."""
+    stops = [d for x, d in route.stops if x > from_m]
+    per_stop = [max(per_stop_s, step_s * (1 + math.ceil(d / step_s - 1e-9)) - d) for d in stops]
+    past_sample = limit_s - step_s * math.floor(limit_s / step_s + 1e-9)
+    return sum(per_stop) + max(past_sample, 0.0)
+
+
 def resolve_rest(
     vehicle: Vehicle,
     route: Route,
@@ -1317,6 +1369,7 @@ def resolve_rest(
     comfort: Comfort = DEFAULT_COMFORT,
     *,
     solver: str = "ipopt",
+    step_s: float = 1.0,
 ) -> tuple[TrackedPlan | None, dict]:
     """The least-SOC rest of a trip from a measured state, as the plan to track.
 
@@ -1337,9 +1390,9 @@ def resolve_rest(
     figures = {"time_at_s": t_now, "position_m": s_now, "success": False, "iterations": 0}
     # a reserve per stop sign ahead: the loop's dwell starts when it stands within the
     # audit's tolerance of the sign, a few seconds after the plan's, and a rest planned to
-    # end exactly at the limit leaves nothing to make that up with
-    stops_ahead = sum(1 for x, _ in route.stops if x > s_now)
-    rest_s = trip_time_s - t_now - RESOLVE_STOP_RESERVE_S * stops_ahead
+    # end exactly at the limit leaves nothing to make that up with; and the loop's grid
+    reserve = grid_reserve_s(route, step_s, trip_time_s, s_now, RESOLVE_STOP_RESERVE_S)
+    rest_s = trip_time_s - t_now - reserve
     if rest_s <= 0.0:  # the limit is already past: nothing fits
         return None, figures | {"time_s": time.perf_counter() - t0}
     trip, _ = trip_from_route(
