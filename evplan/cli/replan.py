@@ -46,7 +46,8 @@ def add_parsers(sub) -> None:
         "--step-s",
         type=common.number_type(lo=0.05, hi=10.0),
         default=rdef["step_s"],
-        help="replanning period and horizon interval [s] (default: %(default)s)",
+        help="replanning period and horizon interval [s]; the plan ends inside the limit by "
+        "what this grid can cost at stop signs and the end (default: %(default)s)",
     )
     rp.add_argument(
         "--margin-s",

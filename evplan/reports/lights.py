@@ -331,9 +331,15 @@ def replan_summary_page(res) -> Figure:
             f"Replans: {s['replans']} ({s['replans_failed']} failed, each then drove on the "
             f"previous plan); solve time median {s_to_ms(s['solve_time_median_s']):.1f} ms, 95th "
             f"percentile {s_to_ms(s['solve_time_p95_s']):.1f} ms, max "
-            f"{s_to_ms(s['solve_time_max_s']):.1f} ms; {s['iterations_median']:.0f} IPOPT "
+            f"{s_to_ms(s['solve_time_max_s']):.1f} ms; {s['iterations_median']:.0f} solver "
             "iterations (median)",
         ]
+        if res.grid_reserve_s > 0:
+            lines.append(
+                f"The plan ends {res.grid_reserve_s:g} s inside the limit: what the "
+                f"{res.step_s:g}-s grid can cost (a sample's wait and the dwell rounded up to "
+                "whole steps at each stop sign, the wait for a sample at the end)."
+            )
         if res.resolve_lag_m is not None:
             rs = (
                 f"{s['resolves']} re-solve{'s' if s['resolves'] > 1 else ''} "
