@@ -16,7 +16,13 @@ from evplan.driving.rules import on_road
 from evplan.errors import EvplanWarning, InputError
 from evplan.ocp.inputs import as_route
 from evplan.ocp.problem import TripNLP
-from evplan.ocp.replan import Disturbance, grid_reserve_s, parse_disturbance, replan
+from evplan.ocp.replan import (
+    Disturbance,
+    grid_reserve_s,
+    hindsight_optimum,
+    parse_disturbance,
+    replan,
+)
 from evplan.ocp.road import trip_from_route
 from evplan.routes import crossings, load_route
 
@@ -261,6 +267,28 @@ def test_hindsight_knows_the_gust():
     assert res.hindsight.soc_drop <= res.simulation.summary["soc_drop"]
     # its re-simulation has the gust as wind
     assert res.hindsight.simulation.timeseries["wind_speed_mps"].max() == pytest.approx(10.0)
+
+
+@pytest.mark.slow
+def test_hindsight_tries_the_neighbouring_green_phases():
+    """Knowing a head-wind gust, passing light 2 a signal cycle later than the closed loop
+    and the plan did spends less: the local search over the green phases finds it, and
+    its drive (re-simulated, every light on green in the loop's trip time) is below both
+    hindsights that keep a drive's own phases."""
+    dist = [Disturbance("gust", 30, 90, 10.0)]
+    res = replan(LEAF, ROUTE, 300.0, disturbances=dist)
+    hs = res.hindsight
+    assert res.success and hs.success
+    kept = [
+        hindsight_optimum(LEAF, ROUTE, 300.0, dist, res.simulation, choices_from=d, choices=w)
+        for d, w in ((res.simulation, "closed loop"), (res.plan.simulation, "plan"))
+    ]
+    assert all(k.success for k in kept)
+    assert any(hs.phase_shift)
+    assert hs.soc_drop < min(k.soc_drop for k in kept) * (1 - 1e-3)
+    assert "cycle later" in hs.green_phases or "cycle earlier" in hs.green_phases
+    assert res.summary()["hindsight_phase_shift"] == list(hs.phase_shift)
+    assert res.cost_of_not_knowing_percent > 0
 
 
 @pytest.mark.slow

@@ -548,6 +548,19 @@ class Hindsight:
     violations: tuple[str, ...] = ()
     #: whose green phases, stop times and trip time it kept ("closed loop" or "plan")
     choices: str = "closed loop"
+    #: per light, the signal cycles its green phase was moved by from those (0: kept)
+    phase_shift: tuple[int, ...] = ()
+
+    @property
+    def green_phases(self) -> str:
+        """Whose green phases it passes the lights in, in words."""
+        moved = [
+            f"light {i + 1} {'one' if abs(k) == 1 else abs(k)} cycle{'s' if abs(k) > 1 else ''} "
+            f"{'earlier' if k < 0 else 'later'}"
+            for i, k in enumerate(self.phase_shift)
+            if k
+        ]
+        return f"the {self.choices}'s green phases" + (f" ({', '.join(moved)})" if moved else "")
 
 
 def hindsight_optimum(
@@ -562,6 +575,8 @@ def hindsight_optimum(
     step_s: float = 1.0,
     choices_from: SimulationResult | None = None,
     choices: str = "closed loop",
+    phase_shift: tuple[int, ...] = (),
+    attempts: int | None = None,
     solver: str = "ipopt",
 ) -> Hindsight:
     """The whole trip solved once, knowing the disturbances a closed loop met.
@@ -580,6 +595,9 @@ def hindsight_optimum(
     Started from the samples of the drive whose choices it keeps: ``closed_loop``, or
     ``choices_from``, another drive of the route (the plan's simulation) whose green
     phases, stop times and trip time are kept instead; ``choices`` names it.
+    ``phase_shift``: per light, move its green phase by that many signal cycles (the
+    neighbouring choices :func:`replan` tries); ``attempts``: of
+    :data:`HINDSIGHT_ATTEMPTS`, at most that many (default all).
     """
     chosen = closed_loop if choices_from is None else choices_from
     t0 = time.perf_counter()
@@ -609,9 +627,10 @@ def hindsight_optimum(
     windows = []
     if final.lights:
         passing = crossings(cyc, final.lights)["passing_time_s"].to_numpy()
-        for lt, tp in zip(final.lights, passing, strict=True):
+        shift = list(phase_shift) + [0] * (len(final.lights) - len(phase_shift))
+        for lt, tp, k in zip(final.lights, passing, shift, strict=True):
             lo, hi = lt.green_at(tp)
-            windows.append((lt, lo + margin_s, hi - margin_s))
+            windows.append((lt, lo + k * lt.cycle_s + margin_s, hi + k * lt.cycle_s - margin_s))
     holds, reached, caps = [], [], []
     for x, dwell in route.stops:  # at rest there for the dwell, from when the loop got there
         there = (np.abs(cyc.distance_m - x) < STOP_TOLERANCE_M) & (cyc.speed_mps < AT_REST_MPS)
@@ -649,7 +668,7 @@ def hindsight_optimum(
         *further,
     ]
     iterations = 0
-    for mu, line_search in HINDSIGHT_ATTEMPTS:
+    for mu, line_search in HINDSIGHT_ATTEMPTS[:attempts]:
         sol = nlp.solve(
             t_s=0.0,
             position_m=0.0,
@@ -684,6 +703,7 @@ def hindsight_optimum(
             dt,
             h,
             choices=choices,
+            phase_shift=tuple(phase_shift),
         )
     speeds = np.maximum(sol["speed_mps"], 0.0)
     drive = DriveCycle(
@@ -706,7 +726,71 @@ def hindsight_optimum(
         h,
         violations,
         choices,
+        tuple(phase_shift),
     )
+
+
+def _neighbouring_phases(
+    best: Hindsight, drive, vehicle, route, trip_time_s, disturbances, loop, kw, say
+) -> Hindsight:
+    """A local search over the hindsight's green phases: each light in turn one signal
+    cycle earlier, then later, than the best so far, kept where the SOC drop is lower by
+    more than :data:`HINDSIGHT_TIE` (a sequence of windows no drive in the trip time can
+    keep fails its solve and is passed over). Another light's window or a stop time may
+    still do better: the hindsight stays an upper bound, a tighter one."""
+    final = lights_in_force(route, disturbances, drive.cycle)
+    n = len(final.lights)
+    if not n:
+        return best
+    say(f"hindsight: the neighbouring green phases of {n} light(s)")
+    passing = crossings(drive.cycle, final.lights)["passing_time_s"].to_numpy()
+    duration = min(drive.summary["duration_s"], trip_time_s)
+    shift = list(best.phase_shift) or [0] * n
+    for i in range(n):
+        for k in (-1, 1):
+            trial = shift.copy()
+            trial[i] += k
+            windows = []
+            for lt, tp, m in zip(final.lights, passing, trial, strict=True):
+                lo, hi = lt.green_at(tp)
+                windows.append((lt.position_m, lo + m * lt.cycle_s, hi + m * lt.cycle_s))
+            if not _windows_reachable(windows, route, duration, kw["comfort"], kw["margin_s"]):
+                continue
+            hs = hindsight_optimum(
+                vehicle,
+                route,
+                trip_time_s,
+                disturbances,
+                loop,
+                choices_from=drive,
+                choices=best.choices,
+                phase_shift=tuple(trial),
+                attempts=1,  # a trial, not a need: one attempt
+                **kw,
+            )
+            if hs.success and hs.soc_drop < best.soc_drop * (1 - HINDSIGHT_TIE):
+                best, shift = hs, trial
+                break
+    return best
+
+
+def _windows_reachable(windows, route: Route, duration_s: float, comfort, margin_s) -> bool:
+    """Whether a drive from rest at 0 s might pass each light (``(position_m, onset_s,
+    end_s)``) inside its green phase and reach the end by ``duration_s``: the earliest
+    passing times at the comfort bound's acceleration from the start and at the top
+    speed between lights, the dwells included (optimistic: a False is certain)."""
+    v_top = _top_speed(route)
+    x_prev, t = 0.0, 0.0
+    for x, lo, hi in [*sorted(windows), (route.length_m, -math.inf, duration_s + margin_s)]:
+        dwell = sum(d for xs, d in route.stops if x_prev < xs <= x)
+        travel = (
+            _earliest_arrival_s(x, 0.0, v_top, comfort) if x_prev == 0.0 else (x - x_prev) / v_top
+        )
+        t = max(t + travel + dwell, lo + margin_s)
+        if t > hi - margin_s:
+            return False
+        x_prev = x
+    return True
 
 
 def _audit(sim, route, disturbances, trip_time_s, margin_s, comfort, step_s) -> tuple[str, ...]:
@@ -909,10 +993,11 @@ class ReplanResult(PlanResult):
             "hindsight_success": hs.success if hs is not None else None,
             "hindsight_soc_drop": hs.soc_drop if hs is not None and hs.success else None,
             "hindsight_keeps": (
-                f"the {hs.choices}'s green phases, stop-sign arrival times and trip time"
+                f"{hs.green_phases}, stop-sign arrival times and trip time"
                 if hs is not None
                 else None
             ),
+            "hindsight_phase_shift": list(hs.phase_shift) if hs is not None else None,
             "hindsight_plan_soc_drop": (
                 self.hindsight_plan.soc_drop
                 if self.hindsight_plan is not None and self.hindsight_plan.success
@@ -959,8 +1044,8 @@ class ReplanResult(PlanResult):
         hs = self.hindsight
         if self.success and hs is not None:
             lines.append(
-                f"  hindsight optimum (the disturbances known; the {hs.choices}'s green "
-                f"phases and stop times kept): {hs.soc_drop * 100:.4f} %-pt; of the undisturbed "
+                f"  hindsight optimum (the disturbances known; {hs.green_phases} "
+                f"and stop times kept): {hs.soc_drop * 100:.4f} %-pt; of the undisturbed "
                 f"plan solved the same way ({self.hindsight_plan.soc_drop * 100:.4f}), not knowing "
                 f"cost {self.cost_of_not_knowing_percent:+.2f} %, the disturbances "
                 f"{self.cost_of_disturbances_percent:+.2f} %"
@@ -1265,6 +1350,10 @@ def replan(
             best = min(ok, key=lambda h: h.soc_drop)
             tie = ok[0].soc_drop <= best.soc_drop * (1 + HINDSIGHT_TIE)
             hindsight_result = ok[0] if tie else best
+            drive = sim if hindsight_result.choices == "closed loop" else plan.simulation
+            hindsight_result = _neighbouring_phases(
+                hindsight_result, drive, vehicle, route, trip_time_s, disturbances, sim, kw, say
+            )
         # the reference on the same footing: the undisturbed plan solved the same way
         hindsight_plan = hindsight_optimum(vehicle, route, trip_time_s, (), plan.simulation, **kw)
     return ReplanResult(

@@ -356,8 +356,9 @@ def replan_summary_page(res) -> Figure:
         hs, ref = res.hindsight, res.hindsight_plan
         if hs is not None:
             lines.append(
-                f"Hindsight optimum (the disturbances known; the {hs.choices}'s green phases, "
-                f"stop times and trip time kept, the lower of the loop's and the plan's): "
+                f"Hindsight optimum (the disturbances known; {hs.green_phases}, "
+                f"stop times and trip time kept, the lowest of the loop's, the plan's and their "
+                f"neighbouring green phases): "
                 f"{hs.soc_drop * 100:.4f} %-pt, against "
                 f"{ref.soc_drop * 100:.4f} for the undisturbed plan solved the same way. Of "
                 f"that: not knowing cost {res.cost_of_not_knowing_percent:+.2f} %, the "
