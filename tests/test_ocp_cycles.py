@@ -167,7 +167,12 @@ def test_fatrop_gives_ipopts_optimum_and_an_unknown_solver_is_refused():
     ref = optimize(LEAF, cycle=ece, mode="same-stops")
     res = optimize(LEAF, cycle=ece, mode="same-stops", solver="fatrop")
     assert res.success and res.solver.startswith(("fatrop", "ipopt ("))
-    assert res.predicted_soc_drop == pytest.approx(ref.predicted_soc_drop, rel=1e-6)
+    # FATROP solves the NLP with the smoothed traction switch, IPOPT with the torque as a
+    # control (the same NLP agrees to 1e-6: tests/test_ocp_stageorder.py); both re-simulate
+    # within the stated 0.5 % of their predictions
+    for r in (ref, res):
+        assert abs(r.mismatch_percent) < 0.5
+    assert res.resimulated_soc_drop == pytest.approx(ref.resimulated_soc_drop, rel=5e-3)
     with pytest.raises(InputError, match="must be one of auto, ipopt, fatrop"):
         optimize(LEAF, cycle=ece, solver="snopt")
 

@@ -421,3 +421,12 @@ def test_a_disturbance_after_the_trip_is_refused_by_name(tmp_path, capsys):
     )
     assert not out.exists()
     assert "--gust: starts at 5000 s" in capsys.readouterr().err
+
+
+def test_a_plan_of_another_trip_or_vehicle_is_refused():
+    """A plan of HWFET was tracked along three_lights (an 'energy gap' of -86 %)."""
+    other = evplan.optimize(LEAF, cycle="hwfet")
+    with pytest.raises(InputError, match="route three_lights is"):
+        replan(LEAF, ROUTE, 300.0, plan=other, hindsight=False)
+    with pytest.raises(InputError, match=r"must be the result of evplan\.optimize"):
+        replan(LEAF, ROUTE, 300.0, plan="x", hindsight=False)

@@ -28,16 +28,9 @@ MAX_ITERATIONS = 60
 
 #: Measured over the limit (docs/ocp_formulation.md): total iterations, and why.
 OVER = {
-    "udds same-stops 1.5x": "100 it: the penalty attempt stops at 76 (no restoration)",
-    "wltc_class3b same-stops 0.9x": "63 it",
-    "nrel_class3_surrogate same-schedule": "67 it (3600 intervals)",
-    "nrel_class3_surrogate same-stops 0.9x": "77 it",
-    "nrel_class3_surrogate same-stops 1x": "275 it: the penalty attempt hits its cap",
-    "nrel_class3_surrogate same-stops 1.2x": "132 it",
-    "nrel_class3_surrogate same-stops 1.5x": "132 it",
-    "hilly_commute 1.05x t_min": "78 it: 19 to converge, 59 to polish",
-    "long_highway 1.05x t_min": "97 it: the penalty attempt stops, the filter finishes",
-    "long_highway 1.5x t_min": "233 it",
+    "us06 same-schedule": "76 it (36 with the smoothed traction switch)",
+    "long_highway 1.05x t_min": "95 it",
+    "long_highway 1.5x t_min": "108 it",
 }
 
 

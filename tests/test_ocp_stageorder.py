@@ -77,7 +77,8 @@ def test_the_lifted_nlp_is_the_same_problem_in_stage_order(label, trip, limit, g
 
 def test_fatrop_reaches_ipopts_optimum_on_cycles_and_routes():
     for label, trip, limit in TRIPS:
-        ref = TripNLP(LEAF, trip).solve(trip_time_limit_s=limit)
+        # the same NLP: FATROP keeps the smoothed traction switch (see TripNLP)
+        ref = TripNLP(LEAF, trip, torque_control=False).solve(trip_time_limit_s=limit)
         sol = TripNLP(LEAF, trip, solver="fatrop").solve(trip_time_limit_s=limit)
         assert ref.success and sol.success, label
         assert sol.solver == "fatrop", (label, sol.solver)

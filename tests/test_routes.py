@@ -80,3 +80,35 @@ def test_bad_route_files_get_a_located_one_line_error(tmp_path, text, message, c
     )
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
+
+
+_ROUTE = {
+    "name": "x",
+    "length_m": 1000.0,
+    "limits": (),
+    "default_limit_mps": 13.9,
+    "stops": (),
+    "elevation_distance_m": (),
+    "elevation_m": (),
+}
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        ({"length_m": 0.5}, "length_m must be ≥ 5 m, got 0.5"),
+        ({"length_m": float("nan")}, "length_m must be a finite number"),
+        ({"stops": ((2000.0, 10.0),)}, "position_m must be in"),
+        ({"stops": ((500.0, -10.0),)}, "dwell_s must be zero or positive"),
+        ({"limits": ((0.0, 1000.0, -5.0),)}, "a positive limit"),
+        ({"default_limit_mps": 0.0}, "default_limit_mps must be"),
+        ({"elevation_distance_m": (0.0, 500.0), "elevation_m": (1.0,)}, "2 elevation distances"),
+    ],
+)
+def test_a_route_built_in_code_is_checked_like_a_file(change, message):
+    """A stop past the end used to be planned as a 2000 m drive on a 1000 m route, a
+    negative limit reached CasADi, a 0.5 m route failed on an internal cycle."""
+    from evplan.routes import Route
+
+    with pytest.raises(InputError, match=message):
+        Route(**{**_ROUTE, **change})

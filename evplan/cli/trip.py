@@ -33,15 +33,14 @@ def add_parsers(sub) -> None:
     tp.add_argument(
         "--reserve-soc",
         type=common.number_type(lo=0.0, hi=0.9),
-        default=DEFAULT_RESERVE_SOC,
         help="SOC kept on arrival at every charger and at the destination [-] "
-        "(default: %(default)s)",
+        f"(default: {DEFAULT_RESERVE_SOC:g}, or the vehicle's min_soc when higher)",
     )
     tp.add_argument(
         "--max-charge-soc",
         type=common.number_type(lo=0.0, lo_open=True, hi=1.0),
-        default=DEFAULT_MAX_CHARGE_SOC,
-        help="the highest SOC a stop charges to [-] (default: %(default)s)",
+        help="the highest SOC a stop charges to [-] "
+        f"(default: {DEFAULT_MAX_CHARGE_SOC:g}, or the vehicle's max_soc when lower)",
     )
     tp.add_argument(
         "--initial-soc",

@@ -530,6 +530,7 @@ class ModelFunctions:
         smooth: bool = False,
         smoothing_scale: float = 1.0,
         hvac_control: bool = False,
+        torque_control: bool = False,
     ):
         if hvac_control and not vehicle.thermal:
             raise ValueError("hvac_control needs a thermal model")
@@ -637,6 +638,9 @@ class ModelFunctions:
         pairs = vehicle.battery.rc_pairs
         thermal = vehicle.thermal
         q_cmd = ca.SX.sym("hvac_cabin_heat_w")  # the cabin heat, an input (hvac_control)
+        # the motor torque, an input (torque_control: the optimiser's epigraph variable)
+        t_cmd = ca.SX.sym("motor_torque_cmd_nm") if torque_control else None
+        self._floors = None
         #: the state: the SOC, the polarisation voltages [V], the cabin and pack
         #: temperatures [°C] (a thermal model)
         self.state_names = state_names(vehicle)
@@ -670,11 +674,15 @@ class ModelFunctions:
             )
             q_pack, p_hvac = hvac_command(q_cab, t_pack, cop_h, cop_c, P, sw)
             acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol, r_factor)
-            flow = list(self._power_flow(v, a, grade, wind, acc, P, p, p_hvac))
+            flow = list(self._power_flow(v, a, grade, wind, acc, P, p, p_hvac, t_cmd))
         else:
             r_factor = 1.0
             acc = charge_acceptance(soc_x, dt, ocv, P, sw, u_pol)
-            flow = self.power_flow_limited(v, a, grade, wind, acc, p)
+            flow = (
+                list(self._power_flow(v, a, grade, wind, acc, P, p, 0.0, t_cmd))
+                if torque_control
+                else self.power_flow_limited(v, a, grade, wind, acc, p)
+            )
         pb_flow = flow[POWER_FLOW_OUTPUTS.index("battery_power_w")]
         bo = self._battery(soc_x, pb_flow, P, ocv, sw, u_pol, r_factor)
         bs = [soc_x + bo[-1] * dt, *bo]  # as battery_step, with the polarisation
@@ -709,14 +717,17 @@ class ModelFunctions:
             th = [nan, nan, nan] + [0.0] * 7 + [nan, 0.0]
         th = [t + 0 * v for t in th]
         x_next = ca.vertcat(*nxt) if self.n_states > 1 else soc_next
-        extra = [q_cmd] if hvac_control else []
+        extra = ([q_cmd] if hvac_control else []) + ([t_cmd] if torque_control else [])
+        floors = [ca.vertcat(*self._floors)] if torque_control else []
         self.step = ca.Function(
             "step",
             [x, v, a, grade, wind, dt, p, *extra],
-            [x_next, *flow, *bs[1:], *th],
+            [x_next, *flow, *bs[1:], *th, *floors],
             ["x" if self.n_states > 1 else "soc", *flow_in, "dt_s", "p"]
-            + (["hvac_cabin_heat_w"] if hvac_control else []),
-            ["x_next" if self.n_states > 1 else "soc_next", *STEP_OUTPUTS],
+            + (["hvac_cabin_heat_w"] if hvac_control else [])
+            + (["motor_torque_cmd_nm"] if torque_control else []),
+            ["x_next" if self.n_states > 1 else "soc_next", *STEP_OUTPUTS]
+            + (["motor_torque_floors_nm"] if torque_control else []),
         )
         #: the interval inputs of the kernels: speed, acceleration, grade, wind, dt (and
         #: the cabin heat with ``hvac_control``)
@@ -724,9 +735,19 @@ class ModelFunctions:
         self._chunked: dict = {}
 
     # ---------------------------------------------------------------- physics
-    def _power_flow(self, v, a, grade, wind, acceptance_w, P: Params, p, hvac_w: Sym = 0.0):
+    def _power_flow(
+        self, v, a, grade, wind, acceptance_w, P: Params, p, hvac_w: Sym = 0.0, t_in=None
+    ):
         """The power flow (:data:`POWER_FLOW_OUTPUTS`); ``hvac_w``: an auxiliary load on
-        top of the constant one (the HVAC's electrical power) [W]."""
+        top of the constant one (the HVAC's electrical power) [W].
+
+        ``t_in``: the motor torque as an input [N·m] (the optimiser's epigraph variable).
+        The exact model's torque is the largest of four lines: traction ``T_w/(Gη)``,
+        the braking share ``g·η·T_w/G``, the torque curve ``−T_lim(ω)`` and the torque at
+        which the battery takes what it accepts; the first is the largest exactly in
+        traction. With ``t_in`` those four are kept in ``self._floors`` (the optimiser
+        bounds ``t_in`` below by each: an exact relaxation wherever more torque costs
+        more energy, with no smoothing of the traction/regeneration switch)."""
         sw = self.sw
         f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P, sw)
         f_total = f_aero + f_roll + f_grade + f_inertia
@@ -750,6 +771,17 @@ class ModelFunctions:
         t_regen = sw.max(t_ask, charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all), 10.0)
         # traction where the tractive force is positive (smoothed over about ±300 N)
         t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
+        if t_in is not None:
+            t_acc = charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all)
+            t_peak = P["motor.peak_torque_nm"]
+            self._floors = (
+                t_wheel / (G * eta),
+                P["driveline.regen_gain"] * t_wheel * eta / G,
+                -t_lim,
+                # (floored at twice the peak torque: at standstill the root is unbounded)
+                sw.max(t_acc, -2 * t_peak, 10.0),
+            )
+            t_motor = t_in
         p_mech = t_motor * w_motor
         p_wheel_motor_side = sw.select(f_total, p_wheel, t_regen * G / eta * w_wheel, 300.0)
         braking = sw.select(f_total, 0.0, 1.0, 300.0)
@@ -921,7 +953,11 @@ STEP_OUTPUTS: tuple[str, ...] = POWER_FLOW_OUTPUTS + BATTERY_OUTPUTS + THERMAL_O
 
 
 def model_functions(
-    vehicle: Vehicle, smooth: bool = False, smoothing_scale: float = 1.0, hvac_control: bool = False
+    vehicle: Vehicle,
+    smooth: bool = False,
+    smoothing_scale: float = 1.0,
+    hvac_control: bool = False,
+    torque_control: bool = False,
 ) -> ModelFunctions:
     """The (cached) :class:`ModelFunctions` for a vehicle's structure.
 
@@ -930,10 +966,12 @@ def model_functions(
     ``hvac_control=True`` (a thermal model) takes the cabin's HVAC heat as an input of
     ``step`` in place of the thermostat (the optimiser's decision; its re-simulation).
     """
-    key = (vehicle.structure_key(), smooth, smoothing_scale, hvac_control)
+    key = (vehicle.structure_key(), smooth, smoothing_scale, hvac_control, torque_control)
     cached = _CACHE.get(key)
     if cached is None:
-        cached = _CACHE[key] = ModelFunctions(vehicle, smooth, smoothing_scale, hvac_control)
+        cached = _CACHE[key] = ModelFunctions(
+            vehicle, smooth, smoothing_scale, hvac_control, torque_control
+        )
     return cached
 
 

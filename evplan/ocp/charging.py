@@ -962,8 +962,8 @@ def plan_trip(
     vehicle: Vehicle | str,
     route: Route | str,
     *,
-    reserve_soc: float = DEFAULT_RESERVE_SOC,
-    max_charge_soc: float = DEFAULT_MAX_CHARGE_SOC,
+    reserve_soc: float | None = None,
+    max_charge_soc: float | None = None,
     initial_soc: float | None = None,
     max_speed_kmh: float | None = None,
     objective: str = "time",
@@ -978,10 +978,12 @@ def plan_trip(
         With a ``[charging]`` table.
     route : Route or str
         With ``[[charger]]`` entries (none are needed when the battery suffices).
-    reserve_soc : float
-        SOC kept on arrival at every charger and at the destination [-].
-    max_charge_soc : float
-        The highest SOC a stop charges to [-].
+    reserve_soc : float, optional
+        SOC kept on arrival at every charger and at the destination [-] (default
+        :data:`DEFAULT_RESERVE_SOC`, or the battery's ``min_soc`` when higher).
+    max_charge_soc : float, optional
+        The highest SOC a stop charges to [-] (default :data:`DEFAULT_MAX_CHARGE_SOC`,
+        or the battery's ``max_soc`` when lower).
     initial_soc : float, optional
         SOC at the start (default: the vehicle's ``initial_soc``) [-].
     max_speed_kmh : float, optional
@@ -1024,6 +1026,10 @@ def plan_trip(
             source="latest_arrival_s",
         )
     b = vehicle.battery
+    if reserve_soc is None:  # the defaults within the battery's own window
+        reserve_soc = max(DEFAULT_RESERVE_SOC, b.min_soc)
+    if max_charge_soc is None:
+        max_charge_soc = min(DEFAULT_MAX_CHARGE_SOC, b.max_soc)
     reserve = number(reserve_soc, "reserve_soc", lo=b.min_soc, hi=0.9)
     max_charge = number(max_charge_soc, "max_charge_soc", lo=reserve, lo_open=True, hi=b.max_soc)
     soc0 = number(

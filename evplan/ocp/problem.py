@@ -30,7 +30,7 @@ import numpy as np
 from evplan.errors import InputError
 from evplan.model.equations import state_names
 from evplan.model.params import Vehicle, thermal_start
-from evplan.ocp.stage import Road, layout_of, stage_function
+from evplan.ocp.stage import TORQUE_FLOORS, Road, layout_of, stage_function
 from evplan.ocp.transcription import (
     TRIP_SETTINGS,
     Transcription,
@@ -160,6 +160,8 @@ SLOWEST_MEAN_MPS = 1.0
 
 #: IPOPT's iteration cap for one solve.
 MAX_ITERATIONS = TRIP_SETTINGS.max_iter
+#: The torque guess lies this far above its largest line [per peak torque] (inside).
+TORQUE_GUESS_MARGIN = 0.02
 
 
 class _Samples:
@@ -208,6 +210,13 @@ class TripNLP:
         Multiplies every smoothing width of the model's switches
         (:class:`evplan.model.equations.Switches`); below 1 the NLP is closer to the
         exact model and harder to solve (used to polish an optimum).
+    torque_control : bool, optional
+        The motor torque is a control bounded below by the four lines whose largest is
+        the exact model's torque (:data:`evplan.ocp.stage.TORQUE_FLOORS`), in place of
+        the smoothed traction/regeneration switch: an exact relaxation wherever more
+        torque costs more energy, so the blend's optimism is gone (docs/ocp_formulation.md,
+        "The motor torque as a control"). Default: with IPOPT (FATROP stalls on it, and
+        keeps the switch).
     """
 
     def __init__(
@@ -219,6 +228,7 @@ class TripNLP:
         objective: str = "soc",
         solver: str = "ipopt",
         smoothing_scale: float = 1.0,
+        torque_control: bool | None = None,
     ):
         t0 = time.perf_counter()
         comfort = comfort or Comfort()
@@ -230,7 +240,7 @@ class TripNLP:
         self.p = vehicle.parameter_vector()
         self.start = start_state(vehicle, trip.initial_state)
         self.soc0 = self.start["soc"]
-        self._build_args = (vehicle, trip, comfort, objective, solver)
+        self._build_args = (vehicle, trip, comfort, objective, solver, torque_control)
         self.hvac_control = comfort.cabin_band_k is not None
         if self.hvac_control and not vehicle.thermal:
             raise InputError(
@@ -238,7 +248,8 @@ class TripNLP:
                 "heating) needs [cabin], [hvac] and [battery_thermal]",
                 source="cabin_band_k",
             )
-        layout = layout_of(vehicle, self.hvac_control)
+        self.torque_control = solver == "ipopt" if torque_control is None else torque_control
+        layout = layout_of(vehicle, self.hvac_control, self.torque_control)
         n = _interval_count(trip)
         tr = Transcription(layout, n)
         smp, phases = self._speeds_and_steps(tr)
@@ -248,6 +259,7 @@ class TripNLP:
         self._stage_inputs(tr, smp, states)
         dynamics_rows(tr, np.arange(n))
         self._hvac_idx = self._hvac_controls(tr, n) if self.hvac_control else None
+        self._torque_idx = self._torque_controls(tr, n) if self.torque_control else None
         for (first, m, h_idx, ph), entry in zip(phases, self._layout, strict=True):
             self._phase_rows(tr, first, m, h_idx, ph, entry, Q_i, Q_c)
         self.free_timing = any(h is not None for _, _, h, _ in phases)
@@ -258,8 +270,12 @@ class TripNLP:
             grade=trip.phases[0].grade,
             speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
-        stage, _ = stage_function(vehicle, road, smoothing_scale, self.hvac_control)
+        stage, _ = stage_function(
+            vehicle, road, smoothing_scale, self.hvac_control, self.torque_control
+        )
         self.nlp = tr.build(stage, self.p.size, TRIP_SETTINGS, solver=solver)
+        self._stage, self._layout_of_stage = stage, layout
+        self._stage_inputs_map = (tr.index, tr.const)
         self.blocks = self.nlp.blocks
         self.lbx, self.ubx, self.x0 = self.nlp.lbx, self.nlp.ubx, self.nlp.x0
         self.lbg, self.ubg = self.nlp.lbg, self.nlp.ubg
@@ -267,6 +283,7 @@ class TripNLP:
         self._refined: dict[float, TripNLP] = {}
         if vehicle.thermal:
             self.x0 = self.nlp.x0 = self._thermal_guess(self.x0)
+        self.x0 = self.nlp.x0 = self._torque_guess(self.x0)
         self.nlp.solver(warm=False)
         self.build_time_s = time.perf_counter() - t0
 
@@ -336,6 +353,30 @@ class TripNLP:
         tr.rows(ks, "hvac_heat_margin", -np.inf, 0.0)
         tr.rows(ks, "hvac_cool_margin", -np.inf, 0.0)
         return idx
+
+    def _torque_controls(self, tr: Transcription, n: int) -> np.ndarray:
+        """The motor torque per interval [per peak torque], bounded below by the four
+        lines of :data:`evplan.ocp.stage.TORQUE_FLOORS` (four rows per interval)."""
+        idx = tr.variables(n, -3.0, 3.0, 0.0)
+        tr.stage_input("motor_torque", idx)
+        ks = np.arange(n)
+        for name in TORQUE_FLOORS:
+            tr.rows(ks, name, -np.inf, 0.0)
+        return idx
+
+    def _torque_guess(self, x0: np.ndarray) -> np.ndarray:
+        """The motor torque of a guess: the largest of its four lines (the exact model's
+        torque at the guessed speeds and states)."""
+        if self._torque_idx is None:
+            return x0
+        x = x0.copy()
+        x[self._torque_idx] = 0.0
+        index, const = self._stage_inputs_map
+        z = np.where(index >= 0, x[np.maximum(index, 0)], const)
+        y = np.asarray(self._stage.map(index.shape[0])(z.T, self.p))
+        rows = [self._layout_of_stage.output(name) for name in TORQUE_FLOORS]
+        x[self._torque_idx] = y[rows, :].max(axis=0) + TORQUE_GUESS_MARGIN
+        return np.clip(x, self.lbx, self.ubx)
 
     def _cabin_band(self, n: int, H_i, H_c, x_guess) -> tuple[np.ndarray, np.ndarray]:
         """Bounds of the cabin temperature after each interval: the comfort band from the
@@ -479,7 +520,7 @@ class TripNLP:
             x0[self._soc_offset : self._soc_offset + soc.size] = soc
         if self.vehicle.thermal:
             x0 = self._thermal_guess(x0)
-        self.x0 = self.nlp.x0 = x0
+        self.x0 = self.nlp.x0 = self._torque_guess(x0)
 
     def _thermal_guess(self, x0: np.ndarray) -> np.ndarray:
         """The temperatures (and the HVAC heat, when the plan chooses it) of the guess:
@@ -521,7 +562,7 @@ class TripNLP:
         f = max(trip_time_limit_s - fixed, 1e-3) / drive
         x[H_i[free]] *= f
         x[V_i[V_i >= 0]] /= f
-        return np.clip(x, self.lbx, self.ubx)
+        return self._torque_guess(np.clip(x, self.lbx, self.ubx))
 
     def samples(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Speed samples [m/s], interval lengths [s] and end-of-interval SOCs of ``x``."""
@@ -534,7 +575,7 @@ class TripNLP:
         """The same NLP (same variables and constraints, so solutions transfer) with the
         smoothing widths scaled by ``smoothing_scale``; built once per scale."""
         if smoothing_scale not in self._refined:
-            vehicle, trip, comfort, objective, solver = self._build_args
+            vehicle, trip, comfort, objective, solver, torque = self._build_args
             self._refined[smoothing_scale] = TripNLP(
                 vehicle,
                 trip,
@@ -542,6 +583,7 @@ class TripNLP:
                 objective=objective,
                 solver=solver,
                 smoothing_scale=smoothing_scale,
+                torque_control=torque,
             )
         return self._refined[smoothing_scale]
 

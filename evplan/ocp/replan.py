@@ -1189,6 +1189,8 @@ def replan(
         route, horizon_s, step_s, disturbances, check_comfort(comfort), trip_time_s
     )
     say = progress or (lambda _m: None)
+    if plan is not None:
+        _check_plan(plan, vehicle, route, trip_time_s)
     needed = grid_reserve_s(route, step_s, trip_time_s)
     kept = max(trip_time_s - plan.duration_s, 0.0) if plan is not None else 0.0
     if plan is None:
@@ -1565,6 +1567,32 @@ def _resolve_pays(ref: TrackedPlan, plant, route, disturbances, stop_until, lag_
         for d in disturbances
     )
     return off or shifted
+
+
+def _check_plan(plan, vehicle: Vehicle, route: Route, trip_time_s: float) -> None:
+    """A given plan must be a plan of this route, for this vehicle, within the limit."""
+    if not isinstance(plan, OcpResult):
+        raise InputError(
+            f"must be the result of evplan.optimize on the route, got {type(plan).__name__}",
+            source="plan",
+        )
+    if plan.vehicle.name != vehicle.name:
+        raise InputError(
+            f"is a plan for {plan.vehicle.name}, not {vehicle.name}: plan the route for "
+            "this vehicle (or leave plan out)",
+            source="plan",
+        )
+    if abs(plan.distance_m - route.length_m) > max(1.0, 1e-3 * route.length_m):
+        raise InputError(
+            f"covers {plan.distance_m:.0f} m, but route {route.name} is {route.length_m:.0f} m "
+            "long: give a plan of this route (or leave plan out)",
+            source="plan",
+        )
+    if plan.success and plan.duration_s > trip_time_s * (1 + 1e-6):
+        raise InputError(
+            f"takes {plan.duration_s:.1f} s, more than the trip-time limit of {trip_time_s:g} s",
+            source="plan",
+        )
 
 
 def _check_replan(route, horizon_s, step_s, disturbances, comfort, trip_time_s):

@@ -176,7 +176,7 @@ class OcpResult(PlanResult):
         """(re-simulated − predicted)/predicted SOC drop [%]."""
         if not self.simulation:
             return math.nan
-        return 100 * (self.resimulated_soc_drop - self.predicted_soc_drop) / self.predicted_soc_drop
+        return -_saving(self.predicted_soc_drop, self.resimulated_soc_drop)
 
     @property
     def saving_percent(self) -> float:
@@ -186,7 +186,7 @@ class OcpResult(PlanResult):
         if not (self.baseline and self.simulation) or _depleted(self.baseline, self.simulation):
             return math.nan
         b = self.baseline.summary["soc_drop"]
-        return 100 * (b - self.resimulated_soc_drop) / b
+        return _saving(b, self.resimulated_soc_drop)
 
     @property
     def same_time_as_baseline(self) -> bool:
@@ -206,7 +206,7 @@ class OcpResult(PlanResult):
         ):
             return math.nan
         b = self.same_time_baseline.summary["soc_drop"]
-        return 100 * (b - self.resimulated_soc_drop) / b
+        return _saving(b, self.resimulated_soc_drop)
 
     @property
     def heating_saving_percent(self) -> float:
@@ -215,7 +215,7 @@ class OcpResult(PlanResult):
         if not (self.thermostat_simulation and self.simulation):
             return math.nan
         b = self.thermostat_simulation.summary["soc_drop"]
-        return 100 * (b - self.resimulated_soc_drop) / b
+        return _saving(b, self.resimulated_soc_drop)
 
     @property
     def heating_saving_vs_edge_percent(self) -> float:
@@ -225,7 +225,7 @@ class OcpResult(PlanResult):
         if not (self.edge_thermostat_simulation and self.simulation):
             return math.nan
         b = self.edge_thermostat_simulation.summary["soc_drop"]
-        return 100 * (b - self.resimulated_soc_drop) / b
+        return _saving(b, self.resimulated_soc_drop)
 
     def thermal_summary(self) -> dict:
         """A thermal vehicle's figures: ambient, how the HVAC was driven, its energy, and
@@ -483,6 +483,15 @@ class OcpResult(PlanResult):
         return lines
 
 
+def _saving(base: float, drop: float) -> float:
+    """What ``drop`` saves against ``base`` (SOC drops) [% of |base|]: positive when it
+    drops less, also where a downhill drive gains charge (negative drops); NaN where
+    the base is zero (nothing to compare with)."""
+    if not abs(base) > 1e-12:
+        return math.nan
+    return 100 * (base - drop) / abs(base)
+
+
 def _depleted(*sims) -> bool:
     """Whether one of the simulations ran the battery down to its minimum SOC (and so
     stopped short of the trip's end)."""
@@ -503,7 +512,10 @@ def _short(sim, distance_m: float) -> str:
 
 
 def _saves(saving_percent: float) -> str:
-    """``saves x %`` or, for a negative saving, ``uses x % more``."""
+    """``saves x %`` or, for a negative saving, ``uses x % more`` (no saving to quote
+    where the baseline's SOC drop is zero)."""
+    if saving_percent is None or not math.isfinite(saving_percent):
+        return "has no saving to quote (the baseline's SOC drop is zero)"
     if saving_percent >= 0:
         return f"saves {saving_percent:.2f} %"
     return f"uses {-saving_percent:.2f} % more"

@@ -93,20 +93,40 @@ class StageLayout:
         """The stage outputs: :data:`STAGE_OUTPUTS`, then one residual per further state,
         then the HVAC's margins to its heating and cooling limits when the plan chooses
         the heat (``(Q − Q_heat,max)/Q_max`` and ``(−Q − Q_cool,max)/Q_max``, ≤ 0)."""
-        hvac = ("hvac_heat_margin", "hvac_cool_margin", "hvac_change") if self.controls else ()
-        return STAGE_OUTPUTS + tuple(residual_output(s) for s in self.states) + hvac
+        hvac = (
+            ("hvac_heat_margin", "hvac_cool_margin", "hvac_change")
+            if "hvac_cabin_heat_kw" in self.controls
+            else ()
+        )
+        torque = TORQUE_FLOORS if "motor_torque" in self.controls else ()
+        return STAGE_OUTPUTS + tuple(residual_output(s) for s in self.states) + hvac + torque
 
     def output(self, name: str) -> int:
         """The position of output ``name`` in ``y``."""
         return self.outputs.index(name)
 
 
-def layout_of(vehicle: Vehicle, hvac_control: bool = False) -> StageLayout:
+def layout_of(
+    vehicle: Vehicle, hvac_control: bool = False, torque_control: bool = False
+) -> StageLayout:
     """The stage layout of a vehicle: its model states after the SOC (one polarisation
     voltage per RC pair [V]; a thermal model's cabin and pack temperatures [°C]); with
-    ``hvac_control`` the cabin's HVAC heat as a control."""
+    ``hvac_control`` the cabin's HVAC heat as a control; with ``torque_control`` the
+    motor torque (per peak torque), bounded below by :data:`TORQUE_FLOORS`."""
     controls = ("hvac_cabin_heat_kw", "hvac_cabin_heat_kw_prev") if hvac_control else ()
+    controls += ("motor_torque",) if torque_control else ()
     return StageLayout(state_names(vehicle)[1:], controls)
+
+
+#: With the motor torque as a control: ``(line − T_m)/T_peak <= 0`` for each of the four
+#: lines whose largest is the exact model's torque (traction, the braking share, the
+#: torque curve, the battery's acceptance; see ``ModelFunctions._power_flow``).
+TORQUE_FLOORS = (
+    "torque_floor_traction",
+    "torque_floor_braking",
+    "torque_floor_curve",
+    "torque_floor_acceptance",
+)
 
 
 #: The outputs every stage has, in order (see :attr:`StageLayout.outputs`).
@@ -145,14 +165,23 @@ class Road:
 
 
 def stage_function(
-    vehicle: Vehicle, road: Road, smoothing_scale: float = 1.0, hvac_control: bool = False
+    vehicle: Vehicle,
+    road: Road,
+    smoothing_scale: float = 1.0,
+    hvac_control: bool = False,
+    torque_control: bool = False,
 ) -> tuple[ca.Function, StageLayout]:
     """The stage Function ``(z, p) -> y`` of a vehicle on a road, and its layout
-    (``hvac_control``: the cabin's HVAC heat is an input, see :func:`layout_of`)."""
+    (``hvac_control``: the cabin's HVAC heat is an input; ``torque_control``: the motor
+    torque is; see :func:`layout_of`)."""
     fns = model_functions(
-        vehicle, smooth=True, smoothing_scale=smoothing_scale, hvac_control=hvac_control
+        vehicle,
+        smooth=True,
+        smoothing_scale=smoothing_scale,
+        hvac_control=hvac_control,
+        torque_control=torque_control,
     )
-    layout = layout_of(vehicle, hvac_control)
+    layout = layout_of(vehicle, hvac_control, torque_control)
     z = ca.SX.sym("z", layout.size)
     p = ca.SX.sym("p", vehicle.parameter_vector().size)
     P = Params(p)
@@ -171,11 +200,14 @@ def stage_function(
     # the decision in kW (scaled like the speeds); its previous interval's value only
     # enters the smoothing term
     controls = [kw_to_w(at["hvac_cabin_heat_kw"])] if hvac_control else []
+    if torque_control:
+        controls.append(at["motor_torque"] * P["motor.peak_torque_nm"])
     # the head wind only where the NLP knows it: a literal zero otherwise, so that the
     # expression graph (and so IPOPT's path, which round-off can move) stays as it was
     wind = at["wind_mps"] if road.wind else 0
     st = fns.step(x, vbar, acc, 0.5 * (gp + gn), wind, hn, p, *controls)
     out = st[1:].__getitem__
+    floors = st[-1] if torque_control else None
     residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}
     y = {
         "soc_residual": 100 * residual["soc"],
@@ -200,6 +232,9 @@ def stage_function(
         y["hvac_heat_margin"] = (q - q_heat) / q_max
         y["hvac_cool_margin"] = (-q - q_cool) / q_max
         y["hvac_change"] = (at["hvac_cabin_heat_kw"] - at["hvac_cabin_heat_kw_prev"]) ** 2
+    if torque_control:
+        for j, name in enumerate(TORQUE_FLOORS):
+            y[name] = floors[j] / P["motor.peak_torque_nm"] - at["motor_torque"]
     f = ca.Function(
         "stage", [z, p], [ca.vertcat(*[y[n] for n in layout.outputs])], ["z", "p"], ["y"]
     )

@@ -52,7 +52,7 @@ from evplan.cycles import DriveCycle
 from evplan.errors import InputError
 from evplan.io import packaged_files, parse_toml, read_text_file, resolve
 from evplan.units import kmh_to_mps, kw_to_w, m_to_km, mps_to_kmh, w_to_kw
-from evplan.validate import did_you_mean, is_finite
+from evplan.validate import did_you_mean, is_finite, number
 
 #: The highest speed limit a route may post [km/h] and the longest route [m].
 MAX_KMH = 250.0
@@ -155,6 +155,11 @@ class Charger:
         return self.name or f"charger at {m_to_km(self.position_m):.1f} km"
 
 
+#: The shortest route the planners take [m] (a leg shorter than this has no interval
+#: of drivable length).
+MIN_ROUTE_LENGTH_M = 5.0
+
+
 @dataclass(frozen=True)
 class Route:
     """A route: length, speed-limit segments, stops, elevation profile (SI units)."""
@@ -184,6 +189,52 @@ class Route:
     notes: tuple[str, ...] = field(default=(), compare=False)
     #: the limits are not posted ones but inferred from the logged speeds
     limits_inferred: bool = field(default=False, compare=False)
+
+    def __post_init__(self) -> None:
+        """A route built in code gets the file's checks: a located error, not a plan that
+        drives past the end or a solver failure."""
+        where = f"route {self.name}"
+        length = number(self.length_m, "length_m", lo=MIN_ROUTE_LENGTH_M, unit="m", source=where)
+        number(self.default_limit_mps, "default_limit_mps", lo=0.0, lo_open=True, source=where)
+        for i, seg in enumerate(self.limits):
+            if len(seg) != 3:
+                raise InputError(
+                    "must be (start_m, end_m, limit_mps)", source=f"{where}: limits[{i}]"
+                )
+            a, b, v = (
+                number(x, n, source=f"{where}: limits[{i}]")
+                for x, n in zip(seg, ("start_m", "end_m", "limit_mps"), strict=True)
+            )
+            if not (0.0 <= a < b) or v <= 0.0:
+                raise InputError(
+                    f"needs 0 <= start_m < end_m and a positive limit, got ({a:g}, {b:g}, {v:g})",
+                    source=f"{where}: limits[{i}]",
+                )
+        for i, stop in enumerate(self.stops):
+            if len(stop) != 2:
+                raise InputError("must be (position_m, dwell_s)", source=f"{where}: stops[{i}]")
+            number(
+                stop[0],
+                "position_m",
+                lo=0.0,
+                hi=length,
+                lo_open=True,
+                hi_open=True,
+                unit="m",
+                source=f"{where}: stops[{i}]",
+            )
+            number(stop[1], "dwell_s", lo=0.0, unit="s", source=f"{where}: stops[{i}]")
+        d, e = self.elevation_distance_m, self.elevation_m
+        if len(d) != len(e):
+            raise InputError(
+                f"{len(d)} elevation distances but {len(e)} elevations",
+                source=f"{where}: elevation",
+            )
+        for i, (x, z) in enumerate(zip(d, e, strict=True)):
+            number(x, "distance_m", unit="m", source=f"{where}: elevation[{i}]")
+            number(z, "elevation_m", unit="m", source=f"{where}: elevation[{i}]")
+        if len(d) > 1 and not np.all(np.diff(np.asarray(d, float)) > 0):
+            raise InputError("distances must increase", source=f"{where}: elevation")
 
     @property
     def limit_label(self) -> str:
