@@ -111,7 +111,8 @@ class Switches:
     while the smoothed and exact models differ only where the switched quantities are
     small, so re-simulating an optimum with the exact model changes its SOC drop by less
     than 0.5 % (the tests' bound, on every packaged cycle; measured at most 0.24 %, US06
-    same-stops).
+    same-stops). The trip NLP with IPOPT has no traction switch: its motor torque is an
+    input bounded below by the lines of ``torque_control`` (:meth:`ModelFunctions._power_flow`).
     """
 
     def __init__(self, smooth: bool, scale: float = 1.0):

@@ -390,8 +390,9 @@ POLISH_MISMATCH_PERCENT = 0.25
 #: The smoothing widths of the polishing solve, relative to the model's (see Switches).
 POLISH_SCALE = 0.3
 #: Iteration cap of a polish when the mismatch is beyond :data:`STATED_MISMATCH_PERCENT`.
-#: A vehicle with a lossy transmission needs long polishes: the traction/regeneration
-#: blend of two torque lines always lies below their maximum, by more the more their
+#: With the smoothed traction switch (FATROP's NLP; IPOPT's carries the torque as a
+#: control and has no such bias) a vehicle with a lossy transmission needs long polishes:
+#: the traction/regeneration blend of two torque lines always lies below their maximum, by more the more their
 #: slopes differ (1/η against η), so the smoothed model is optimistic; a Renault Zoe
 #: (η = 0.92) or the paper's vehicle (0.90) re-simulate 1-2.3 % above the prediction at
 #: full widths and 0.14-0.37 % after polishes of 106-463 iterations (the Leaf, η = 0.98:
@@ -401,8 +402,12 @@ POLISH_MAX_ITER = 600
 
 
 def _mismatch(sol: Solution, sim: SimulationResult) -> float:
-    """(re-simulated − predicted)/predicted SOC drop [%]."""
-    return 100 * (sim.summary["soc_drop"] - sol.predicted_soc_drop) / sol.predicted_soc_drop
+    """(re-simulated − predicted)/|predicted| SOC drop [%] (a zero prediction: 0 when
+    the re-simulation is zero too, else infinite)."""
+    pred, resim = sol.predicted_soc_drop, sim.summary["soc_drop"]
+    if abs(pred) < 1e-12:
+        return 0.0 if abs(resim) < 1e-12 else math.inf
+    return 100 * (resim - pred) / abs(pred)
 
 
 #: Iteration cap of the first attempts, so that a stalling start costs seconds.
