@@ -392,7 +392,8 @@ POLISH_SCALE = 0.3
 #: Iteration cap of a polish when the mismatch is beyond :data:`STATED_MISMATCH_PERCENT`.
 #: With the smoothed traction switch (FATROP's NLP; IPOPT's carries the torque as a
 #: control and has no such bias) a vehicle with a lossy transmission needs long polishes:
-#: the traction/regeneration blend of two torque lines always lies below their maximum, by more the more their
+#: the traction/regeneration blend of two torque lines always lies below their maximum,
+#: by more the more their
 #: slopes differ (1/η against η), so the smoothed model is optimistic; a Renault Zoe
 #: (η = 0.92) or the paper's vehicle (0.90) re-simulate 1-2.3 % above the prediction at
 #: full widths and 0.14-0.37 % after polishes of 106-463 iterations (the Leaf, η = 0.98:
