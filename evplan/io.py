@@ -23,6 +23,7 @@ Every command that writes results goes through :class:`OutputSet`:
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import json
 import math
@@ -203,6 +204,19 @@ def write_files(out_dir: str | Path, names: Iterable[str], files: dict[str, str]
     return Path(out_dir)
 
 
+def _can_write_in(folder: Path) -> bool:
+    """Whether a file can be created in ``folder`` (tried with a temporary one, removed at
+    once: a permission check alone passes for root in /proc or /sys)."""
+    try:
+        fd, name = tempfile.mkstemp(prefix=".evplan-probe-", dir=folder)
+    except OSError:
+        return False
+    os.close(fd)
+    with contextlib.suppress(OSError):
+        os.unlink(name)
+    return True
+
+
 class OutputSet:
     """The files one run writes into one folder, written together or not at all.
 
@@ -258,7 +272,7 @@ class OutputSet:
                 f"{base} is a file, so the folder cannot be created; choose another output folder",
                 source=str(self.dir),
             )
-        if not os.access(base, os.W_OK | os.X_OK):
+        if not os.access(base, os.W_OK | os.X_OK) or not _can_write_in(base):
             raise OutputError(
                 f"no permission to write in {base}; choose another output folder",
                 source=str(self.dir),

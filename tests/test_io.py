@@ -111,3 +111,23 @@ def test_an_aborted_set_removes_the_folders_it_created(tmp_path):
         s.write("b/y.csv", "2")
         raise RuntimeError("interrupted")
     assert not (tmp_path / "new").exists()
+
+
+def test_an_output_folder_nothing_can_be_created_in_is_refused_before_the_work(
+    tmp_path, monkeypatch
+):
+    """A permission check alone passed for root in /proc: the whole trip was planned, then
+    the folder failed. A probe file is tried (and removed) when the output set opens."""
+    import tempfile
+
+    from evplan.io import OutputError, OutputSet
+
+    def refuse(*_a, **_k):
+        raise PermissionError("read-only")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    with pytest.raises(OutputError, match="no permission to write"):
+        OutputSet(tmp_path / "out", ["summary.json"])
+    monkeypatch.undo()
+    OutputSet(tmp_path / "out", ["summary.json"])  # a writable folder opens
+    assert list(tmp_path.iterdir()) == []  # and the probe left nothing behind

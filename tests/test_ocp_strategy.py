@@ -126,3 +126,11 @@ def test_a_lossy_transmissions_plan_re_simulates_to_its_prediction(vehicle, cycl
     assert res.success, res.message
     assert res.smoothing_scale < 1
     assert abs(res.mismatch_percent) < 0.5
+
+
+def test_the_fastest_trip_and_the_limit_are_told_apart_in_the_message():
+    """'the fastest ... is 392 s (asked for at most 392 s)' read as a contradiction."""
+    from evplan.ocp.strategy import _fastest_vs_limit
+
+    assert _fastest_vs_limit(392.334, 392.32) == "392.33 s (asked for at most 392.32 s)"
+    assert _fastest_vs_limit(688.0, 600.0) == "688 s (asked for at most 600 s)"

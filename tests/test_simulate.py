@@ -387,6 +387,12 @@ def test_simulate_rejects_arguments_of_the_wrong_type(vehicle):
     with pytest.raises(InputError, match="DriveCycle"):
         evplan.simulate(vehicle, vehicle)
     with pytest.raises(InputError, match="Vehicle"):
-        evplan.simulate("nissan_leaf_30kwh", evplan.load_cycle("udds"))
+        evplan.simulate(42, evplan.load_cycle("udds"))
+    # names and paths are loaded, as every entry point does (the README says so)
+    by_name = evplan.simulate("nissan_leaf_30kwh", "udds").summary["soc_drop"]
+    loaded = evplan.simulate(
+        evplan.load_vehicle("nissan_leaf_30kwh"), evplan.load_cycle("udds")
+    ).summary["soc_drop"]
+    assert by_name == loaded
     with pytest.raises(InputError, match="cycle name or a CSV path"):
         evplan.load_cycle(vehicle)

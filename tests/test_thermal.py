@@ -196,3 +196,19 @@ def test_the_sun_heats_the_cabin_the_balance_counts_it_and_the_thermostat_cools_
     assert abs(late["cabin_temp_c"].mean() - (v.hvac.set_point_c + v.hvac.deadband_k)) < 0.5
     with pytest.raises(InputError, match="no thermal model"):
         evplan.simulate_batch(make_vehicle(), cyc, {"environment.solar_load_w": [0.0, 500.0]})
+
+
+def test_an_hvac_schedule_beyond_the_hvacs_limit_is_refused_by_interval():
+    """50 kW of cabin heat into a 15-kW HVAC ran to a 465 °C cabin without a word."""
+    veh = evplan.load_vehicle(BOLT)
+    cyc = evplan.load_cycle("udds")
+    n = cyc.time_s.size - 1
+    q = np.full(n, 2000.0)
+    q[100] = 50e3
+    with pytest.raises(InputError, match=r"interval 100: 50000 W is beyond the HVAC's"):
+        evplan.simulate(veh, cyc, hvac_cabin_heat_w=q)
+    q[100] = np.nan
+    with pytest.raises(InputError, match="interval 100: nan is not a finite heat"):
+        evplan.simulate(veh, cyc, hvac_cabin_heat_w=q)
+    q[100] = 2000.0
+    assert evplan.simulate(veh, cyc, hvac_cabin_heat_w=q).summary["soc_drop"] > 0

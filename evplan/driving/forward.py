@@ -219,7 +219,7 @@ def simulate_forward(
         Never fails because the vehicle cannot keep up: ``misses`` says where and by how
         much it falls behind.
     """
-    check_inputs(vehicle, cycle)
+    vehicle, cycle = check_inputs(vehicle, cycle)
     vehicle, _ = weather(
         vehicle, ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
     )

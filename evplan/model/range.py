@@ -168,7 +168,7 @@ def estimate_range(
         The battery does not discharge over the cycle (e.g. downhill), or the range is so
         long that the repeated trace would exceed :data:`MAX_INTERVALS` intervals.
     """
-    check_inputs(vehicle, cycle)
+    vehicle, cycle = check_inputs(vehicle, cycle)
     if cycle.total_distance_m < MIN_DISTANCE_M:
         raise InputError(f"cycle {cycle.name!r} never moves: a range needs a drive", source="cycle")
     soc0 = start_soc(vehicle, initial_soc)
@@ -264,7 +264,7 @@ def range_vs_ambient(
         and ``range_vs_own_22c_percent`` (against the vehicle's own heat source at
         22 °C, or the temperature nearest it).
     """
-    check_inputs(vehicle, cycle)
+    vehicle, cycle = check_inputs(vehicle, cycle)
     if not vehicle.thermal:
         raise InputError(
             f"{vehicle.name} has no thermal model: a range against the ambient temperature "

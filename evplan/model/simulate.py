@@ -154,12 +154,18 @@ class SimulationResult:
             ),
             (
                 "battery energy",
-                f"{s['battery_energy_wh']:.1f} Wh, {s['energy_wh_per_km']:.1f} Wh/km",
+                f"{s['battery_energy_wh']:.1f} Wh, "
+                + (
+                    f"{s['energy_wh_per_km']:.1f} Wh/km"
+                    if np.isfinite(s["energy_wh_per_km"])
+                    else "no Wh/km (no distance driven)"
+                ),
             ),
             (
                 "battery power",
                 f"max {w_to_kw(s['max_battery_power_w']):.1f} kW, "
-                f"min {w_to_kw(s['min_battery_power_w']):.1f} kW (regen)",
+                f"min {w_to_kw(s['min_battery_power_w']):.1f} kW"
+                + (" (regen)" if s["min_battery_power_w"] < 0 else " (no regeneration)"),
             ),
             (
                 "battery current",
@@ -435,8 +441,16 @@ def interval_inputs(cycle: DriveCycle, chunk: int = CHUNK) -> tuple[int, int, np
     return n, n_chunks, U
 
 
-def check_inputs(vehicle: object, cycle: object) -> None:
-    """Raise :class:`InputError` unless ``vehicle`` is a Vehicle and ``cycle`` a DriveCycle."""
+def check_inputs(vehicle: object, cycle: object) -> tuple[Vehicle, DriveCycle]:
+    """The vehicle and the cycle, loaded where given by name or path (a packaged name, a
+    TOML or CSV file); an :class:`InputError` for anything else."""
+    from evplan.cycles import load_cycle
+    from evplan.model.params import load_vehicle
+
+    if isinstance(vehicle, str | Path):
+        vehicle = load_vehicle(vehicle)
+    if isinstance(cycle, str | Path):
+        cycle = load_cycle(cycle)
     if not isinstance(vehicle, Vehicle):
         raise InputError(
             f"vehicle must be an evplan Vehicle (see evplan.load_vehicle), got "
@@ -449,6 +463,7 @@ def check_inputs(vehicle: object, cycle: object) -> None:
             f"{type(cycle).__name__}",
             source="cycle",
         )
+    return vehicle, cycle
 
 
 def start_soc(vehicle: Vehicle, initial_soc: float | None) -> float:
@@ -702,7 +717,7 @@ def simulate(
     ``trace_misses`` and counted in ``summary["trace_miss_steps"]``. The SOC never
     leaves ``[min_soc, max_soc]``: see the module docstring.
     """
-    check_inputs(vehicle, cycle)
+    vehicle, cycle = check_inputs(vehicle, cycle)
     soc0 = start_soc(vehicle, initial_soc)
     vehicle, temps = weather(
         vehicle, ambient_temp_c, cabin_start_c, pack_start_c, precondition_min, precondition_kw
@@ -729,10 +744,29 @@ def _hvac_schedule(vehicle: Vehicle, q, n: int) -> np.ndarray:
             "[battery_thermal]",
             source="hvac_cabin_heat_w",
         )
-    q = np.asarray(q, dtype=float).ravel()
-    if q.size != n or not np.isfinite(q).all():
+    try:
+        q = np.asarray(q, dtype=float).ravel()
+    except (TypeError, ValueError):
         raise InputError(
-            f"expected {n} finite values (one per interval of the cycle) [W], got {q.size}",
+            f"expected {n} numbers (one per interval of the cycle) [W]", source="hvac_cabin_heat_w"
+        ) from None
+    if q.size != n:
+        raise InputError(
+            f"expected {n} values (one per interval of the cycle) [W], got {q.size}",
+            source="hvac_cabin_heat_w",
+        )
+    bad = np.flatnonzero(~np.isfinite(q))
+    if bad.size:
+        raise InputError(
+            f"interval {bad[0]}: {q[bad[0]]:g} is not a finite heat [W] ({bad.size} such)",
+            source="hvac_cabin_heat_w",
+        )
+    q_max = vehicle.hvac.max_thermal_power_w
+    over = np.flatnonzero(np.abs(q) > q_max * (1 + 1e-6) + 1.0)
+    if over.size:
+        raise InputError(
+            f"interval {over[0]}: {q[over[0]]:g} W is beyond the HVAC's "
+            f"{q_max:g} W (hvac.max_thermal_power_w; + heating, − cooling; {over.size} such)",
             source="hvac_cabin_heat_w",
         )
     return q
@@ -1135,7 +1169,8 @@ def _warnings(s: dict, first_miss_s: float | None) -> list[str]:
     if s["trace_miss_steps"]:
         out.append(
             f"the vehicle cannot follow the trace at {s['trace_miss_steps']} steps (first at "
-            f"t = {first_miss_s:g} s); see trace_miss in timeseries.csv"
+            f"t = {first_miss_s:g} s); see trace_miss in its time series (timeseries.csv "
+            "of evplan simulate)"
         )
     if s["time_at_max_soc_s"] > 0:
         out.append(
@@ -1237,7 +1272,7 @@ def simulate_batch(
         cannot deliver the demanded power (``Voc²/4R``) has ``feasible = False``, the
         reason, and NaN figures.
     """
-    check_inputs(vehicle, cycle)
+    vehicle, cycle = check_inputs(vehicle, cycle)
     arrays, cars = _variant_vehicles(vehicle, variants)
     n_sims = len(cars)
     soc0 = np.array([start_soc(c, initial_soc) for c in cars])

@@ -866,6 +866,9 @@ class ReplanResult(PlanResult):
     #: (:func:`grid_reserve_s`) [s], and how much of it the plan kept inside the limit
     grid_reserve_needed_s: float = 0.0
     grid_reserve_s: float = 0.0
+    #: where the plant's battery reached ``min_soc`` (time [s], position [m]) and the loop
+    #: stopped, or None
+    depleted_at: tuple[float, float] | None = None
 
     FILES: ClassVar[tuple[str, ...]] = ("closed_loop.csv", "timeseries.csv", "summary.json")
 
@@ -888,6 +891,14 @@ class ReplanResult(PlanResult):
         """Why the closed loop failed (empty on success), in words."""
         if not self.plan.success:
             return f"no full-horizon plan to track: {self.plan.message or self.plan.status}"
+        if not self.arrived and self.depleted_at is not None:
+            t, x = self.depleted_at
+            return (
+                f"the battery reached min_soc ({self.vehicle.battery.min_soc:g}) at t = {t:.0f} s, "
+                f"{x:.0f} m along the {self.route.length_m:.0f} m of {self.route.name}: the "
+                "closed loop stops there (start fuller, or allow more time: the disturbances "
+                "cost more than the battery holds)"
+            )
         if not self.arrived:
             return (
                 f"the closed loop did not reach the end of {self.route.name} within the "
@@ -1008,7 +1019,11 @@ class ReplanResult(PlanResult):
             "cost_of_disturbances_percent": self.cost_of_disturbances_percent,
             "lights_passed_on_green": bool(cross["green"].all()) if cross is not None else None,
             "max_terminal_slack_m": float(tr["terminal_slack_m"].max()) if t.size else None,
-            "depleted": self.simulation.summary["depleted"] if self.simulation else None,
+            "depleted": (
+                self.simulation.summary["depleted"]
+                if self.simulation
+                else (True if self.depleted_at is not None else None)
+            ),
             "trace_miss_steps": (
                 self.simulation.summary["trace_miss_steps"] if self.simulation else None
             ),
@@ -1233,6 +1248,7 @@ def replan(
     v_top = _top_speed(route)
     plant = _Plant(vehicle, nlp.grade_fn, disturbances, step_s)
     rows, held, since = [], None, 0
+    depleted_at: tuple[float, float] | None = None
     # every stop sign: until when the drive is held at or before it (infinite until the
     # vehicle has stood there, then the end of its dwell)
     stop_until = {x: math.inf for x, _ in route.stops}
@@ -1241,7 +1257,11 @@ def replan(
     last_try, wait = -math.inf, RESOLVE_COOLDOWN_S  # the wait doubles after each failure
     # a signal is held through each step (CasADi would drop it) and stops the loop after it
     with interruptible() as caught:
-        while plant.t < plan.duration_s + 300.0 and not plant.arrived(route.length_m):
+        while (
+            plant.t < plan.duration_s + 300.0
+            and not plant.arrived(route.length_m)
+            and depleted_at is None
+        ):
             if caught:
                 raise KeyboardInterrupt
             windows = _light_windows(
@@ -1315,6 +1335,8 @@ def replan(
             plan_v = float(held[since]) if held is not None and since < held.size else None
             rows.append({**plant.row(), "plan_position_m": reference(plant.t)[0]})
             rows[-1]["command_mps"] = plant.advance(plan_v, comfort, route.length_m)
+            if plant.soc < vehicle.battery.min_soc - 1e-9:  # the battery is empty: stop
+                depleted_at = (plant.t, plant.s)
             rows[-1].update({k: sol[k] for k in _SOLVE_COLUMNS})
             rows[-1]["resolve_time_s"] = resolved["time_s"] if resolved else 0.0
             rows[-1]["resolved"] = bool(resolved and resolved["success"])
@@ -1378,6 +1400,7 @@ def replan(
         resolve_lag_m=resolve_lag_m,
         grid_reserve_needed_s=needed,
         grid_reserve_s=min(kept, needed),
+        depleted_at=depleted_at,
     )
 
 

@@ -528,7 +528,7 @@ def bounds_text(b: dict) -> str:
     if b.get("fixed_schedule_soc_drop") is not None:
         parts.append(f"fixed-schedule {b['fixed_schedule_soc_drop'] * 100:.4f}")
     tail = " %-pt (ideal drivetrain, constant speed, auxiliaries included"
-    tail += "; the HVAC not: loose in the cold)" if b.get("hvac_excluded") else ")"
+    tail += "; the HVAC not: loose in cold or hot weather)" if b.get("hvac_excluded") else ")"
     return ", ".join(parts) + tail
 
 

@@ -200,9 +200,18 @@ def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesse
             f"trip takes at least {t_min:.0f} s (asked for at most {limit:g} s)"
         ), None
     return (
-        f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
-        f"(asked for at most {limit:.0f} s)"
+        "infeasible: the fastest this vehicle can do this trip is "
+        + _fastest_vs_limit(t_min, limit)
     ), t_min
+
+
+def _fastest_vs_limit(t_min: float, limit: float) -> str:
+    """``"392.33 s (asked for at most 392.32 s)"``: as many decimals (up to three) as it
+    takes to tell the two apart."""
+    d = 0
+    while d < 3 and round(t_min, d) <= round(limit, d):
+        d += 1
+    return f"{t_min:.{d}f} s (asked for at most {limit:.{d}f} s)"
 
 
 def _battery_too_small(vehicle: Vehicle, trip: Trip) -> str:
@@ -379,8 +388,8 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
         if limit is not None and t_min > limit:
             failure = "infeasible"
             message = (
-                f"infeasible: the fastest this vehicle can do this trip is {t_min:.0f} s "
-                f"(asked for at most {limit:.0f} s)"
+                "infeasible: the fastest this vehicle can do this trip is "
+                + _fastest_vs_limit(t_min, limit)
             )
     return message, failure, t_min
 
