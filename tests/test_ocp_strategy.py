@@ -134,3 +134,16 @@ def test_the_fastest_trip_and_the_limit_are_told_apart_in_the_message():
 
     assert _fastest_vs_limit(392.334, 392.32) == "392.33 s (asked for at most 392.32 s)"
     assert _fastest_vs_limit(688.0, 600.0) == "688 s (asked for at most 600 s)"
+
+
+def test_a_micro_trip_that_cannot_be_kept_is_known_before_the_solve():
+    """HWFET (21.5 m/s on average) under a 5 m/s limit, or UDDS at 0.3 m/s², ran the solve
+    to 'solver did not converge: Infeasible_Problem_Detected'."""
+    from evplan.ocp.trip import Comfort
+
+    res = evplan.optimize("nissan_leaf_30kwh", cycle="hwfet", speed_limit_mps=5.0)
+    assert not res.success and res.failure == "infeasible" and res.iterations == 0
+    assert "part 1 of hwfet" in res.message and "at least 3303" in res.message
+    slow = Comfort(max_acceleration_mps2=0.3)
+    res = evplan.optimize("nissan_leaf_30kwh", cycle="udds", comfort=slow)
+    assert res.failure == "infeasible" and "part 2 of udds" in res.message

@@ -119,13 +119,12 @@ def best_pace_s(vehicle: Vehicle, trip: Trip) -> float:
     return (2 * k * d**3 / p_aux) ** (1 / 3) if p_aux > 0 else math.inf
 
 
-def fastest_kinematic_s(trip: Trip, comfort) -> float:
-    """A lower bound on the trip time [s]: every phase driven at the comfort bounds'
-    acceleration and deceleration up to its highest speed limit, dwell included (no
-    motor or battery limit: the real fastest trip is longer). A limit below this is
-    infeasible without a solve."""
+def phase_fastest_s(trip: Trip, comfort) -> list[float]:
+    """A lower bound on each phase's driving time [s] (dwells excluded): at the comfort
+    bounds' acceleration and deceleration up to its highest speed limit, no motor or
+    battery limit (see :func:`fastest_kinematic_s`)."""
     a, b = comfort.max_acceleration_mps2, comfort.max_deceleration_mps2
-    total, v_in = trip.dwell_total_s, trip.initial_speed_mps
+    out, v_in = [], trip.initial_speed_mps
     for ph in trip.phases:
         s = np.linspace(ph.start_m, ph.start_m + ph.distance_m, 200)
         f = ph.speed_limit_mps
@@ -136,16 +135,23 @@ def fastest_kinematic_s(trip: Trip, comfort) -> float:
         d_up = (v_top**2 - v_in**2) / (2 * a)
         d_down = v_top**2 / (2 * b) if ph.end_at_rest else 0.0
         if d_up + d_down <= d:
-            total += (v_top - v_in) / a + v_top / b * ph.end_at_rest
-            total += (d - d_up - d_down) / v_top
+            t = (v_top - v_in) / a + v_top / b * ph.end_at_rest + (d - d_up - d_down) / v_top
             v_in = 0.0 if ph.end_at_rest else v_top
-        else:  # no cruise: the peak speed where the two parabolas meet
-            if ph.end_at_rest:
-                v_pk = np.sqrt((2 * d + v_in**2 / a) / (1 / a + 1 / b))
-                total += (v_pk - v_in) / a + v_pk / b
-                v_in = 0.0
-            else:
-                v_pk = np.sqrt(v_in**2 + 2 * a * d)
-                total += (v_pk - v_in) / a
-                v_in = v_pk
-    return float(total)
+        elif ph.end_at_rest:  # no cruise: the peak speed where the two parabolas meet
+            v_pk = np.sqrt((2 * d + v_in**2 / a) / (1 / a + 1 / b))
+            t = (v_pk - v_in) / a + v_pk / b
+            v_in = 0.0
+        else:
+            v_pk = np.sqrt(v_in**2 + 2 * a * d)
+            t = (v_pk - v_in) / a
+            v_in = v_pk
+        out.append(float(t))
+    return out
+
+
+def fastest_kinematic_s(trip: Trip, comfort) -> float:
+    """A lower bound on the trip time [s]: every phase driven at the comfort bounds'
+    acceleration and deceleration up to its highest speed limit, dwell included (no
+    motor or battery limit: the real fastest trip is longer). A limit below this is
+    infeasible without a solve."""
+    return float(trip.dwell_total_s + sum(phase_fastest_s(trip, comfort)))

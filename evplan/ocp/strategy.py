@@ -22,7 +22,13 @@ from evplan.model.equations import Params, cabin_conductance
 from evplan.model.params import Vehicle
 from evplan.model.simulate import SimulationResult, simulate
 from evplan.ocp.audit import audit_trip
-from evplan.ocp.bounds import best_pace_s, fastest_kinematic_s, least_soc_drop, lower_bounds
+from evplan.ocp.bounds import (
+    best_pace_s,
+    fastest_kinematic_s,
+    least_soc_drop,
+    lower_bounds,
+    phase_fastest_s,
+)
 from evplan.ocp.problem import BAND_MARGIN_K, Solution, TripNLP
 from evplan.ocp.result import DEFAULT_COMFORT, STATED_MISMATCH_PERCENT, OcpResult
 from evplan.ocp.trip import Comfort, Trip
@@ -189,6 +195,9 @@ def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesse
     """``(why, fastest)`` when the trip-time limit is below a kinematic bound on the fastest
     trip: then the minimum-time problem says how fast the trip can be (one solve instead of
     an eco-driving solve that cannot converge); else ``("", None)``."""
+    fixed = _fixed_phase_too_short(trip, comfort)
+    if fixed:
+        return fixed, None
     if limit is None or not nlp.free_timing or limit >= fastest_kinematic_s(trip, comfort):
         return "", None
     try:
@@ -203,6 +212,24 @@ def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesse
         "infeasible: the fastest this vehicle can do this trip is "
         + _fastest_vs_limit(t_min, limit)
     ), t_min
+
+
+def _fixed_phase_too_short(trip: Trip, comfort: Comfort) -> str:
+    """Why a phase with a fixed duration (a micro-trip of a same-schedule cycle) cannot be
+    driven in it even at the comfort bounds and the speed limits ("" when every one may)."""
+    start = trip.initial_dwell_s
+    for k, (ph, t_min) in enumerate(zip(trip.phases, phase_fastest_s(trip, comfort), strict=True)):
+        if ph.duration_s is not None and t_min > ph.duration_s * (1 + 1e-9) + 1e-9:
+            return (
+                f"infeasible: part {k + 1} of {trip.name} (from t = {start:.0f} s) covers "
+                f"{ph.distance_m:.0f} m in {ph.duration_s:.0f} s, but at the comfort bounds "
+                f"(acceleration {comfort.max_acceleration_mps2:g}, deceleration "
+                f"{comfort.max_deceleration_mps2:g} m/s²) and under its speed limit it takes "
+                f"at least {t_min:.1f} s: raise the bounds or the limit, or plan it in "
+                "same-stops mode (a free trip time)"
+            )
+        start += (ph.duration_s or t_min) + ph.dwell_s
+    return ""
 
 
 def _fastest_vs_limit(t_min: float, limit: float) -> str:
