@@ -28,7 +28,6 @@ MAX_ITERATIONS = 60
 
 #: Measured over the limit (docs/ocp_formulation.md): total iterations, and why.
 OVER = {
-    "us06 same-schedule": "76 it (36 with the smoothed traction switch)",
     "long_highway 1.05x t_min": "95 it",
     "long_highway 1.5x t_min": "108 it",
 }

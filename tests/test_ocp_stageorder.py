@@ -126,8 +126,11 @@ def test_replan_with_fatrop_drives_hilly_commute_like_ipopt():
     """The closed loop with stop signs, every replan by FATROP: the same drive as IPOPT's
     (re-solves off, so that both loops take the same decisions)."""
     route = load_route("hilly_commute")
+    # one plan to track (IPOPT's trip NLP carries the torque as a control, FATROP's the
+    # blend: their plans differ by the blend's bias)
+    plan = evplan.replan(LEAF, route, 700.0, resolve_lag_m=None, hindsight=False).plan
     loops = [
-        evplan.replan(LEAF, route, 700.0, solver=s, resolve_lag_m=None, hindsight=False)
+        evplan.replan(LEAF, route, 700.0, solver=s, resolve_lag_m=None, hindsight=False, plan=plan)
         for s in ("ipopt", "fatrop")
     ]
     assert all(loop.success for loop in loops)

@@ -119,13 +119,18 @@ def test_the_shortest_trip_of_a_trip_the_battery_cannot_cover_is_refused_before_
 def test_a_lossy_transmissions_plan_re_simulates_to_its_prediction(vehicle, cycle, factor):
     """η = 0.92 (Zoe) and 0.90 (the paper's vehicle): the smoothed traction/regeneration
     blend lies below the exact motor torque, so the unpolished plans re-simulated 1.6 %
-    and 1.4 % above their predictions; the polish needs more than the first attempts'
-    150 iterations and used to be dropped. Within 0.5 % now, polished."""
+    and 1.4 % above their predictions and needed polishes of hundreds of iterations. With
+    the motor torque as a control bounded by its lines there is no blend: within 0.5 %
+    unpolished, in few iterations; FATROP's NLP keeps the blend and is polished."""
     c = evplan.load_cycle(cycle)
-    res = optimize(vehicle, cycle=cycle, mode="same-stops", trip_time_s=factor * c.duration_s)
+    limit = factor * c.duration_s
+    res = optimize(vehicle, cycle=cycle, mode="same-stops", trip_time_s=limit)
     assert res.success, res.message
-    assert res.smoothing_scale < 1
+    assert res.smoothing_scale == 1 and res.iterations <= 60
     assert abs(res.mismatch_percent) < 0.5
+    blend = optimize(vehicle, cycle=cycle, mode="same-stops", trip_time_s=limit, solver="fatrop")
+    assert blend.success and abs(blend.mismatch_percent) < 0.5
+    assert blend.smoothing_scale < 1  # the blend alone was 1.4-1.6 % off: polished
 
 
 def test_the_fastest_trip_and_the_limit_are_told_apart_in_the_message():
@@ -147,3 +152,14 @@ def test_a_micro_trip_that_cannot_be_kept_is_known_before_the_solve():
     slow = Comfort(max_acceleration_mps2=0.3)
     res = evplan.optimize("nissan_leaf_30kwh", cycle="udds", comfort=slow)
     assert res.failure == "infeasible" and "part 2 of udds" in res.message
+
+
+def test_a_failed_schedule_says_what_the_reference_drive_shows(tmp_path):
+    """A 50 % descent at a fixed 50 km/h from a full battery: no regeneration anywhere and
+    the solve fails; the message says the battery is full on the reference drive (it said
+    only 'Infeasible_Problem_Detected')."""
+    path = tmp_path / "downhill.csv"
+    path.write_text("time_s,speed_kmh,grade\n0,0,0\n10,50,-0.5\n200,50,-0.5\n210,0,0\n")
+    res = evplan.optimize("nissan_leaf_30kwh", cycle=str(path))
+    assert not res.success
+    assert "the battery is full for" in res.message and "below max_soc" in res.message

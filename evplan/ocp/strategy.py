@@ -94,6 +94,8 @@ def solve_trip(
         )
     else:
         message, failure, t_min = _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit)
+        if failure == "stalled" and baseline is not None:
+            message += _baseline_hint(baseline)
     violations: tuple[str, ...] = ()
     if sim is not None:  # the re-simulated drive against every constraint asked for
         violations = tuple(
@@ -212,6 +214,24 @@ def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesse
         "infeasible: the fastest this vehicle can do this trip is "
         + _fastest_vs_limit(t_min, limit)
     ), t_min
+
+
+def _baseline_hint(baseline: SimulationResult) -> str:
+    """What the reference drive says about a failed solve: where the vehicle could not
+    follow it, and how long the battery was full (no regeneration) ("" when neither)."""
+    s, out = baseline.summary, ""
+    if s.get("trace_miss_steps"):
+        out += (
+            f"; the reference drive itself cannot be followed at {s['trace_miss_steps']} "
+            "steps (beyond the motor, the battery or the torque curve): the schedule may ask "
+            "more than this vehicle gives (a free trip time: same-stops mode)"
+        )
+    if s.get("time_at_max_soc_s", 0) > 0:
+        out += (
+            f"; on the reference drive the battery is full for {s['time_at_max_soc_s']:.0f} s "
+            "(no regeneration there): a start below max_soc leaves the plan room"
+        )
+    return out
 
 
 def _fixed_phase_too_short(trip: Trip, comfort: Comfort) -> str:
@@ -407,6 +427,9 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
     """Why a solve failed: the limit is below the fastest trip (infeasible), or the
     solver stalled. Returns the message, the kind and the fastest trip time (or None)."""
     message, failure, t_min = f"solver did not converge: {sol.status}", "stalled", None
+    band = comfort.cabin_band_k is not None
+    if band:  # the fastest trip itself (a band that cannot be kept is not the pace's fault)
+        comfort = dataclasses.replace(comfort, cabin_band_k=None)
     if nlp.free_timing:
         try:
             t_min = minimum_time(vehicle, trip, comfort, guesses)
@@ -418,6 +441,16 @@ def _explain_failure(nlp, sol, vehicle, trip, comfort, guesses, limit):
                 "infeasible: the fastest this vehicle can do this trip is "
                 + _fastest_vs_limit(t_min, limit)
             )
+            return message, failure, t_min
+    if band:
+        message += (
+            f"; the cabin band ({vehicle.hvac.set_point_c:g} ± {nlp.comfort.cabin_band_k:g} °C "
+            f"from {nlp.comfort.cabin_warmup_s:g} s) was not kept"
+            + (f", though the trip itself fits (at least {t_min:.0f} s)" if t_min else "")
+            + ": the HVAC likely cannot bring the cabin into it by the warm-up on this drive; "
+            "give a longer warm-up (cabin_warmup_s, --cabin-warmup-s), a wider band "
+            "(cabin_band_k, --cabin-band-k) or preconditioning"
+        )
     return message, failure, t_min
 
 
