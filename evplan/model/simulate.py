@@ -471,10 +471,11 @@ def start_soc(vehicle: Vehicle, initial_soc: float | None) -> float:
     b = vehicle.battery
     if initial_soc is None:
         return b.initial_soc
-    try:
-        soc0 = float(initial_soc)
-    except (TypeError, ValueError):
-        raise InputError(f"must be a number, got {initial_soc!r}", source="initial_soc") from None
+    from evplan.validate import is_number
+
+    if not is_number(initial_soc):  # not a string, a bool or an array
+        raise InputError(f"must be a number, got {initial_soc!r}", source="initial_soc")
+    soc0 = float(initial_soc)
     if not b.min_soc <= soc0 <= b.max_soc:
         raise InputError(
             f"{soc0:g} is outside the battery's [min_soc, max_soc] = [{b.min_soc:g}, "
@@ -570,10 +571,11 @@ def weather(
                 "(e.g. fastsim_chevrolet_bolt_ev_2020_thermal)",
                 source=key,
             )
-        try:
-            val = float(x)
-        except (TypeError, ValueError):
-            raise InputError(f"must be a number [°C], got {x!r}", source=key) from None
+        from evplan.validate import is_number
+
+        if not is_number(x):  # not a string, a bool or an array
+            raise InputError(f"must be a number [°C], got {x!r}", source=key)
+        val = float(x)
         if not -50.0 <= val <= 60.0:
             raise InputError(f"{val:g} °C is outside [-50, 60] °C", source=key)
     changes = {
