@@ -28,8 +28,8 @@ MAX_ITERATIONS = 60
 
 #: Measured over the limit (docs/ocp_formulation.md): total iterations, and why.
 OVER = {
-    "long_highway 1.05x t_min": "95 it",
-    "long_highway 1.5x t_min": "107 it",
+    "long_highway 1.05x t_min": "65 it",
+    "long_highway 1.5x t_min": "83 it",
 }
 
 

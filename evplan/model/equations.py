@@ -746,9 +746,12 @@ class ModelFunctions:
         The exact model's torque is the largest of four lines: traction ``T_w/(Gη)``,
         the braking share ``g·η·T_w/G``, the torque curve ``−T_lim(ω)`` and the torque at
         which the battery takes what it accepts; the first is the largest exactly in
-        traction. With ``t_in`` those four are kept in ``self._floors`` (the optimiser
-        bounds ``t_in`` below by each: an exact relaxation wherever more torque costs
-        more energy, with no smoothing of the traction/regeneration switch)."""
+        traction. With ``t_in``, the first two and the (smoothed) larger of the last two
+        are kept in ``self._floors``: the optimiser bounds ``t_in`` below by each, an
+        exact relaxation wherever more torque costs more energy, with no smoothing of the
+        traction/regeneration switch (the two limits, far below the torque in traction,
+        are merged: one row fewer per interval, measured 22 instead of 35 iterations and
+        24 instead of 29 ms an iteration on UDDS)."""
         sw = self.sw
         f_aero, f_roll, f_grade, f_inertia = road_forces(v, a, grade, wind, P, sw)
         f_total = f_aero + f_roll + f_grade + f_inertia
@@ -774,13 +777,10 @@ class ModelFunctions:
         t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
         if t_in is not None:
             t_acc = charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all)
-            t_peak = P["motor.peak_torque_nm"]
             self._floors = (
                 t_wheel / (G * eta),
                 P["driveline.regen_gain"] * t_wheel * eta / G,
-                -t_lim,
-                # (floored at twice the peak torque: at standstill the root is unbounded)
-                sw.max(t_acc, -2 * t_peak, 10.0),
+                sw.max(-t_lim, t_acc, 10.0),
             )
             t_motor = t_in
         p_mech = t_motor * w_motor

@@ -211,8 +211,8 @@ class TripNLP:
         (:class:`evplan.model.equations.Switches`); below 1 the NLP is closer to the
         exact model and harder to solve (used to polish an optimum).
     torque_control : bool, optional
-        The motor torque is a control bounded below by the four lines whose largest is
-        the exact model's torque (:data:`evplan.ocp.stage.TORQUE_FLOORS`), in place of
+        The motor torque is a control bounded below by the lines whose largest is the
+        exact model's torque (:data:`evplan.ocp.stage.TORQUE_FLOORS`), in place of
         the smoothed traction/regeneration switch: an exact relaxation wherever more
         torque costs more energy, so the blend's optimism is gone (docs/ocp_formulation.md,
         "The motor torque as a control"). Default: with IPOPT (FATROP stalls on it, and
@@ -355,8 +355,8 @@ class TripNLP:
         return idx
 
     def _torque_controls(self, tr: Transcription, n: int) -> np.ndarray:
-        """The motor torque per interval [per peak torque], bounded below by the four
-        lines of :data:`evplan.ocp.stage.TORQUE_FLOORS` (four rows per interval)."""
+        """The motor torque per interval [per peak torque], bounded below by the lines of
+        :data:`evplan.ocp.stage.TORQUE_FLOORS` (a row each per interval)."""
         idx = tr.variables(n, -3.0, 3.0, 0.0)
         tr.stage_input("motor_torque", idx)
         ks = np.arange(n)
@@ -365,8 +365,8 @@ class TripNLP:
         return idx
 
     def _torque_guess(self, x0: np.ndarray) -> np.ndarray:
-        """The motor torque of a guess: the largest of its four lines (the exact model's
-        torque at the guessed speeds and states)."""
+        """The motor torque of a guess: the largest of its lines (the exact model's torque
+        at the guessed speeds and states), a little above."""
         if self._torque_idx is None:
             return x0
         x = x0.copy()

@@ -118,15 +118,11 @@ def layout_of(
     return StageLayout(state_names(vehicle)[1:], controls)
 
 
-#: With the motor torque as a control: ``(line − T_m)/T_peak <= 0`` for each of the four
-#: lines whose largest is the exact model's torque (traction, the braking share, the
-#: torque curve, the battery's acceptance; see ``ModelFunctions._power_flow``).
-TORQUE_FLOORS = (
-    "torque_floor_traction",
-    "torque_floor_braking",
-    "torque_floor_curve",
-    "torque_floor_acceptance",
-)
+#: With the motor torque as a control: ``(line − T_m)/T_peak <= 0`` for each of the lines
+#: whose largest is the exact model's torque: traction, the braking share, and the larger
+#: (smoothed) of the torque curve and the battery's acceptance (see
+#: ``ModelFunctions._power_flow``).
+TORQUE_FLOORS = ("torque_floor_traction", "torque_floor_braking", "torque_floor_limits")
 
 
 #: The outputs every stage has, in order (see :attr:`StageLayout.outputs`).
