@@ -284,3 +284,17 @@ def test_the_fixed_cruise_baseline_is_labelled_with_its_speed():
     assert "fixed 80 km/h" in res.report() and "100 km/h" not in res.report()
     driving = res.fixed.leg_time_s.sum()
     assert driving == pytest.approx(500e3 / kmh_to_mps(80.0), rel=0.02)
+
+
+@pytest.mark.slow
+def test_the_default_reserve_and_top_fit_the_batterys_window():
+    """A battery with min_soc 0.3 (or max_soc 0.7) was refused with '--reserve-soc: must be
+    in [0.3, 0.9], got 0.1', an option the user never gave: the defaults now sit inside
+    the battery's window."""
+    leaf = evplan.load_vehicle(LEAF)
+    narrow = leaf.replace(**{"battery.min_soc": 0.3})
+    res = plan_trip(narrow, "long_highway")
+    assert res.reserve_soc == pytest.approx(0.3)
+    assert res.success, res.message
+    low_top = leaf.replace(**{"battery.initial_soc": 0.7}).replace(**{"battery.max_soc": 0.7})
+    assert plan_trip(low_top, "long_highway").max_charge_soc == pytest.approx(0.7)

@@ -120,7 +120,11 @@ def drive(
 
 
 def _run(vehicle: Vehicle, cycle: DriveCycle, soc0: float) -> SimulationResult:
-    return simulate(vehicle.replace(**{"battery.initial_soc": float(soc0)}), cycle)
+    b = vehicle.battery
+    soc0 = float(soc0)
+    if b.min_soc - 1e-6 <= soc0 <= b.max_soc + 1e-6:  # a charge to max_soc (its tolerance)
+        soc0 = min(max(soc0, b.min_soc), b.max_soc)
+    return simulate(vehicle.replace(**{"battery.initial_soc": soc0}), cycle)
 
 
 @dataclass(frozen=True)
