@@ -14,8 +14,11 @@ warm start brings multipliers (the last column counts who gave the answer).
 * the traffic-light plan of a 6-light red wave at 650 s (462 feasible window sequences),
   the whole ``optimize`` call with both baselines.
 
-Each row also checks that both solvers reach the same answer (relative difference of
-the SOC drop).
+Each row also gives the relative difference of the two SOC drops. For the trip NLPs
+(the plans, the Pareto front, the lights plan) IPOPT carries the motor torque as a
+control bounded by its lines and FATROP the smoothed traction switch (it stalls on the
+lines), so there the difference is the switch's bias (2e-3 on UDDS; the same NLP agrees
+to 1e-6: tests/test_ocp_stageorder.py); the replans solve the same NLP.
 """
 
 from __future__ import annotations
