@@ -163,3 +163,13 @@ def test_a_failed_schedule_says_what_the_reference_drive_shows(tmp_path):
     res = evplan.optimize("nissan_leaf_30kwh", cycle=str(path))
     assert not res.success
     assert "the battery is full for" in res.message and "below max_soc" in res.message
+
+
+def test_a_limit_just_under_the_fastest_trip_is_known_at_once():
+    """flat_town's fastest is 392.33 s: 392.32 s took 42-83 s of eco-driving solves to
+    fail; within 15 % of the kinematic bound the minimum-time problem is asked first."""
+    res = evplan.optimize("nissan_leaf_30kwh", route="flat_town", trip_time_s=392.32)
+    assert not res.success and res.failure == "infeasible" and res.iterations == 0
+    assert "392.33 s (asked for at most 392.32 s)" in res.message
+    ok = evplan.optimize("nissan_leaf_30kwh", route="flat_town", trip_time_s=392.4)
+    assert ok.success and ok.duration_s <= 392.4 * (1 + 1e-6)

@@ -783,7 +783,8 @@ class TripPlanResult(PlanResult):
                 )
         d = self.dp
         lines.append(
-            f"dynamic-program plan (the bound): {hm(d.total_time_s)}, "
+            f"dynamic-program plan (on its grid of speeds and charge levels; the plan "
+            f"refines it): {hm(d.total_time_s)}, "
             f"{wh_to_kwh(d.energy_wh):.1f} kWh"
         )
         fixed = f"fixed {self.fixed_cruise_kmh:.0f} km/h"

@@ -194,26 +194,40 @@ def _solve(nlp: TripNLP, vehicle: Vehicle, trip: Trip, limit, warm, progress, wi
 
 
 def _too_soon(vehicle, trip: Trip, comfort: Comfort, limit, nlp: TripNLP, guesses):
-    """``(why, fastest)`` when the trip-time limit is below a kinematic bound on the fastest
-    trip: then the minimum-time problem says how fast the trip can be (one solve instead of
-    an eco-driving solve that cannot converge); else ``("", None)``."""
+    """``(why, fastest)`` when the trip-time limit is below the fastest trip, known before
+    the eco-driving solve (which cannot converge there, and near the fastest takes long to
+    say so): below a kinematic bound, or within :data:`NEAR_KINEMATIC` of it where the
+    minimum-time problem (one solve, under a second) says the limit is too short; else
+    ``("", None)``."""
     fixed = _fixed_phase_too_short(trip, comfort)
     if fixed:
         return fixed, None
-    if limit is None or not nlp.free_timing or limit >= fastest_kinematic_s(trip, comfort):
+    if limit is None or not nlp.free_timing:
+        return "", None
+    kinematic = fastest_kinematic_s(trip, comfort)
+    if limit >= NEAR_KINEMATIC * kinematic:
         return "", None
     try:
         t_min = minimum_time(vehicle, trip, comfort, guesses)
     except InfeasibleError:
-        t_min = fastest_kinematic_s(trip, comfort)
+        if limit >= kinematic:  # not known: the eco-driving solve will tell
+            return "", None
         return (
             f"infeasible: even at the comfort bounds' acceleration and the speed limits this "
-            f"trip takes at least {t_min:.0f} s (asked for at most {limit:g} s)"
+            f"trip takes at least {kinematic:.0f} s (asked for at most {limit:g} s)"
         ), None
+    if t_min <= limit:
+        return "", None
     return (
         "infeasible: the fastest this vehicle can do this trip is "
         + _fastest_vs_limit(t_min, limit)
     ), t_min
+
+
+#: Below this many times the kinematic bound on the fastest trip, the minimum-time problem
+#: is solved before the eco-driving one (the packaged routes' fastest trips lie 0.01-13 %
+#: above their kinematic bounds; flat_town 2 % under its fastest took 11-83 s to fail).
+NEAR_KINEMATIC = 1.15
 
 
 def _baseline_hint(baseline: SimulationResult) -> str:
