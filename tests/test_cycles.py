@@ -353,3 +353,13 @@ def test_resample_refuses_a_step_that_makes_no_trace(dt, match):
     with pytest.raises(InputError, match=match) as exc:
         load("udds").resample(dt)
     assert exc.value.source == "dt_s"
+
+
+@pytest.mark.parametrize("n", [2.5, 0, "2", True])
+def test_a_repeat_count_must_be_a_whole_number(n):
+    """repeat(2.5) was a TypeError from inside list multiplication."""
+    from evplan.errors import InputError
+
+    with pytest.raises(InputError, match="repeat count"):
+        evplan.load_cycle("udds").repeat(n)
+    assert evplan.load_cycle("udds").repeat(3).duration_s == pytest.approx(3 * 1369)

@@ -172,3 +172,12 @@ def test_cli_forward(tmp_path, capsys):
     assert "J2951" in text and "phase margin" in text
     for f in ("timeseries.csv", "tracking.csv", "summary.json", "forward_report.pdf"):
         assert (out / f).is_file()
+
+
+def test_a_driver_of_the_wrong_kind_and_a_nan_start_speed_are_refused():
+    from evplan.errors import InputError
+
+    with pytest.raises(InputError, match="must be a DriverDesign or DriverGains"):
+        simulate_forward("nissan_leaf_30kwh", "udds", driver="pi")
+    with pytest.raises(InputError, match="initial_speed_mps"):
+        simulate_forward("nissan_leaf_30kwh", "udds", initial_speed_mps=float("nan"))

@@ -375,8 +375,9 @@ class DriveCycle:
 
     def repeat(self, n: int) -> DriveCycle:
         """Return the cycle driven ``n`` times back to back (see :func:`concat`)."""
-        if n < 1:
-            raise InputError(f"repeat count must be ≥ 1, got {n}")
+        from evplan.validate import number
+
+        n = int(number(n, "repeat count", lo=1, hi=10_000, integer=True, source="repeat"))
         return concat([self] * n, name=f"{self.name}x{n}" if n > 1 else self.name)
 
     def microtrip_bounds(self) -> list[tuple[int, int]]:

@@ -40,6 +40,7 @@ from evplan.model.simulate import (
     weather,
 )
 from evplan.units import MPH_TO_MPS, mps_to_kmh
+from evplan.validate import number
 
 #: Speed tolerance of dynamometer tests (±2 mph): beyond it the vehicle "falls behind".
 TRACE_TOLERANCE_MPS = 2 * MPH_TO_MPS
@@ -231,8 +232,14 @@ def simulate_forward(
         gains = design.gains
     elif isinstance(driver, DriverDesign):
         design, gains = driver, driver.gains
-    else:
+    elif isinstance(driver, DriverGains):
         gains = driver
+    else:
+        raise InputError(
+            f"must be a DriverDesign or DriverGains (see evplan.driving.driver.design_driver), "
+            f"or None for the designed default, got {type(driver).__name__}",
+            source="driver",
+        )
     backward = simulate(vehicle, cycle)
     n = cycle.n_samples - 1
     p = vehicle.parameter_vector()
@@ -266,7 +273,11 @@ def simulate_forward(
     )
     step = _step_function(vehicle, substeps)
     acc = step.mapaccum("closed_loop", n)
-    v0 = float(cycle.speed_mps[0] if initial_speed_mps is None else initial_speed_mps)
+    v0 = float(
+        cycle.speed_mps[0]
+        if initial_speed_mps is None
+        else number(initial_speed_mps, "initial_speed_mps", lo=0.0, hi=120.0, unit="m/s")
+    )
     (X,) = evaluate(acc, np.array([v0, 0.0]), u, np.tile(p[:, None], (1, n)))
     v = np.concatenate([[v0], X[0]])
     try:
