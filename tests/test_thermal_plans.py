@@ -219,3 +219,20 @@ def test_a_plan_from_a_pack_outside_its_bounds_is_refused_before_any_solve():
     assert err.value.source == "pack_start_c"
     res = evplan.optimize(tesla, cycle="hwfet", ambient_temp_c=-20.0, pack_start_c=floor + 1)
     assert res.success, res.message
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("ambient_c", [-10.0, 22.0])
+def test_a_thermal_plan_at_its_set_point_converges_fast(ambient_c):
+    """The Tesla (thermal) on NEDC same-stops at 1.1 x its duration: at 22 °C, its set
+    point, the blend of traction and regeneration took 818 iterations over four attempts
+    (31 s); with the torque as a control 25, and 45 at -10 °C."""
+    res = evplan.optimize(
+        "fastsim_tesla_model_3_rwd_2022_thermal",
+        cycle="nedc",
+        mode="same-stops",
+        trip_time_s=1298.0,
+        ambient_temp_c=ambient_c,
+    )
+    assert res.success and abs(res.mismatch_percent) < 0.5
+    assert res.iterations <= 60, res.initial_guess
