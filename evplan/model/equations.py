@@ -765,23 +765,22 @@ class ModelFunctions:
         t_lim = motor_torque_limit(w_motor, P, sw)
         # braking: motor torque limited by its curve and by what the battery accepts at its
         # terminals (closed form); the SOC-limit share is what acceptance < max charge costs
-        t_ask = sw.max(P["driveline.regen_gain"] * t_wheel * eta / G, -t_lim, 10.0)
+        # the motor torque's lines: traction, the braking share, the battery's acceptance
+        t_traction = t_wheel / (G * eta)
+        t_braking = P["driveline.regen_gain"] * t_wheel * eta / G
         aux_all = P["auxiliaries.power_w"] + hvac_w
+        t_accept = charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all)
+        t_ask = sw.max(t_braking, -t_lim, 10.0)
         t_full = sw.max(
             t_ask,
             charge_limited_torque(w_motor, P["battery.max_charge_power_w"], P, sw, aux_all),
             10.0,
         )
-        t_regen = sw.max(t_ask, charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all), 10.0)
+        t_regen = sw.max(t_ask, t_accept, 10.0)
         # traction where the tractive force is positive (smoothed over about ±300 N)
-        t_motor = sw.select(f_total, t_wheel / (G * eta), t_regen, 300.0)
+        t_motor = sw.select(f_total, t_traction, t_regen, 300.0)
         if t_in is not None:
-            t_acc = charge_limited_torque(w_motor, acceptance_w, P, sw, aux_all)
-            self._floors = (
-                t_wheel / (G * eta),
-                P["driveline.regen_gain"] * t_wheel * eta / G,
-                sw.max(-t_lim, t_acc, 10.0),
-            )
+            self._floors = (t_traction, t_braking, sw.max(-t_lim, t_accept, 10.0))
             t_motor = t_in
         p_mech = t_motor * w_motor
         p_wheel_motor_side = sw.select(f_total, p_wheel, t_regen * G / eta * w_wheel, 300.0)

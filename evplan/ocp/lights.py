@@ -521,15 +521,8 @@ def optimize_lights(
     trip, grade_fn = trip_from_route(route, trip_time_s)
     nlp = TripNLP(vehicle, trip, comfort, solver=solver)
     say(f"lights-blind optimum ({len(route.lights)} lights ignored)")
-    blind_plan, _, blind_sol = solve_trip(
-        vehicle,
-        trip,
-        mode="route",
-        comfort=comfort,
-        solver=solver,
-        nlp=nlp,
-        grade_fn=grade_fn,
-        progress=progress,
+    blind_plan, blind_sol = solve_route(
+        vehicle, route, trip, grade_fn, comfort=comfort, solver=solver, progress=progress, nlp=nlp
     )
     rule_cycle, rule_stops = stop_at_red_drive(route, grade_fn=grade_fn)
     rule = simulate(vehicle, rule_cycle)
@@ -567,7 +560,7 @@ def optimize_lights(
             comfort,
             margin_s,
             solve_sequence,
-            blind_sol if blind_plan.success else None,
+            blind_sol,
             rows,
             progress,
         )
@@ -583,7 +576,7 @@ def optimize_lights(
                 f"window sequence {j + 1}/{len(seqs)}: "
                 + ", ".join(f"{a:.0f}-{b:.0f} s" for a, b in w)
             )
-            res, ok = solve_sequence(w, blind_sol if blind_plan.success else None)
+            res, ok = solve_sequence(w, blind_sol)
             rows.append(_sequence_row(w, res, ok) | {"role": "sequence"})
             if ok and (best is None or res.resimulated_soc_drop < best.resimulated_soc_drop):
                 best, best_w = res, tuple(w)

@@ -626,11 +626,8 @@ def hindsight_optimum(
     final = lights_in_force(route, disturbances, cyc)
     windows = []
     if final.lights:
-        passing = crossings(cyc, final.lights)["passing_time_s"].to_numpy()
-        shift = list(phase_shift) + [0] * (len(final.lights) - len(phase_shift))
-        for lt, tp, k in zip(final.lights, passing, shift, strict=True):
-            lo, hi = lt.green_at(tp)
-            windows.append((lt, lo + k * lt.cycle_s + margin_s, hi + k * lt.cycle_s - margin_s))
+        for lt, lo, hi in _green_phases(final.lights, cyc, phase_shift):
+            windows.append((lt, lo + margin_s, hi - margin_s))
     holds, reached, caps = [], [], []
     for x, dwell in route.stops:  # at rest there for the dwell, from when the loop got there
         there = (np.abs(cyc.distance_m - x) < STOP_TOLERANCE_M) & (cyc.speed_mps < AT_REST_MPS)
@@ -743,17 +740,14 @@ def _neighbouring_phases(
     if not n:
         return best
     say(f"hindsight: the neighbouring green phases of {n} light(s)")
-    passing = crossings(drive.cycle, final.lights)["passing_time_s"].to_numpy()
     duration = min(drive.summary["duration_s"], trip_time_s)
     shift = list(best.phase_shift) or [0] * n
     for i in range(n):
         for k in (-1, 1):
             trial = shift.copy()
             trial[i] += k
-            windows = []
-            for lt, tp, m in zip(final.lights, passing, trial, strict=True):
-                lo, hi = lt.green_at(tp)
-                windows.append((lt.position_m, lo + m * lt.cycle_s, hi + m * lt.cycle_s))
+            phases = _green_phases(final.lights, drive.cycle, trial)
+            windows = [(lt.position_m, lo, hi) for lt, lo, hi in phases]
             if not _windows_reachable(windows, route, duration, kw["comfort"], kw["margin_s"]):
                 continue
             hs = hindsight_optimum(
@@ -774,6 +768,18 @@ def _neighbouring_phases(
     return best
 
 
+def _green_phases(lights, cycle: DriveCycle, shift=()) -> list[tuple[TrafficLight, float, float]]:
+    """``(light, onset_s, end_s)``: the green phase ``cycle`` passes each light in, moved by
+    ``shift[i]`` signal cycles (none where ``shift`` is short)."""
+    passing = crossings(cycle, lights)["passing_time_s"].to_numpy()
+    shift = list(shift) + [0] * (len(lights) - len(shift))
+    out = []
+    for lt, tp, k in zip(lights, passing, shift, strict=True):
+        lo, hi = lt.green_at(tp)
+        out.append((lt, lo + k * lt.cycle_s, hi + k * lt.cycle_s))
+    return out
+
+
 def _windows_reachable(windows, route: Route, duration_s: float, comfort, margin_s) -> bool:
     """Whether a drive from rest at 0 s might pass each light (``(position_m, onset_s,
     end_s)``) inside its green phase and reach the end by ``duration_s``: the earliest
@@ -781,11 +787,11 @@ def _windows_reachable(windows, route: Route, duration_s: float, comfort, margin
     speed between lights, the dwells included (optimistic: a False is certain)."""
     v_top = _top_speed(route)
     x_prev, t = 0.0, 0.0
-    for x, lo, hi in [*sorted(windows), (route.length_m, -math.inf, duration_s + margin_s)]:
+    ends = [*sorted(windows), (route.length_m, -math.inf, duration_s + margin_s)]
+    for j, (x, lo, hi) in enumerate(ends):
         dwell = sum(d for xs, d in route.stops if x_prev < xs <= x)
-        travel = (
-            _earliest_arrival_s(x, 0.0, v_top, comfort) if x_prev == 0.0 else (x - x_prev) / v_top
-        )
+        # from rest at the start; at the top speed on from a light (optimistic)
+        travel = _earliest_arrival_s(x, 0.0, v_top, comfort) if j == 0 else (x - x_prev) / v_top
         t = max(t + travel + dwell, lo + margin_s)
         if t > hi - margin_s:
             return False

@@ -176,7 +176,7 @@ class OcpResult(PlanResult):
         """(re-simulated − predicted)/predicted SOC drop [%]."""
         if not self.simulation:
             return math.nan
-        return -_saving(self.predicted_soc_drop, self.resimulated_soc_drop)
+        return mismatch_percent(self.predicted_soc_drop, self.resimulated_soc_drop)
 
     @property
     def saving_percent(self) -> float:
@@ -490,6 +490,11 @@ def _saving(base: float, drop: float) -> float:
     if not abs(base) > 1e-12:
         return math.nan
     return 100 * (base - drop) / abs(base)
+
+
+def mismatch_percent(predicted: float, resimulated: float) -> float:
+    """(re-simulated − predicted)/|predicted| SOC drop [%] (NaN for a zero prediction)."""
+    return -_saving(predicted, resimulated)
 
 
 def _depleted(*sims) -> bool:

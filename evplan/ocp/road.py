@@ -143,10 +143,11 @@ def solve_route(
     progress: Callable[[str], None] | None = None,
     baseline=None,
     warm=None,
+    nlp=None,
 ):
-    """The optimum of a route's trip (:func:`trip_from_route`), warm-started from
-    ``warm`` (a solution of an NLP with the same variables) when given: the result, and its
-    solution (None when it failed)."""
+    """The optimum of a route's trip (:func:`trip_from_route`), on ``nlp`` (built here when
+    not given), warm-started from ``warm`` (a solution of an NLP with the same variables)
+    when given: the result, and its solution (None when it failed)."""
     res, _, sol = solve_trip(
         vehicle,
         trip,
@@ -157,6 +158,7 @@ def solve_route(
         progress=progress,
         baseline=baseline,
         warm=warm,
+        nlp=nlp,
     )
     if route.logged is not None:
         res = dataclasses.replace(res, baseline_label="logged drive", route_toml=route.toml)

@@ -30,7 +30,12 @@ from evplan.ocp.bounds import (
     phase_fastest_s,
 )
 from evplan.ocp.problem import BAND_MARGIN_K, Solution, TripNLP
-from evplan.ocp.result import DEFAULT_COMFORT, STATED_MISMATCH_PERCENT, OcpResult
+from evplan.ocp.result import (
+    DEFAULT_COMFORT,
+    STATED_MISMATCH_PERCENT,
+    OcpResult,
+    mismatch_percent,
+)
 from evplan.ocp.trip import Comfort, Trip
 
 
@@ -476,8 +481,8 @@ POLISH_SCALE = 0.3
 #: With the smoothed traction switch (FATROP's NLP; IPOPT's carries the torque as a
 #: control and has no such bias) a vehicle with a lossy transmission needs long polishes:
 #: the traction/regeneration blend of two torque lines always lies below their maximum,
-#: by more the more their
-#: slopes differ (1/η against η), so the smoothed model is optimistic; a Renault Zoe
+#: by more the more their slopes differ (1/η against η), so the smoothed model is
+#: optimistic; a Renault Zoe
 #: (η = 0.92) or the paper's vehicle (0.90) re-simulate 1-2.3 % above the prediction at
 #: full widths and 0.14-0.37 % after polishes of 106-463 iterations (the Leaf, η = 0.98:
 #: at most 0.37 % unpolished). With the first attempts' cap of 150 those polishes were
@@ -486,12 +491,8 @@ POLISH_MAX_ITER = 600
 
 
 def _mismatch(sol: Solution, sim: SimulationResult) -> float:
-    """(re-simulated − predicted)/|predicted| SOC drop [%] (a zero prediction: 0 when
-    the re-simulation is zero too, else infinite)."""
-    pred, resim = sol.predicted_soc_drop, sim.summary["soc_drop"]
-    if abs(pred) < 1e-12:
-        return 0.0 if abs(resim) < 1e-12 else math.inf
-    return 100 * (resim - pred) / abs(pred)
+    """The prediction's mismatch [%] (:func:`evplan.ocp.result.mismatch_percent`)."""
+    return mismatch_percent(sol.predicted_soc_drop, sim.summary["soc_drop"])
 
 
 #: Iteration cap of the first attempts, so that a stalling start costs seconds.

@@ -230,10 +230,17 @@ class Route:
                 f"{len(d)} elevation distances but {len(e)} elevations",
                 source=f"{where}: elevation",
             )
-        for i, (x, z) in enumerate(zip(d, e, strict=True)):
-            number(x, "distance_m", unit="m", source=f"{where}: elevation[{i}]")
-            number(z, "elevation_m", unit="m", source=f"{where}: elevation[{i}]")
-        if len(d) > 1 and not np.all(np.diff(np.asarray(d, float)) > 0):
+        try:  # (vectorised: a logged route has thousands of points)
+            profile = np.asarray([d, e], dtype=float)
+        except (TypeError, ValueError):
+            raise InputError("must be numbers", source=f"{where}: elevation") from None
+        bad = np.flatnonzero(~np.isfinite(profile).all(axis=0))
+        if bad.size:
+            i = int(bad[0])
+            raise InputError(
+                f"point {i} ({d[i]!r}, {e[i]!r}) is not finite", source=f"{where}: elevation"
+            )
+        if len(d) > 1 and not np.all(np.diff(profile[0]) > 0):
             raise InputError("distances must increase", source=f"{where}: elevation")
 
     @property
