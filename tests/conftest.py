@@ -87,3 +87,11 @@ def pdf_pages(path) -> list[str]:
     from pypdf import PdfReader
 
     return [page.extract_text() or "" for page in PdfReader(str(path)).pages]
+
+
+def random_point(nlp, rng) -> np.ndarray:
+    """A random point of a trip NLP inside its bounds (at most 30 above the lower one);
+    an unbounded variable (a position) within 15 of the guess."""
+    lo = np.where(np.isfinite(nlp.lbx), nlp.lbx, nlp.x0 - 15)
+    hi = np.where(np.isfinite(nlp.ubx), nlp.ubx, nlp.x0 + 15)
+    return lo + (np.minimum(hi, lo + 30) - lo) * rng.uniform(0.05, 0.95, lo.size)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import random_point
 
 import evplan
 from evplan.cycles import DriveCycle
@@ -76,8 +77,7 @@ def test_assembled_derivatives_equal_symbolic_ones(label, trip, comfort, objecti
     rng = np.random.default_rng(7)
     p = LEAF.parameter_vector()
     for _ in range(3):  # random points inside the bounds, random multipliers
-        lo, hi = nlp.lbx, nlp.ubx
-        x = lo + (np.minimum(hi, lo + 30) - lo) * rng.uniform(0.05, 0.95, lo.size)
+        x = random_point(nlp, rng)
         lf, lg = rng.uniform(0.5, 2.0), rng.normal(size=B.n_g)
         gf_ref, jg_ref, h_ref = (np.asarray(ca.densify(m)) for m in ref(x, p, lf, lg))
         scale = lambda a: max(1.0, np.abs(a).max())  # noqa: E731

@@ -12,7 +12,7 @@ from conftest import pdf_pages
 
 import evplan
 from evplan.cli import main
-from evplan.driving.rules import on_road
+from evplan.driving.rules import GradedRoad, on_road
 from evplan.errors import EvplanWarning, InputError
 from evplan.ocp.inputs import as_route
 from evplan.ocp.problem import TripNLP
@@ -223,9 +223,15 @@ def test_rest_of_the_plan_from_its_own_state_is_its_own_tail():
     cyc = evplan.DriveCycle(
         name="rest", time_s=rest.time_s - rest.time_s[0], speed_mps=rest.speed_mps
     )
-    _, grade_fn = trip_from_route(ROUTE, 300.0)
+    _, road = trip_from_route(ROUTE, 300.0)
     s0 = state["position_m"]
-    on = on_road(cyc, lambda d: np.asarray(grade_fn.map(d.size)(d.reshape(1, -1) + s0)))
+    shifted = GradedRoad(
+        *(
+            lambda d, f=f: np.asarray(f.map(d.size)(d.reshape(1, -1) + s0))
+            for f in (road.grade, road.elevation_m)
+        )
+    )
+    on = on_road(cyc, shifted)
     sim = evplan.simulate(LEAF.replace(**{"battery.initial_soc": float(row["soc"])}), on)
     assert sim.summary["soc_drop"] == pytest.approx(tail, rel=0.01)
     assert rest.time_s[-1] <= 300.0 + 1e-6

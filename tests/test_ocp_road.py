@@ -7,7 +7,7 @@ import pytest
 
 import evplan
 from evplan.ocp import optimize
-from evplan.routes import available_routes, load_route
+from evplan.routes import available_routes, load_route, read_route_text
 
 LEAF = evplan.load_vehicle("nissan_leaf_30kwh")
 
@@ -62,3 +62,59 @@ def test_a_downhill_trip_from_a_full_battery_reports_no_saving_and_signs_a_gain(
     b, x = part.baseline.summary["soc_drop"], part.resimulated_soc_drop
     assert b < 0 and x < b  # the optimum gains more charge
     assert part.saving_percent == pytest.approx(100 * (b - x) / abs(b)) and part.saving_percent > 0
+
+
+COARSE_HILLS = """
+[route]
+name = "coarse_hills"
+length_m = 30000.0
+default_speed_limit_kmh = 90.0
+smoothing_m = 50.0
+[elevation]
+distance_m = [0.0, 3300.0, 7100.0, 11900.0, 16200.0, 21700.0, 26300.0, 30000.0]
+elevation_m = [100.0, 190.0, 120.0, 260.0, 150.0, 240.0, 110.0, 100.0]
+"""
+
+
+def test_the_smooth_elevation_is_the_integral_of_the_smooth_grade():
+    import casadi as ca
+
+    from evplan.ocp.road import smooth_elevation, smooth_grade
+
+    route = read_route_text(COARSE_HILLS)
+    s = ca.SX.sym("s")
+    z = smooth_elevation(route, s)
+    slope = ca.Function("slope", [s], [ca.jacobian(z, s) - smooth_grade(route, s)])
+    zf = ca.Function("z", [s], [z])
+    x = np.linspace(0.0, route.length_m, 3001)
+    assert np.abs(np.asarray(slope.map(x.size)(x.reshape(1, -1)))).max() < 1e-12
+    zs = np.asarray(zf.map(x.size)(x.reshape(1, -1))).ravel()
+    assert zs[0] == pytest.approx(100.0, abs=1e-9) and zs[-1] == pytest.approx(100.0, abs=1e-6)
+    # the corners of the piecewise-linear profile rounded: by w |Δg| ln 2 / 2 at a corner
+    lin = np.interp(x, route.elevation_distance_m, route.elevation_m)
+    g = np.diff(route.elevation_m) / np.diff(route.elevation_distance_m)
+    rounding = route.smoothing_m * np.abs(np.diff(g)).max() * np.log(2) / 2
+    assert np.abs(zs - lin).max() <= rounding * (1 + 1e-6)
+    assert np.abs(zs - lin).max() > 0.5 * rounding
+
+
+def test_an_interval_climbs_what_the_road_climbs_on_a_coarse_grid():
+    """On 1.5-km intervals over hills whose breaks fall between samples, the stage's
+    grade is the interval's rise over its run: the prediction is the re-simulated drive's
+    (within 0.5 %); the mean of the end grades was 43 % off (and the plan 33 % below the
+    drive's true energy, sampled at 1 s, where the rise over the run is within 5 %)."""
+    from evplan.driving.rules import on_road
+    from evplan.ocp.road import trip_from_route
+    from evplan.ocp.strategy import solve_trip
+
+    route = read_route_text(COARSE_HILLS)
+    trip, road = trip_from_route(route, 1800.0, spacing_m=1500.0, min_intervals=20)
+    assert max(ph.distance_m / ph.n_intervals for ph in trip.phases) == pytest.approx(1500.0)
+    res, _, _ = solve_trip(LEAF, trip, mode="route", grade_fn=road)
+    assert res.success, res.message
+    assert abs(res.mismatch_percent) < MISMATCH_PERCENT
+    p = res.profile
+    t = np.arange(0.0, p.time_s[-1] + 1e-9, 1.0)
+    fine = evplan.DriveCycle(name="fine", time_s=t, speed_mps=np.interp(t, p.time_s, p.speed_mps))
+    truth = evplan.simulate(LEAF, on_road(fine, road)).summary["soc_drop"]
+    assert res.predicted_soc_drop == pytest.approx(truth, rel=0.05)

@@ -3,10 +3,9 @@
 Every packaged cycle same-schedule and same-stops at {0.9, 0.95, 1.0, 1.2, 1.5} x its
 duration, every packaged route at 1.05 x and 1.5 x its minimum time (Nissan Leaf): the
 plan succeeds, or, where the limit cannot be kept, says so clearly; and it takes at most
-60 IPOPT iterations in all (every attempt and the polish counted). The cases known to
-take more are listed with their measured counts as strict expected failures, so that a
-change that fixes one shows up. ``benchmarks/bench_robustness.py`` prints the same grid
-with times; ``docs/ocp_formulation.md`` ("Robustness grid") has the account.
+60 IPOPT iterations in all (every attempt and the polish counted).
+``benchmarks/bench_robustness.py`` prints the same grid with times;
+``docs/ocp_formulation.md`` ("Robustness grid") has the account.
 """
 
 from __future__ import annotations
@@ -26,12 +25,6 @@ LEAF = "nissan_leaf_30kwh"
 FACTORS = (0.9, 0.95, 1.0, 1.2, 1.5)
 MAX_ITERATIONS = 60
 
-#: Measured over the limit (docs/ocp_formulation.md): total iterations, and why.
-OVER = {
-    "long_highway 1.05x t_min": "65 it",
-    "long_highway 1.5x t_min": "83 it",
-}
-
 
 def _cases():
     for name in evplan.cycles.available_cycles():
@@ -43,14 +36,7 @@ def _cases():
             yield f"{name} {f:g}x t_min", {"route": name, "factor": f}
 
 
-CASES = [
-    pytest.param(
-        kw,
-        id=label,
-        marks=[pytest.mark.xfail(strict=True, reason=OVER[label])] if label in OVER else [],
-    )
-    for label, kw in _cases()
-]
+CASES = [pytest.param(kw, id=label) for label, kw in _cases()]
 
 
 @pytest.mark.parametrize("case", CASES)

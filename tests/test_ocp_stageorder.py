@@ -11,6 +11,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 import pytest
+from conftest import random_point
 from test_ocp_blocks import LEAF, ROUTE  # the same graded mini route with a stop
 
 import evplan
@@ -49,8 +50,7 @@ def test_the_lifted_nlp_is_the_same_problem_in_stage_order(label, trip, limit, g
     rng = np.random.default_rng(3)
     p = nlp.p
     for _ in range(2):
-        lo, hi = nlp.lbx, nlp.ubx
-        x = lo + (np.minimum(hi, lo + 30) - lo) * rng.uniform(0.05, 0.95, lo.size)
+        x = random_point(nlp, rng)
         y = np.asarray(built.blocks.outputs_y(x, p))
         xl = L.x_to_lifted(x, y.T.reshape(-1))
         assert np.array_equal(L.x_from_lifted(xl), x)

@@ -18,6 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from evplan.cycles import DriveCycle
+from evplan.cycles.cycle import MAX_ABS_SIN_SLOPE
 from evplan.errors import InputError
 from evplan.routes.route import Route
 from evplan.routes.signals import times_at
@@ -125,15 +126,46 @@ def reference_drive_lasting(
     return reference_drive(route, speed_factor=0.5 * (lo + hi), grade_fn=grade_fn)
 
 
+@dataclasses.dataclass(frozen=True)
+class GradedRoad:
+    """A road's grade [-] and elevation [m] as functions of the position [m] (the
+    elevation's slope is the grade): called, the grade. :func:`on_road` and
+    :func:`interval_grade` give an interval its rise over its run, as the optimiser's
+    stage does, so that an interval of any length climbs what the road climbs."""
+
+    grade: Callable
+    elevation_m: Callable
+
+    def __call__(self, s):
+        return self.grade(s)
+
+
+def _at(fn: Callable, d: np.ndarray) -> np.ndarray:
+    if hasattr(fn, "map"):  # a casadi.Function: one mapped call
+        return np.asarray(fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
+    return np.asarray(fn(d), dtype=float).ravel()
+
+
 def on_road(cycle: DriveCycle, grade_fn: Callable) -> DriveCycle:
-    """``cycle`` with the grade ``grade_fn`` (position -> grade) gives at its distances:
-    a drive on the road the optimiser sees (elevation data of the cycle replaced)."""
-    d = cycle.distance_m
-    if hasattr(grade_fn, "map"):  # a casadi.Function: one mapped call
-        g = np.asarray(grade_fn.map(d.size)(d.reshape(1, -1)), dtype=float).ravel()
-    else:
-        g = np.asarray(grade_fn(d), dtype=float).ravel()
-    return cycle.replace(elevation_m=None, grade=g)
+    """``cycle`` on the road the optimiser sees (elevation data of the cycle replaced):
+    ``grade_fn`` (position -> grade) at its distances, or a :class:`GradedRoad`'s
+    elevation there (each interval's grade its rise over its run)."""
+    d = np.asarray(cycle.distance_m, dtype=float)
+    if isinstance(grade_fn, GradedRoad):
+        return cycle.replace(grade=None, elevation_m=_at(grade_fn.elevation_m, d))
+    return cycle.replace(elevation_m=None, grade=_at(grade_fn, d))
+
+
+def interval_grade(grade_fn: Callable, s0: float, s1: float) -> float:
+    """The grade (``tan θ``) of the interval from ``s0`` to ``s1`` [m] as
+    :attr:`DriveCycle.interval_grade` gives it on :func:`on_road`'s drive [-]."""
+    if isinstance(grade_fn, GradedRoad):
+        if s1 == s0:
+            return 0.0
+        r = (float(grade_fn.elevation_m(s1)) - float(grade_fn.elevation_m(s0))) / (s1 - s0)
+        r = min(max(r, -MAX_ABS_SIN_SLOPE), MAX_ABS_SIN_SLOPE)
+        return r / math.sqrt(1 - r * r)
+    return 0.5 * (float(grade_fn(s0)) + float(grade_fn(s1)))
 
 
 def stop_at_red_drive(

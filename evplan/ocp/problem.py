@@ -268,6 +268,7 @@ class TripNLP:
         road = Road(
             positional=trip.position_dependent,
             grade=trip.phases[0].grade,
+            elevation=trip.phases[0].elevation_m,
             speed_limit_mps=trip.phases[0].speed_limit_mps,
         )
         stage, _ = stage_function(
@@ -301,7 +302,9 @@ class TripNLP:
             m = ph.n_intervals
             first = len(smp.H_i)
             t_guess = ph.duration_s or _free_phase_guess_s(ph, self.comfort)
-            guess = _trapezoid_guess(m, ph.distance_m, t_guess, at_rest, ph.end_at_rest)
+            guess = _trapezoid_guess(
+                m, ph.distance_m, t_guess, at_rest, ph.end_at_rest, self._ramp_mps2()
+            )
             n_v = m - 1 if ph.end_at_rest else m  # a passing phase: its end speed is free
             v_idx = tr.variables(n_v, 0.0, _max_limit(ph), guess[1 : 1 + n_v])
             entry = {"v": v_idx, "starts_at_rest": at_rest}
@@ -321,8 +324,14 @@ class TripNLP:
                 smp.H_c.extend([0.0] * m)
             lo_s, hi_s = ph.start_m, ph.start_m + ph.distance_m
             if positional:
+                # the guess's positions are where its speeds take it (a uniform spread
+                # broke the distance rows by up to an interval's length: 1.2 km on
+                # long_highway, whose start then took 22 iterations to become feasible)
+                # no bounds: the speeds (>= 0) and the distance rows keep the positions
+                # in the phase, and IPOPT pushes a start off a bound by 1 % of it (5 km
+                # on long_highway, and every distance row broken by as much)
                 s_idx = entry["s"] = tr.variables(
-                    m - 1, lo_s, hi_s, np.linspace(lo_s, hi_s, m + 1)[1:-1]
+                    m - 1, -np.inf, np.inf, _positions(guess, lo_s, ph.distance_m)
                 )
                 smp.Q_i[-1], smp.Q_c[-1] = -1, lo_s  # the phase starts at its start position
                 smp.Q_i.extend([*s_idx, -1])
@@ -337,6 +346,11 @@ class TripNLP:
             if ph.dwell_s > 0:
                 smp.dwell(ph.dwell_s, ph.dwell_intervals, hi_s if positional else 0.0)
         return smp, phases
+
+    def _ramp_mps2(self) -> float:
+        """The acceleration of the guess's ramps [m/s²]: half the comfort bounds'."""
+        c = self.comfort
+        return 0.5 * min(c.max_acceleration_mps2, c.max_deceleration_mps2)
 
     def _hvac_controls(self, tr: Transcription, n: int) -> np.ndarray:
         """The HVAC's cabin heat per interval [W] (guess: the heat that holds the set
@@ -512,10 +526,7 @@ class TripNLP:
             if "h" in entry:
                 x0[entry["h"]] = (durations[i] if durations else m) / m
             if "s" in entry:
-                sp = speeds[i]
-                seg = np.concatenate([[0.0], np.cumsum(0.5 * (sp[1:] + sp[:-1]))])
-                seg = seg / max(seg[-1], 1e-9) * ph.distance_m
-                x0[entry["s"]] = ph.start_m + seg[1:-1]
+                x0[entry["s"]] = _positions(speeds[i], ph.start_m, ph.distance_m)
         if soc is not None:
             x0[self._soc_offset : self._soc_offset + soc.size] = soc
         if self.vehicle.thermal:
@@ -735,14 +746,32 @@ def _free_phase_guess_s(ph: Phase, comfort: Comfort) -> float:
     return max(t, math.sqrt(ph.distance_m / (0.16 * a)))
 
 
+def _positions(speeds: np.ndarray, start_m: float, distance_m: float) -> np.ndarray:
+    """The inner sample positions [m] of a phase driven at ``speeds`` on equal steps,
+    scaled to cover ``distance_m`` from ``start_m``."""
+    seg = np.concatenate([[0.0], np.cumsum(0.5 * (speeds[1:] + speeds[:-1]))])
+    return start_m + seg[1:-1] / max(seg[-1], 1e-9) * distance_m
+
+
 def _trapezoid_guess(
-    n: int, distance_m: float, duration_s: float, from_rest: bool = True, to_rest: bool = True
+    n: int,
+    distance_m: float,
+    duration_s: float,
+    from_rest: bool = True,
+    to_rest: bool = True,
+    ramp_mps2: float = 0.0,
 ) -> np.ndarray:
     """Trapezoidal speed guess with the right distance (accelerate, cruise, brake); the
-    ramps only at the ends that are at rest."""
+    ramps only at the ends that are at rest. A ramp takes a fifth of the phase, or where
+    ``ramp_mps2`` [m/s²] reaches the cruise sooner, that (at least one interval): a
+    500-km leg guessed with 100-km ramps took 450 iterations, as IPOPT flattened them."""
     x = np.linspace(0, 1, n + 1)
-    up = x / 0.2 if from_rest else np.full_like(x, np.inf)
-    down = (1 - x) / 0.2 if to_rest else np.full_like(x, np.inf)
+    r = 0.2
+    if ramp_mps2 > 0:
+        cruise = distance_m / max(0.8 * duration_s, 1e-9)
+        r = float(np.clip(cruise / ramp_mps2 / max(duration_s, 1e-9), 1.0 / n, 0.2))
+    up = x / r if from_rest else np.full_like(x, np.inf)
+    down = (1 - x) / r if to_rest else np.full_like(x, np.inf)
     shape = np.minimum(1.0, np.minimum(up, down))
     area = np.sum(0.5 * (shape[1:] + shape[:-1])) * duration_s / n
     return shape * distance_m / max(area, 1e-9)

@@ -44,7 +44,7 @@ import numpy as np
 import pandas as pd
 
 from evplan.cycles import DriveCycle
-from evplan.driving.rules import on_road
+from evplan.driving.rules import interval_grade, on_road
 from evplan.errors import InputError
 from evplan.io import to_json
 from evplan.model.equations import model_functions, state_names
@@ -346,6 +346,7 @@ class HorizonNLP:
         road = Road(
             positional=True,
             grade=trip.phases[0].grade,
+            elevation=trip.phases[0].elevation_m,
             speed_limit_mps=trip.phases[0].speed_limit_mps,
             wind=wind_mps is not None,
         )
@@ -1762,7 +1763,7 @@ class _Plant:
         # the wind at the samples, its interval mean on the interval (as evplan.simulate)
         wind = 0.5 * (_wind_at(self.disturbances, t) + _wind_at(self.disturbances, t + h))
         s_next = self.s + 0.5 * (v + v_cmd) * h
-        grade = 0.5 * (float(self.grade_fn(self.s)) + float(self.grade_fn(s_next)))
+        grade = interval_grade(self.grade_fn, self.s, s_next)
         a_new = (v_cmd - v) / h
         state = np.r_[self.soc, self.pol] if self.pol.size else self.soc
         x_next = np.asarray(

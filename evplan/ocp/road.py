@@ -15,7 +15,7 @@ from collections.abc import Callable
 import casadi as ca
 import numpy as np
 
-from evplan.driving.rules import on_road, reference_drive, reference_drive_lasting
+from evplan.driving.rules import GradedRoad, on_road, reference_drive, reference_drive_lasting
 from evplan.errors import InputError
 from evplan.model.params import Vehicle
 from evplan.model.simulate import simulate
@@ -50,6 +50,32 @@ def smooth_grade(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
     out = g[0] + 0 * s
     for j in range(1, g.size):
         out = out + (g[j] - g[j - 1]) * 0.5 * (1 + ca.tanh((s - d[j]) / w))
+    return out
+
+
+def _log_cosh(x):
+    """``log(cosh(x))`` without overflow, symbolic or numeric."""
+    a = ca.fabs(x) if isinstance(x, ca.SX | ca.MX) else np.abs(x)
+    return a + ca.log1p(ca.exp(-2 * a)) - np.log(2.0)
+
+
+def smooth_elevation(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
+    """The elevation whose slope is :func:`smooth_grade` (from the route's first
+    elevation point), at symbolic positions ``s`` [m]: the stage's grade over an
+    interval is its rise over its run, so that a long interval climbs what the road
+    climbs (the mean of its end grades does not)."""
+    d = np.asarray(route.elevation_distance_m)
+    if d.size < 2:
+        return 0 * s
+    z = np.asarray(route.elevation_m)
+    g = np.diff(z) / np.diff(d)
+    w = route.smoothing_m
+    out = z[0] + g[0] * (s - d[0])
+    for j in range(1, g.size):
+        # the integral from d[0] of the tanh step at d[j]
+        lc0 = float(_log_cosh((d[0] - d[j]) / w))
+        step = 0.5 * ((s - d[0]) + w * (_log_cosh((s - d[j]) / w) - lc0))
+        out = out + (g[j] - g[j - 1]) * step
     return out
 
 
@@ -104,6 +130,7 @@ def trip_from_route(
                 start_m=start_at,
                 speed_limit_mps=functools.partial(smooth_limit, route),
                 grade=functools.partial(smooth_grade, route),
+                elevation_m=functools.partial(smooth_elevation, route),
                 end_at_rest=at_rest,
             )
         )
@@ -120,8 +147,11 @@ def trip_from_route(
         **start,
     )
     s = ca.SX.sym("s")
-    grade_fn = ca.Function("route_grade", [s], [smooth_grade(route, s)])
-    return trip, grade_fn
+    road = GradedRoad(
+        ca.Function("route_grade", [s], [smooth_grade(route, s)]),
+        ca.Function("route_elevation", [s], [smooth_elevation(route, s)]),
+    )
+    return trip, road
 
 
 def _rise_m(route: Route, start_m: float) -> float:

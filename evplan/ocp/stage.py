@@ -144,6 +144,11 @@ def residual_output(state: str) -> str:
     return f"{state}_residual"
 
 
+#: Below this run [m] an interval's grade is the mean of its end grades (a dwell does
+#: not move; the rise over a shorter run loses digits).
+MIN_RUN_M = 0.01
+
+
 def _const_or_call(f, s):
     return f(s) if callable(f) else f + 0 * s
 
@@ -158,6 +163,9 @@ class Road:
     speed_limit_mps: float | Callable = 40.0
     #: the stage's ``wind_mps`` input is the head wind (else the wind is zero)
     wind: bool = False
+    #: the elevation [m] as a callable of position whose slope is ``grade`` (optional):
+    #: an interval's grade is its rise over its run (else the mean of its end grades)
+    elevation: Callable | None = None
 
 
 def stage_function(
@@ -187,9 +195,20 @@ def stage_function(
     acc_prev = (vp - at["v_prev"]) / at["h_prev"]
     if road.positional:  # q is the position along the trip
         gp, gn = _const_or_call(road.grade, at["q"]), _const_or_call(road.grade, at["q_next"])
+        grade = 0.5 * (gp + gn)
+        if road.elevation is not None:
+            # the rise over the run: the climb of an interval of any length (the mean of
+            # its end grades misses the breaks between them, and moving a sample across
+            # a break changes the climb: long_highway's 1.25-km intervals had local
+            # optima from it); at rest (a dwell, no run) the grade there
+            run = at["q_next"] - at["q"]
+            moving = ca.fabs(run) > MIN_RUN_M
+            rise = road.elevation(at["q_next"]) - road.elevation(at["q"])
+            sin = rise / ca.if_else(moving, run, 1.0)  # along the road: sin θ
+            grade = ca.if_else(moving, sin / ca.sqrt(1 - sin**2), grade)
         excess = vn - _const_or_call(road.speed_limit_mps, at["q_next"])
     else:  # q is the grade itself
-        gp, gn, excess = at["q"], at["q_next"], 0.0 * vn
+        grade, excess = 0.5 * (at["q"] + at["q_next"]), 0.0 * vn
     # the simulator's step: power flow with the SOC-dependent charge acceptance (a full
     # battery takes no regeneration) and the coulomb-counting SOC update
     x = ca.vertcat(*[at[s] for s in layout.state_names])
@@ -201,7 +220,7 @@ def stage_function(
     # the head wind only where the NLP knows it: a literal zero otherwise, so that the
     # expression graph (and so IPOPT's path, which round-off can move) stays as it was
     wind = at["wind_mps"] if road.wind else 0
-    st = fns.step(x, vbar, acc, 0.5 * (gp + gn), wind, hn, p, *controls)
+    st = fns.step(x, vbar, acc, grade, wind, hn, p, *controls)
     out = st[1:].__getitem__
     floors = st[-1] if torque_control else None
     residual = {s: at[f"{s}_next"] - st[0][i] for i, s in enumerate(layout.state_names)}

@@ -82,6 +82,9 @@ class Phase:
     grade: float | Callable = 0.0
     dwell_intervals: int = 1
     end_at_rest: bool = True
+    #: the road's elevation [m] as a callable of position whose slope is ``grade``
+    #: (optional): an interval's grade is then its rise over its run
+    elevation_m: Callable | None = None
 
 
 @dataclass
