@@ -64,6 +64,8 @@ class Solution:
     hvac_cabin_heat_w: np.ndarray | None = None
     #: the solver that gave it (and why FATROP handed over to IPOPT, where it did)
     solver: str = "ipopt"
+    #: the trip-time limit it was solved under [s] (None: none)
+    trip_time_limit_s: float | None = None
 
 
 #: Weight of ``Σ (ΔQ_hvac)²`` [%-pt per kW²] in the objective when the plan chooses the
@@ -557,12 +559,17 @@ class TripNLP:
         return np.clip(x0, self.lbx, self.ubx)
 
     def scaled_start(self, trip_time_limit_s: float) -> np.ndarray:
-        """The initial guess stretched in time so that the trip takes ``trip_time_limit_s``.
+        """The initial guess stretched in time so that the trip takes ``trip_time_limit_s``
+        (see :meth:`stretched`)."""
+        return self.stretched(self.x0, trip_time_limit_s)
+
+    def stretched(self, x: np.ndarray, trip_time_s: float) -> np.ndarray:
+        """The point ``x`` stretched in time so that the trip takes ``trip_time_s``.
 
         Speeds are divided and step lengths multiplied by the same factor (the distances
-        stay); the SOC guess is kept.
+        stay); the SOC is kept, the motor torque put on its lines at the new speeds.
         """
-        x = self.x0.copy()
+        x = x.copy()
         _, h, _ = self.samples(x)
         V_i, _, H_i, _ = self._maps
         free = H_i >= 0
@@ -570,7 +577,7 @@ class TripNLP:
         fixed = h[~free].sum()
         if drive <= 0 or not self.free_timing:
             return x
-        f = max(trip_time_limit_s - fixed, 1e-3) / drive
+        f = max(trip_time_s - fixed, 1e-3) / drive
         x[H_i[free]] *= f
         x[V_i[V_i >= 0]] /= f
         return self._torque_guess(np.clip(x, self.lbx, self.ubx))
@@ -708,6 +715,7 @@ class TripNLP:
             lam_x=raw.lam_x,
             comfort_term=float(self._comfort_weight * np.sum(acc**2 * hh)),
             hvac_cabin_heat_w=None if self._hvac_idx is None else kw_to_w(raw.x[self._hvac_idx]),
+            trip_time_limit_s=trip_time_limit_s,
             solver=raw.solver,
         )
 

@@ -553,12 +553,18 @@ def solve_with_starts(
         ), start + tries
 
     cap = FIRST_ATTEMPT_MAX_ITER
+    limit = trip_time_limit_s
+    stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
     if warm is not None:
+        was = warm.trip_time_limit_s
+        if stretched and was is not None and abs(was - limit) > 1e-9 * limit:
+            # a neighbour's optimum at another limit (a Pareto front): stretched by the
+            # limits' ratio (UDDS front: 13-18 iterations a point instead of 18-21)
+            t = min(warm.time_s[-1] * limit / was, limit * (1 - 1e-6))
+            warm = dataclasses.replace(warm, x=nlp.stretched(warm.x, t))
         sol = run(warm=warm, max_iter=warm_max_iter or cap)
         if sol.success:
             return done(sol, "the previous solution (warm start, primal and dual)")
-    limit = trip_time_limit_s
-    stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
     start = "the reference"
     x0 = None
     if stretched:
