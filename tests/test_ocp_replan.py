@@ -225,12 +225,7 @@ def test_rest_of_the_plan_from_its_own_state_is_its_own_tail():
     )
     _, road = trip_from_route(ROUTE, 300.0)
     s0 = state["position_m"]
-    shifted = GradedRoad(
-        *(
-            lambda d, f=f: np.asarray(f.map(d.size)(d.reshape(1, -1) + s0))
-            for f in (road.grade, road.elevation_m)
-        )
-    )
+    shifted = GradedRoad(lambda d: road.grade(d + s0), lambda d: road.elevation_m(d + s0))
     on = on_road(cyc, shifted)
     sim = evplan.simulate(LEAF.replace(**{"battery.initial_soc": float(row["soc"])}), on)
     assert sim.summary["soc_drop"] == pytest.approx(tail, rel=0.01)

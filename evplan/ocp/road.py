@@ -40,30 +40,44 @@ def smooth_limit(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
     return v
 
 
-def smooth_grade(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
-    """Smooth grade of the elevation profile at symbolic positions ``s`` [-]."""
+def _math(s):
+    """The functions for ``s``: CasADi's for a symbol, NumPy's for numbers (a drive's
+    samples: 0.1 s for 60 000 of them where a mapped CasADi Function took 1.4 s)."""
+    return ca if isinstance(s, ca.SX | ca.MX) else np
+
+
+def smooth_grade(route: Route, s):
+    """Smooth grade of the elevation profile at positions ``s`` (symbolic or numbers) [-]."""
     d = np.asarray(route.elevation_distance_m)
     if d.size < 2:
         return 0 * s
+    m = _math(s)
     g = np.diff(np.asarray(route.elevation_m)) / np.diff(d)
     w = route.smoothing_m
     out = g[0] + 0 * s
     for j in range(1, g.size):
-        out = out + (g[j] - g[j - 1]) * 0.5 * (1 + ca.tanh((s - d[j]) / w))
+        out = out + (g[j] - g[j - 1]) * 0.5 * (1 + m.tanh((s - d[j]) / w))
     return out
 
 
 def _log_cosh(x):
-    """``log(cosh(x))`` without overflow, symbolic or numeric."""
-    a = ca.fabs(x) if isinstance(x, ca.SX | ca.MX) else np.abs(x)
-    return a + ca.log1p(ca.exp(-2 * a)) - np.log(2.0)
+    """``log(cosh(x))`` without overflow, symbolic or numeric (numbers: the correction
+    to ``|x| − log 2`` only where it is above round-off, ``|x| < 20``)."""
+    if _math(x) is ca:
+        a = ca.fabs(x)
+        return a + ca.log1p(ca.exp(-2 * a)) - np.log(2.0)
+    a = np.atleast_1d(np.abs(np.asarray(x, dtype=float)))
+    near = a < 20.0
+    out = a - np.log(2.0)
+    out[near] += np.log1p(np.exp(-2 * a[near]))
+    return out.reshape(np.shape(x)) if np.ndim(x) else float(out[0])
 
 
-def smooth_elevation(route: Route, s: ca.SX | ca.MX) -> ca.SX | ca.MX:
+def smooth_elevation(route: Route, s):
     """The elevation whose slope is :func:`smooth_grade` (from the route's first
-    elevation point), at symbolic positions ``s`` [m]: the stage's grade over an
-    interval is its rise over its run, so that a long interval climbs what the road
-    climbs (the mean of its end grades does not)."""
+    elevation point), at positions ``s`` (symbolic or numbers) [m]: the stage's grade
+    over an interval is its rise over its run, so that a long interval climbs what the
+    road climbs (the mean of its end grades does not)."""
     d = np.asarray(route.elevation_distance_m)
     if d.size < 2:
         return 0 * s
@@ -146,10 +160,8 @@ def trip_from_route(
         posted_limit_mps=route.limit_at,
         **start,
     )
-    s = ca.SX.sym("s")
     road = GradedRoad(
-        ca.Function("route_grade", [s], [smooth_grade(route, s)]),
-        ca.Function("route_elevation", [s], [smooth_elevation(route, s)]),
+        functools.partial(smooth_grade, route), functools.partial(smooth_elevation, route)
     )
     return trip, road
 
