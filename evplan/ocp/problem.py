@@ -64,8 +64,6 @@ class Solution:
     hvac_cabin_heat_w: np.ndarray | None = None
     #: the solver that gave it (and why FATROP handed over to IPOPT, where it did)
     solver: str = "ipopt"
-    #: the trip-time limit it was solved under [s] (None: none)
-    trip_time_limit_s: float | None = None
 
 
 #: Weight of ``Σ (ΔQ_hvac)²`` [%-pt per kW²] in the objective when the plan chooses the
@@ -715,7 +713,6 @@ class TripNLP:
             lam_x=raw.lam_x,
             comfort_term=float(self._comfort_weight * np.sum(acc**2 * hh)),
             hvac_cabin_heat_w=None if self._hvac_idx is None else kw_to_w(raw.x[self._hvac_idx]),
-            trip_time_limit_s=trip_time_limit_s,
             solver=raw.solver,
         )
 

@@ -556,12 +556,12 @@ def solve_with_starts(
     limit = trip_time_limit_s
     stretched = nlp.free_timing and limit is not None and math.isfinite(limit)
     if warm is not None:
-        was = warm.trip_time_limit_s
-        if stretched and was is not None and abs(was - limit) > 1e-9 * limit:
-            # a neighbour's optimum at another limit (a Pareto front): stretched by the
-            # limits' ratio (UDDS front: 13-18 iterations a point instead of 18-21)
-            t = min(warm.time_s[-1] * limit / was, limit * (1 - 1e-6))
-            warm = dataclasses.replace(warm, x=nlp.stretched(warm.x, t))
+        if stretched and warm.time_s[-1] > limit:
+            # a neighbour's optimum at a looser limit (a Pareto front walking down) breaks
+            # this one: stretched to it (UDDS, IPOPT: 15-18 iterations a point instead of
+            # 18-21; stretching looser points too gave 13-14 there, but took FATROP's
+            # blended NLP from 10-27 to 113-180 on three of them)
+            warm = dataclasses.replace(warm, x=nlp.stretched(warm.x, limit * (1 - 1e-6)))
         sol = run(warm=warm, max_iter=warm_max_iter or cap)
         if sol.success:
             return done(sol, "the previous solution (warm start, primal and dual)")
