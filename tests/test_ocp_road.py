@@ -118,3 +118,26 @@ def test_an_interval_climbs_what_the_road_climbs_on_a_coarse_grid():
     fine = evplan.DriveCycle(name="fine", time_s=t, speed_mps=np.interp(t, p.time_s, p.speed_mps))
     truth = evplan.simulate(LEAF, on_road(fine, road)).summary["soc_drop"]
     assert res.predicted_soc_drop == pytest.approx(truth, rel=0.05)
+
+
+def test_a_detailed_profile_is_its_smooth_elevation_as_a_spline_to_the_ends():
+    """Above SPLINE_ABOVE_POINTS points the NLP's elevation is a B-spline of the smooth
+    one: the same within 1e-3 m everywhere on the route, both ends included (CasADi's
+    B-spline is zero at its last knot: the reference drive's last sample fell 22 m)."""
+    from evplan.driving.rules import GradedRoad, on_road
+    from evplan.ocp.road import SPLINE_ABOVE_POINTS, road_elevation, smooth_elevation
+
+    d = np.linspace(0.0, 10000.0, 2 * SPLINE_ABOVE_POINTS + 1)
+    z = 200 + 30 * np.sin(d / 900) + 5 * np.sin(d / 130)
+    text = COARSE_HILLS.split("[elevation]")[0].replace("30000.0", "10000.0")
+    text += f"[elevation]\ndistance_m = {d.tolist()}\nelevation_m = {z.tolist()}\n"
+    route = read_route_text(text)
+    spline = road_elevation(route)
+    assert hasattr(spline, "map")  # a CasADi Function, not the sum of 65 terms
+    x = np.r_[np.linspace(0.0, route.length_m, 20001), route.length_m]
+    zs = np.asarray(spline.map(x.size)(x.reshape(1, -1))).ravel()
+    assert np.abs(zs - smooth_elevation(route, x)).max() < 1e-3
+    # a drive on it: no jump at the end
+    cyc = evplan.DriveCycle(name="c", time_s=np.arange(0.0, 1001.0), speed_mps=np.full(1001, 10.0))
+    on = on_road(cyc, GradedRoad(lambda s: 0 * s, spline))
+    assert np.abs(np.diff(on.elevation_m)).max() < 10.0 * 0.2

@@ -93,6 +93,25 @@ def smooth_elevation(route: Route, s):
     return out
 
 
+#: Above this many elevation points a route's smooth elevation enters the NLP as a cubic
+#: B-spline of itself on a grid of half its smoothing width (within 4e-5 m and 2e-5 of
+#: grade): the sum of one term per point made the stage's compiled kernels grow with the
+#: points (a 501-point profile: 56 s to compile, the spline 1 s).
+SPLINE_ABOVE_POINTS = 32
+
+
+def road_elevation(route: Route) -> Callable:
+    """The elevation [m] the optimiser and the re-simulation see, a function of the
+    position [m]: :func:`smooth_elevation`, or its B-spline for a detailed profile
+    (see :data:`SPLINE_ABOVE_POINTS`)."""
+    if len(route.elevation_m) <= SPLINE_ABOVE_POINTS:
+        return functools.partial(smooth_elevation, route)
+    # (a few steps past both ends: CasADi's B-spline is zero at and beyond its last knot)
+    step = 0.5 * route.smoothing_m
+    grid = np.arange(-4 * step, route.length_m + 5 * step, step)
+    return ca.interpolant("route_elevation", "bspline", [grid], smooth_elevation(route, grid))
+
+
 def trip_from_route(
     route: Route,
     trip_time_s: float,
@@ -130,6 +149,7 @@ def trip_from_route(
         ]
         + [(route.length_m, True, 0.0, "")]
     )
+    elevation = road_elevation(route)
     phases, start_at = [], start_m
     for x, at_rest, dwell, _ in ends:
         dist = x - start_at
@@ -144,7 +164,7 @@ def trip_from_route(
                 start_m=start_at,
                 speed_limit_mps=functools.partial(smooth_limit, route),
                 grade=functools.partial(smooth_grade, route),
-                elevation_m=functools.partial(smooth_elevation, route),
+                elevation_m=elevation,
                 end_at_rest=at_rest,
             )
         )
@@ -160,9 +180,7 @@ def trip_from_route(
         posted_limit_mps=route.limit_at,
         **start,
     )
-    road = GradedRoad(
-        functools.partial(smooth_grade, route), functools.partial(smooth_elevation, route)
-    )
+    road = GradedRoad(functools.partial(smooth_grade, route), elevation)
     return trip, road
 
 

@@ -193,19 +193,20 @@ def stage_function(
     vp, vn, hn = at["v"], at["v_next"], at["h"]
     vbar, acc = 0.5 * (vp + vn), (vn - vp) / hn
     acc_prev = (vp - at["v_prev"]) / at["h_prev"]
-    if road.positional:  # q is the position along the trip
+    if road.positional and road.elevation is not None:  # q is the position along the trip
+        # the rise over the run: the climb of an interval of any length (the mean of its
+        # end grades misses the breaks between them, and moving a sample across a break
+        # changes the climb: long_highway's 1.25-km intervals had local optima from it);
+        # at rest (a dwell, no run) zero, as DriveCycle.interval_grade has it
+        run = at["q_next"] - at["q"]
+        moving = ca.fabs(run) > MIN_RUN_M
+        rise = road.elevation(at["q_next"]) - road.elevation(at["q"])
+        sin = rise / ca.if_else(moving, run, 1.0)  # along the road: sin θ
+        grade = ca.if_else(moving, sin / ca.sqrt(1 - sin**2), 0.0)
+        excess = vn - _const_or_call(road.speed_limit_mps, at["q_next"])
+    elif road.positional:
         gp, gn = _const_or_call(road.grade, at["q"]), _const_or_call(road.grade, at["q_next"])
         grade = 0.5 * (gp + gn)
-        if road.elevation is not None:
-            # the rise over the run: the climb of an interval of any length (the mean of
-            # its end grades misses the breaks between them, and moving a sample across
-            # a break changes the climb: long_highway's 1.25-km intervals had local
-            # optima from it); at rest (a dwell, no run) the grade there
-            run = at["q_next"] - at["q"]
-            moving = ca.fabs(run) > MIN_RUN_M
-            rise = road.elevation(at["q_next"]) - road.elevation(at["q"])
-            sin = rise / ca.if_else(moving, run, 1.0)  # along the road: sin θ
-            grade = ca.if_else(moving, sin / ca.sqrt(1 - sin**2), grade)
         excess = vn - _const_or_call(road.speed_limit_mps, at["q_next"])
     else:  # q is the grade itself
         grade, excess = 0.5 * (at["q"] + at["q_next"]), 0.0 * vn

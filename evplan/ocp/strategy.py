@@ -616,6 +616,23 @@ def _start_time_s(nlp: TripNLP, limit: float) -> float:
     return min(limit, max(best, guess))
 
 
+def _battery_paced_s(vehicle: Vehicle, trip: Trip, guess_s: float) -> float:
+    """The trip time [s] at which the no-stop bound's SOC drop fits the battery's window,
+    when the guess's ``guess_s`` does not (else ``guess_s``): a bisection up to the
+    bound's least-energy pace."""
+    b = vehicle.battery
+    usable = b.initial_soc - b.min_soc
+    if least_soc_drop(vehicle, trip, guess_s) <= usable:
+        return guess_s
+    lo, hi = guess_s, max(best_pace_s(vehicle, trip) + trip.dwell_total_s, guess_s)
+    if not math.isfinite(hi):
+        return guess_s
+    for _ in range(40):
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if least_soc_drop(vehicle, trip, mid) > usable else (lo, mid)
+    return hi
+
+
 def minimum_time(
     vehicle: Vehicle,
     trip: Trip,
@@ -640,10 +657,16 @@ def minimum_time(
     nlp = TripNLP(vehicle, free, comfort, objective="time")
     if guesses is not None:
         nlp.set_initial_speeds(guesses, [float(len(g) - 1) for g in guesses])
+    # a trip the battery limits (the guess's pace drains it, by the no-stop bound) starts
+    # at the pace the bound allows (long_highway, a Leaf: 1259 iterations from the
+    # guess at half the limit, which runs the battery flat a third of the way)
+    guess_s = float(nlp.samples(nlp.x0)[1].sum())
+    paced_s = _battery_paced_s(vehicle, trip, guess_s)
+    x0 = nlp.scaled_start(paced_s) if paced_s > guess_s else None
     # the filter with the monotone barrier: on this problem it is the faster (UDDS 118
     # iterations against 120, NEDC 116 against 190, WLTC 179 against 305 with the penalty
     # line search); the other attempts only when it fails
-    sol = nlp.solve()
+    sol = nlp.solve(x0=x0)
     if not sol.success:
         sol, _ = solve_with_starts(nlp, None)
     if not sol.success:
