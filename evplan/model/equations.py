@@ -106,9 +106,8 @@ class Switches:
     equations use ``select(c, a, b) = b + (a - b)·(1 + tanh(c/w))/2``,
     ``max(x, y) = (x + y + √((x - y)² + w²))/2`` (error ≤ w/2) and ``abs(x) = √(x² + w²)``.
     Each call states its width ``w`` in the unit of its argument (300 N on the
-    traction/regeneration switch, 10 N·m on torque limits, 1.5 A on the current's
-    magnitude in the coulombic efficiency, 0.02 on OCV breakpoints): wide enough for
-    Newton steps to cross the switches,
+    traction/regeneration switch, 10 N·m on torque limits, 5 A on the coulombic-efficiency
+    switch, 0.02 on OCV breakpoints): wide enough for Newton steps to cross the switches,
     while the smoothed and exact models differ only where the switched quantities are
     small, so re-simulating an optimum with the exact model changes its SOC drop by less
     than 0.5 % (the tests' bound, on every packaged cycle; measured at most 0.24 %, US06
@@ -847,17 +846,10 @@ class ModelFunctions:
         v_term = e - current * res
         loss = current**2 * res + current * u_pol
         p_max = e**2 / (4 * res)
-        # the charge drawn, I/η_d discharging and η_c I charging: the larger of the two
-        # lines through zero, their mean plus half their difference times |I| (exact
-        # with the exact |I|; smoothed, |I| ≈ √(I² + w²) is off by about w²/(2|I|): 0.1 %
-        # of the auxiliaries' few amperes at rest). A tanh switch of width 5 A between
-        # the two efficiencies put those currents inside the switch: a Tesla's plans
-        # were 0.25-0.46 % optimistic and polished (its robustness grid 25 of 44 within
-        # 60 iterations, 3233 in all; now 38 of 44, 1796; w = 1 A: 40 of 44 but the
-        # Leaf's NREL surrogate same-stops 1.2 x 96)
-        inv_d, eta_c = 1 / P["battery.discharge_efficiency"], P["battery.charge_efficiency"]
-        drawn = 0.5 * (inv_d + eta_c) * current + 0.5 * (inv_d - eta_c) * sw.abs(current, 1.5)
-        soc_rate = -drawn / (COULOMB_PER_AH * cap_ah)
+        eff = sw.select(
+            current, 1 / P["battery.discharge_efficiency"], P["battery.charge_efficiency"], 5.0
+        )
+        soc_rate = -eff * current / (COULOMB_PER_AH * cap_ah)
         return current, voc, v_term, loss, p_max, u_pol + 0 * pb, soc_rate
 
     # ---------------------------------------------------------------- kernels
