@@ -210,9 +210,7 @@ class DriveCycle:
         interval's two samples.
         """
         if self.elevation_m is not None:
-            s = slope_sin(self.distance_m, self.elevation_m)
-            s = np.clip(s, -MAX_ABS_SIN_SLOPE, MAX_ABS_SIN_SLOPE)
-            return s / np.sqrt(1 - s**2)
+            return elevation_grades(self.distance_m, self.elevation_m)
         return 0.5 * (self.grade[1:] + self.grade[:-1])
 
     @_cached_array
@@ -565,6 +563,19 @@ def slope_sin(distance_m: np.ndarray, elevation_m: np.ndarray) -> np.ndarray:
     """``sin θ = Δz/Δs`` of each interval along the road (0 where ``Δs = 0``) [-]."""
     ds, dz = np.diff(distance_m), np.diff(elevation_m)
     return np.divide(dz, ds, out=np.zeros(ds.size), where=ds > 0)
+
+
+def tan_of_sin(sin):
+    """``tan θ`` of ``sin θ`` [-], for NumPy or CasADi (the optimiser's stage gives a
+    route interval's rise over its run the same way)."""
+    return sin / (1 - sin**2) ** 0.5
+
+
+def elevation_grades(distance_m: np.ndarray, elevation_m: np.ndarray) -> np.ndarray:
+    """The grade (``tan θ``) of each interval of an elevation profile along the road,
+    ``sin θ = Δz/Δs`` within :data:`MAX_ABS_SIN_SLOPE` (0 where ``Δs = 0``) [-]."""
+    s = np.clip(slope_sin(distance_m, elevation_m), -MAX_ABS_SIN_SLOPE, MAX_ABS_SIN_SLOPE)
+    return tan_of_sin(s)
 
 
 def validate_elevation(

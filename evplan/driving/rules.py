@@ -18,7 +18,7 @@ from collections.abc import Callable
 import numpy as np
 
 from evplan.cycles import DriveCycle
-from evplan.cycles.cycle import MAX_ABS_SIN_SLOPE
+from evplan.cycles.cycle import elevation_grades
 from evplan.errors import InputError
 from evplan.routes.route import Route
 from evplan.routes.signals import times_at
@@ -162,11 +162,8 @@ def interval_grade(grade_fn: Callable, s0: float, s1: float) -> float:
     """The grade (``tan θ``) of the interval from ``s0`` to ``s1`` [m] as
     :attr:`DriveCycle.interval_grade` gives it on :func:`on_road`'s drive [-]."""
     if isinstance(grade_fn, GradedRoad):
-        if s1 == s0:
-            return 0.0
-        r = (float(grade_fn.elevation_m(s1)) - float(grade_fn.elevation_m(s0))) / (s1 - s0)
-        r = min(max(r, -MAX_ABS_SIN_SLOPE), MAX_ABS_SIN_SLOPE)
-        return r / math.sqrt(1 - r * r)
+        z = [float(grade_fn.elevation_m(s)) for s in (s0, s1)]
+        return float(elevation_grades(np.array([s0, s1]), np.array(z))[0])
     return 0.5 * (float(grade_fn(s0)) + float(grade_fn(s1)))
 
 

@@ -326,7 +326,7 @@ class TripNLP:
             if positional:
                 # the guess's positions are where its speeds take it (a uniform spread
                 # broke the distance rows by up to an interval's length: 1.2 km on
-                # long_highway, whose start then took 22 iterations to become feasible)
+                # long_highway, whose start then took 22 iterations to become feasible);
                 # no bounds: the speeds (>= 0) and the distance rows keep the positions
                 # in the phase, and IPOPT pushes a start off a bound by 1 % of it (5 km
                 # on long_highway, and every distance row broken by as much)

@@ -26,6 +26,7 @@ from dataclasses import dataclass
 
 import casadi as ca
 
+from evplan.cycles.cycle import tan_of_sin
 from evplan.model.equations import (
     POWER_FLOW_OUTPUTS,
     Params,
@@ -144,8 +145,8 @@ def residual_output(state: str) -> str:
     return f"{state}_residual"
 
 
-#: Below this run [m] an interval's grade is the mean of its end grades (a dwell does
-#: not move; the rise over a shorter run loses digits).
+#: Below this run [m] an interval's grade is zero (a dwell does not move; the rise over
+#: a shorter run loses digits).
 MIN_RUN_M = 0.01
 
 
@@ -202,7 +203,7 @@ def stage_function(
         moving = ca.fabs(run) > MIN_RUN_M
         rise = road.elevation(at["q_next"]) - road.elevation(at["q"])
         sin = rise / ca.if_else(moving, run, 1.0)  # along the road: sin θ
-        grade = ca.if_else(moving, sin / ca.sqrt(1 - sin**2), 0.0)
+        grade = ca.if_else(moving, tan_of_sin(sin), 0.0)
         excess = vn - _const_or_call(road.speed_limit_mps, at["q_next"])
     elif road.positional:
         gp, gn = _const_or_call(road.grade, at["q"]), _const_or_call(road.grade, at["q_next"])
