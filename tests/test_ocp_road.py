@@ -141,3 +141,32 @@ def test_a_detailed_profile_is_its_smooth_elevation_as_a_spline_to_the_ends():
     cyc = evplan.DriveCycle(name="c", time_s=np.arange(0.0, 1001.0), speed_mps=np.full(1001, 10.0))
     on = on_road(cyc, GradedRoad(lambda s: 0 * s, spline))
     assert np.abs(np.diff(on.elevation_m)).max() < 10.0 * 0.2
+
+
+def test_a_long_route_smoothed_finely_keeps_its_spline_small(monkeypatch):
+    """500 km smoothed over 0.5 m would be 2 million knots at half the width (minutes to
+    fit): the grid is capped, and the spline still follows the smooth elevation."""
+    from evplan.ocp.road import SPLINE_MAX_KNOTS, road_elevation, smooth_elevation
+
+    d = np.linspace(0.0, 500000.0, 101)
+    z = 200 + 100 * np.sin(d / 30000)
+    text = COARSE_HILLS.split("[elevation]")[0].replace("30000.0", "500000.0")
+    text = text.replace("smoothing_m = 50.0", "smoothing_m = 0.5")
+    route = read_route_text(
+        text + f"[elevation]\ndistance_m = {d.tolist()}\nelevation_m = {z.tolist()}\n"
+    )
+    import casadi as ca
+
+    knots = []
+    fit = ca.interpolant
+
+    def counted(name, kind, grid, values):
+        knots.append(grid[0].size)
+        return fit(name, kind, grid, values)
+
+    monkeypatch.setattr(ca, "interpolant", counted)
+    spline = road_elevation(route)
+    assert knots and knots[0] <= SPLINE_MAX_KNOTS
+    x = np.linspace(0.0, route.length_m, 50001)
+    zs = np.asarray(spline.map(x.size)(x.reshape(1, -1))).ravel()
+    assert np.abs(zs - smooth_elevation(route, x)).max() < 0.05

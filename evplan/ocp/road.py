@@ -98,6 +98,10 @@ def smooth_elevation(route: Route, s):
 #: grade): the sum of one term per point made the stage's compiled kernels grow with the
 #: points (a 501-point profile: 56 s to compile, the spline 1 s).
 SPLINE_ABOVE_POINTS = 32
+#: The spline's knots at most: a finer grid than half the smoothing width where that
+#: would take more (a 500-km route smoothed over 0.5 m: 2 million knots, over two minutes
+#: to fit; 40 000 take 0.3 s).
+SPLINE_MAX_KNOTS = 40_000
 
 
 def road_elevation(route: Route) -> Callable:
@@ -107,7 +111,7 @@ def road_elevation(route: Route) -> Callable:
     if len(route.elevation_m) <= SPLINE_ABOVE_POINTS:
         return functools.partial(smooth_elevation, route)
     # (a few steps past both ends: CasADi's B-spline is zero at and beyond its last knot)
-    step = 0.5 * route.smoothing_m
+    step = max(0.5 * route.smoothing_m, route.length_m / (SPLINE_MAX_KNOTS - 10))
     grid = np.arange(-4 * step, route.length_m + 5 * step, step)
     return ca.interpolant("route_elevation", "bspline", [grid], smooth_elevation(route, grid))
 
